@@ -1,0 +1,24 @@
+cmake_minimum_required(VERSION 3.8)
+project(scvt_msgs)
+
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(std_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+
+file(GLOB _msg_files RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" "msg/*.msg")
+file(GLOB _srv_files RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" "srv/*.srv")
+file(GLOB _action_files RELATIVE "${CMAKE_CURRENT_SOURCE_DIR}" "action/*.action")
+list(SORT _msg_files)
+list(SORT _srv_files)
+list(SORT _action_files)
+
+rosidl_generate_interfaces(${PROJECT_NAME}
+  ${_msg_files}
+  ${_srv_files}
+  ${_action_files}
+  DEPENDENCIES std_msgs builtin_interfaces
+)
+
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()
