@@ -45,7 +45,7 @@ source "$ROOT/tools/env.sh"
 set -u
 echo "[setup] colcon build"
 t0=$(date +%s)
-colcon --log-base "$ROOT/log" build --base-paths "$ROOT/src" --build-base "$ROOT/build" \
+colcon --log-base "$ROOT/log" build --symlink-install --base-paths "$ROOT/src" --build-base "$ROOT/build" \
   --install-base "$ROOT/install" \
   > "$ROOT/log/colcon-build.out" 2>&1 || { tail -60 "$ROOT/log/colcon-build.out"; echo "[setup] colcon build failed" >&2; exit 1; }
 echo "[setup] built in $(( $(date +%s) - t0 )) s"

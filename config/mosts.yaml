@@ -1,0 +1,83 @@
+# MOSTS physical parameters: the ONE place for every physical constant of the robot.
+#
+# ROS 2 parameter-file form with the wildcard node name, so every node of the graph
+# can take it with `--ros-args --params-file config/mosts.yaml`; the pure-Python cores
+# read the same file with scvt_control.params.load_parameters().
+#
+# Source of each value: "paper" = Kim, Park & Park, IJRR 21(5-6) 2002 (Table 2, §2-5);
+# "chosen" = the paper omits it; the reasoning is given beside it. SI units, radians.
+/**:
+  ros__parameters:
+    scvt:
+      sphere_radius: 0.030            # R [m], paper (prototype R = 30 mm)
+      # Solid steel sphere (rho = 7850 kg/m^3): m = rho 4/3 pi R^3 = 0.888 kg,
+      # I_s = 2/5 m R^2 = 3.20e-4 kg m^2. chosen (material of a friction drive)
+      sphere_inertia: 3.20e-4         # I_s [kg m^2]
+      # Variator: a steel roller of radius eps = 10 mm, 20 mm wide: m ~ 0.05 kg,
+      # I_v = 1/2 m eps^2 = 2.5e-6 kg m^2. chosen
+      variator_mass: 0.05             # m [kg]
+      variator_inertia: 2.5e-6        # I_v [kg m^2]
+      # Shifting-actuator shaft and connecting rod, a 6 mm steel shaft with a small
+      # crank: I_a ~ 1e-6 kg m^2. chosen
+      actuator_inertia: 1.0e-6        # I_a [kg m^2]
+      # Eccentric distance between actuator shaft and variator centres; also the
+      # variator's rolling radius in R omega = eps omega_v (eqs. 6-7). chosen
+      eccentric_distance: 0.010       # eps [m]
+      # Disc contact radii r_i, r_o: the paper's traction example uses r = 0.02 m with
+      # mu_s = 0.1 and N = 981 N (T_max = 1.962 Nm). chosen equal -> ratio = tan(theta)
+      input_contact_radius: 0.020     # r_i [m]
+      output_contact_radius: 0.020    # r_o [m]
+      normal_force: 981.0             # N (= P of the Hertz contact) [N], paper example
+      mu_static: 0.10                 # mu_s [-], paper example
+      # Dry steel-on-steel kinetic friction is a little below static. chosen
+      mu_kinetic: 0.08                # mu_k [-]
+      # Critical Stribeck velocity of dry steel contacts: of the order of mm/s to cm/s. chosen
+      stribeck_velocity: 0.01         # V_str [m/s]
+      youngs_modulus: 2.06e+11        # E [Pa], steel (paper: c = 0.59 mm at 30 mm)
+      # Mechanical range of the variator. The paper's tracking test swings +-60 deg;
+      # tan(theta) grows without bound towards 90 deg. chosen +-65 deg.
+      variator_angle_min: -1.1345     # [rad]
+      variator_angle_max: 1.1345      # [rad]
+      # Shifting-actuator force limit: the paper's Fig. 10(b) peaks near 0.6 N; 5 N is
+      # a small linear actuator's continuous force. chosen
+      shifting_force_max: 5.0         # |F_s| [N]
+      # Variator rate limit (actuator speed). chosen
+      variator_rate_max: 6.0          # |theta_dot| [rad/s]
+    motor:
+      # Drive motor, Table 2 (paper): 12 V, 150 W
+      torque_constant: 0.0164         # K_t [Nm/A], paper
+      back_emf_constant: 0.0164       # K_b [V s/rad], paper
+      armature_resistance: 0.1174     # R_a [ohm], paper
+      # Armature inductance: not given; a 150 W brushed 12 V motor has ~0.05-0.2 mH.
+      # 0.1 mH gives L/R = 0.85 ms, resolved by the 1 ms RK4 step. chosen
+      armature_inductance: 1.0e-4     # L_a [H]
+      rated_voltage: 12.0             # [V], paper
+      # Equivalent inertia at the motor shaft, paper §5.3 (0.01 kg m^2)
+      equivalent_inertia: 0.01        # J_eq [kg m^2], paper
+      # Bearing/brush friction of the motor: zero in the paper's ideal simulation;
+      # the measured run shows ~4 A at start (~0.066 Nm). Used only with losses on. chosen
+      friction_torque: 0.0            # [Nm]
+    vehicle:
+      mass: 50.0                      # [kg], paper target (vehicle + payload)
+      # Wheel radius: not given; the body radius is 260 mm. 80 mm wheels put the
+      # paper's wheel-speed peak (Fig. 13b) near 2 m/s. chosen
+      wheel_radius: 0.080             # [m]
+      # Track width: the wheels sit inside the 260 mm-radius body. chosen
+      track_width: 0.40               # [m]
+      # Reduction between each S-CVT output shaft and its wheel: not given. 4:1 puts
+      # the mission's variator angle at a few degrees (Fig. 14: about -2..8 deg). chosen
+      wheel_gear_ratio: 4.0           # output-shaft speed / wheel speed [-]
+      # Load torque at the wheels, paper §5.3 (2.5215 Nm, total of both wheels,
+      # opposing motion)
+      load_torque: 2.5215             # [Nm]
+      # Rolling resistance coefficient (used when load_torque_model = rolling). chosen
+      rolling_resistance: 0.015       # [-]
+      road_grade: 0.0                 # [rad]; the paper's climb target is 10 deg = 0.1745
+      gravity: 9.81                   # [m/s^2]
+    pivot:
+      # Pivot switch: an uncontrolled motor swinging the internal gear, turned off at a
+      # preset current limit; auxiliary period about 2 s (paper §5.1, §5.3).
+      switch_time: 2.0                # swing time end stop to end stop [s], paper
+      running_current: 0.6            # switch-motor current while swinging [A], chosen
+      stall_current: 3.0              # current against the end stop [A], chosen
+      current_limit: 1.5              # preset current limit (end-stop detection) [A], chosen
