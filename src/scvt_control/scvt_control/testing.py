@@ -1,0 +1,171 @@
+"""Helpers for tests that start node executables as real processes (no launch here).
+
+Pure Python, no rclpy import. Used by the package tests and the cross-package tests in
+test/. A node is started exactly as ``ros2 run <package> <executable>`` would start it:
+from ``<install>/<package>/lib/<package>/<executable>``.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import tempfile
+import time
+from typing import Iterable, Sequence
+
+__all__ = ['workspace_root', 'install_prefix', 'executable_path', 'NodeProcess',
+           'ros_env', 'free_domain_id']
+
+
+def workspace_root() -> str:
+    env = os.environ.get('MOSTS_ROOT')
+    if env:
+        return env
+    here = os.path.dirname(os.path.realpath(__file__))
+    return os.path.normpath(os.path.join(here, '..', '..', '..'))
+
+
+def install_prefix() -> str:
+    return os.environ.get('MOSTS_INSTALL', os.path.join(workspace_root(), 'install'))
+
+
+def executable_path(package: str, executable: str) -> str:
+    """Where `ros2 run` looks: <prefix>/lib/<package>/<executable> (isolated install)."""
+    for prefix in (os.path.join(install_prefix(), package), install_prefix()):
+        path = os.path.join(prefix, 'lib', package, executable)
+        if os.path.isfile(path) and os.access(path, os.X_OK):
+            return path
+    raise FileNotFoundError(
+        f'executable {executable!r} of package {package!r} not installed under '
+        f'{install_prefix()} (run make setup)')
+
+
+_DOMAIN_FILE_DIR = os.path.join(tempfile.gettempdir(), 'mosts-domain-locks')
+
+
+def free_domain_id(low: int = 100, high: int = 200) -> int:
+    """A ROS_DOMAIN_ID no other test process on this machine holds (lock files)."""
+    os.makedirs(_DOMAIN_FILE_DIR, exist_ok=True)
+    for did in range(low, high):
+        path = os.path.join(_DOMAIN_FILE_DIR, f'{did}.lock')
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                with open(path) as fh:
+                    pid = int(fh.read().strip() or 0)
+                os.kill(pid, 0)
+                continue  # holder alive
+            except (ValueError, ProcessLookupError, PermissionError, OSError):
+                os.unlink(path)  # stale lock
+                try:
+                    fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+                except FileExistsError:
+                    continue
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        return did
+    raise RuntimeError('no free ROS_DOMAIN_ID')
+
+
+def ros_env(domain_id: int, extra: dict | None = None) -> dict:
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
+    # Local only: tests never talk to other machines.
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if extra:
+        env.update({k: str(v) for k, v in extra.items()})
+    return env
+
+
+class NodeProcess:
+    """A node executable run as its own process; output goes to a log file.
+
+    >>> p = NodeProcess('mosts_sim', 'plant', ['--ros-args', '-p', 'rate:=1000.0'],
+    ...                 domain_id=did)
+    >>> p.stop()   # SIGINT, then SIGTERM/SIGKILL if it does not exit
+    """
+
+    def __init__(self, package: str, executable: str, args: Sequence[str] = (),
+                 domain_id: int | None = None, env: dict | None = None,
+                 log_dir: str | None = None, name: str | None = None):
+        self.package, self.executable = package, executable
+        self.name = name or executable
+        self.log_dir = log_dir or tempfile.mkdtemp(prefix='mosts-test-')
+        self.log_path = os.path.join(self.log_dir, f'{self.name}.log')
+        self._log = open(self.log_path, 'wb')
+        cmd = [executable_path(package, executable), *args]
+        full_env = ros_env(domain_id if domain_id is not None else 0, env)
+        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
+                                     env=full_env, start_new_session=True)
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def output(self) -> str:
+        self._log.flush()
+        with open(self.log_path, 'rb') as fh:
+            return fh.read().decode('utf-8', 'replace')
+
+    def wait_for_output(self, text: str, timeout: float = 15.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if text in self.output():
+                return True
+            if not self.alive():
+                return text in self.output()
+            time.sleep(0.05)
+        return False
+
+    def signal(self, sig: int) -> None:
+        if self.alive():
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                pass
+
+    def stop(self, timeout: float = 10.0) -> int | None:
+        """Ctrl-C the node; escalate if it hangs. Returns its exit code."""
+        if self.alive():
+            self.signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.signal(signal.SIGTERM)
+                try:
+                    self.proc.wait(3.0)
+                except subprocess.TimeoutExpired:
+                    self.signal(signal.SIGKILL)
+                    self.proc.wait(3.0)
+        self._log.close()
+        return self.proc.returncode
+
+    def kill(self) -> None:
+        self.signal(signal.SIGKILL)
+        self.proc.wait(5.0)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
+
+def stop_all(procs: Iterable[NodeProcess]) -> None:
+    for p in procs:
+        try:
+            p.stop()
+        except Exception:  # noqa: BLE001 - cleanup must go on
+            pass
+
+
+def which(name: str) -> str | None:
+    return shutil.which(name)
