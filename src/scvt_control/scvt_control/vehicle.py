@@ -1,0 +1,125 @@
+"""Vehicle kinematics and load of MOSTS (planar, differential wheels + caster).
+
+Pure Python, no rclpy. SI units, REP-103 (x forward, z up, yaw counter-clockwise +).
+
+Conventions (whole graph):
+- wheel speeds omega_left, omega_right [rad/s], + drives forward;
+- output-shaft speed = wheel_gear_ratio * wheel speed;
+- MODE_DRIVE: both wheels turn the same way, theta > 0 drives forward;
+- MODE_PIVOT: the wheels counter-rotate with equal magnitude; theta > 0 gives the left
+  wheel backward and the right wheel forward -> counter-clockwise yaw.
+"""
+from __future__ import annotations
+
+import math
+
+from .params import VehicleParams
+
+__all__ = ['wheel_speeds_to_twist', 'twist_to_wheel_speeds', 'pivot_wheel_angle',
+           'pivot_heading_change', 'integrate_pose', 'load_torque', 'grade_torque',
+           'rolling_torque', 'wheel_inertia', 'output_to_wheel_speed',
+           'wheel_to_output_speed', 'wheel_speeds_from_output', 'LOAD_MODELS',
+           'load_smoothing_speed']
+
+LOAD_MODELS = ('paper', 'rolling')
+
+
+def wheel_speeds_to_twist(omega_left, omega_right, vp: VehicleParams):
+    """(v [m/s], yaw_rate [rad/s]) of base_link from the two wheel speeds."""
+    r = vp.wheel_radius
+    v = 0.5 * r * (omega_left + omega_right)
+    yaw_rate = r * (omega_right - omega_left) / vp.track_width
+    return v, yaw_rate
+
+
+def twist_to_wheel_speeds(v, yaw_rate, vp: VehicleParams):
+    """(omega_left, omega_right) [rad/s] for a body twist."""
+    r = vp.wheel_radius
+    half = 0.5 * vp.track_width * yaw_rate
+    return (v - half) / r, (v + half) / r
+
+
+def pivot_wheel_angle(heading_change, vp: VehicleParams):
+    """Wheel rotation [rad] each wheel needs for a pivot of ``heading_change`` [rad].
+
+    Signed as the RIGHT wheel's rotation: + for a counter-clockwise pivot (right wheel
+    forward, left wheel backward by the same amount). Magnitude: (b/2) |dpsi| / r_w.
+    """
+    return 0.5 * vp.track_width * heading_change / vp.wheel_radius
+
+
+def pivot_heading_change(right_wheel_angle, vp: VehicleParams):
+    """Inverse of :func:`pivot_wheel_angle`."""
+    return right_wheel_angle * vp.wheel_radius / (0.5 * vp.track_width)
+
+
+def integrate_pose(x, y, yaw, v, yaw_rate, dt):
+    """Pose after ``dt`` at constant (v, yaw_rate): exact arc (unicycle), yaw wrapped."""
+    dpsi = yaw_rate * dt
+    if abs(dpsi) < 1e-9:
+        mid = yaw + 0.5 * dpsi
+        x += v * dt * math.cos(mid)
+        y += v * dt * math.sin(mid)
+    else:
+        rho = v / yaw_rate
+        x += rho * (math.sin(yaw + dpsi) - math.sin(yaw))
+        y -= rho * (math.cos(yaw + dpsi) - math.cos(yaw))
+    yaw = math.atan2(math.sin(yaw + dpsi), math.cos(yaw + dpsi))
+    return x, y, yaw
+
+
+def output_to_wheel_speed(omega_output, vp: VehicleParams):
+    return omega_output / vp.wheel_gear_ratio
+
+
+def wheel_to_output_speed(omega_wheel, vp: VehicleParams):
+    return omega_wheel * vp.wheel_gear_ratio
+
+
+def wheel_speeds_from_output(omega_output, pivot: bool, vp: VehicleParams):
+    """(omega_left, omega_right) of the wheels for S-CVT output speed ``omega_output``.
+
+    Drive: both = omega_output / G. Pivot: right = +omega_output / G, left = -right.
+    """
+    w = omega_output / vp.wheel_gear_ratio
+    return (-w, w) if pivot else (w, w)
+
+
+def load_smoothing_speed() -> float:
+    """Wheel speed [rad/s] below which the Coulomb load is blended to zero (tanh).
+    0.05 rad/s at the wheel = 4 mm/s at 80 mm: keeps RK4 free of a discontinuity
+    at rest without changing the mission's energy (< 0.1 %)."""
+    return 0.05
+
+
+def load_torque(wheel_speed, vp: VehicleParams, model: str = 'paper'):
+    """Resisting torque at the wheels [Nm], total of both wheels, opposing motion.
+
+    'paper': the paper's constant 2.5215 Nm (vehicle.load_torque), Coulomb-like,
+    signed against ``wheel_speed`` (smoothed by tanh below ``load_smoothing_speed``).
+    'rolling': mu_rr m g cos(grade) r_w instead of the constant.
+    The grade term (see :func:`grade_torque`) is separate: it does not depend on motion.
+    Returns the torque the load applies (negative for forward motion).
+    """
+    if model == 'paper':
+        mag = vp.load_torque
+    elif model == 'rolling':
+        mag = rolling_torque(vp)
+    else:
+        raise ValueError(f'unknown load model {model!r}; expected one of {LOAD_MODELS}')
+    return -mag * math.tanh(wheel_speed / load_smoothing_speed())
+
+
+def rolling_torque(vp: VehicleParams):
+    return vp.rolling_resistance * vp.mass * vp.gravity * math.cos(vp.road_grade) * vp.wheel_radius
+
+
+def grade_torque(vp: VehicleParams):
+    """Torque of gravity along the grade at the wheels [Nm] (total): -m g sin(a) r_w
+    (negative = resists forward motion on a climb)."""
+    return -vp.mass * vp.gravity * math.sin(vp.road_grade) * vp.wheel_radius
+
+
+def wheel_inertia(vp: VehicleParams):
+    """Vehicle mass reflected to the wheel axle, total of both wheels: m r_w^2 [kg m^2]."""
+    return vp.mass * vp.wheel_radius ** 2

@@ -1,0 +1,119 @@
+"""The workspace follows the ament conventions `ros2 run` and `colcon` rely on.
+
+`ros2 run <pkg> <exe>` finds the package prefix through the ament index and runs
+<prefix>/lib/<pkg>/<exe>; we resolve it the same way (ament_index_python) and check that
+every console script declared in setup.py is installed there, is executable, and that
+its entry point imports and has a callable main.
+"""
+import ast
+import configparser
+import importlib
+import os
+
+import pytest
+from ament_index_python.packages import get_package_prefix, get_package_share_directory
+from catkin_pkg.package import parse_package
+
+ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), '..'))
+PY_PACKAGES = ['scvt_control', 'mosts_driver', 'mosts_sim']
+ALL_PACKAGES = ['scvt_msgs'] + PY_PACKAGES
+
+
+def console_scripts(pkg):
+    tree = ast.parse(open(os.path.join(ROOT, 'src', pkg, 'setup.py')).read())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for k, v in zip(node.keys, node.values):
+                if isinstance(k, ast.Constant) and k.value == 'console_scripts':
+                    return [tuple(p.strip() for p in e.value.split('=')) for e in v.elts]
+    return []
+
+
+@pytest.mark.parametrize('pkg', ALL_PACKAGES)
+def test_package_xml_format3_valid(pkg):
+    p = parse_package(os.path.join(ROOT, 'src', pkg))
+    assert p.package_format == 3
+    assert p.name == pkg
+    p.validate()  # raises on an invalid maintainer e-mail etc.
+    build_type = [e.content for e in p.exports if e.tagname == 'build_type']
+    assert build_type == (['ament_cmake'] if pkg == 'scvt_msgs' else ['ament_python'])
+
+
+@pytest.mark.parametrize('pkg', PY_PACKAGES)
+def test_ament_python_layout(pkg):
+    d = os.path.join(ROOT, 'src', pkg)
+    assert os.path.isfile(os.path.join(d, 'resource', pkg)), 'ament index marker missing'
+    assert os.path.isfile(os.path.join(d, pkg, '__init__.py'))
+    cfg = configparser.ConfigParser()
+    cfg.read(os.path.join(d, 'setup.cfg'))
+    assert cfg['develop']['script_dir'] == f'$base/lib/{pkg}'
+    assert cfg['install']['install_scripts'] == f'$base/lib/{pkg}'
+
+
+@pytest.mark.parametrize('pkg', ALL_PACKAGES)
+def test_package_registered_in_ament_index(pkg):
+    prefix = get_package_prefix(pkg)
+    assert os.path.isfile(os.path.join(prefix, 'share', 'ament_index', 'resource_index',
+                                       'packages', pkg))
+    assert os.path.isfile(os.path.join(get_package_share_directory(pkg), 'package.xml'))
+
+
+@pytest.mark.parametrize('pkg,exe,target', [
+    (pkg, exe, target) for pkg in PY_PACKAGES for exe, target in console_scripts(pkg)])
+def test_executable_where_ros2_run_looks(pkg, exe, target):
+    path = os.path.join(get_package_prefix(pkg), 'lib', pkg, exe)
+    assert os.path.isfile(path), f'ros2 run {pkg} {exe}: {path} missing'
+    assert os.access(path, os.X_OK)
+    module, _, func = target.partition(':')
+    mod = importlib.import_module(module)
+    assert callable(getattr(mod, func)), f'{target} is not callable'
+
+
+def test_expected_nodes_are_declared():
+    exes = {(pkg, exe) for pkg in PY_PACKAGES for exe, _ in console_scripts(pkg)}
+    for want in [('scvt_control', 'shift_controller'), ('scvt_control', 'variator_planner'),
+                 ('scvt_control', 'pivot_sequencer'), ('scvt_control', 'recorder'),
+                 ('scvt_control', 'energy_report'), ('mosts_sim', 'plant'),
+                 ('mosts_sim', 'batch_mission'), ('mosts_sim', 'mcu_emulator'),
+                 ('mosts_driver', 'driver')]:
+        assert want in exes
+
+
+@pytest.mark.parametrize('pkg', PY_PACKAGES)
+def test_config_installed_with_package(pkg):
+    share = get_package_share_directory(pkg)
+    assert os.path.isfile(os.path.join(share, 'config', 'mosts.yaml'))
+
+
+def test_driver_does_not_depend_on_simulation_or_control():
+    """Dependencies run one way: scvt_msgs <- scvt_control <- mosts_sim; driver: scvt_msgs."""
+    deps = {d.name for d in parse_package(os.path.join(ROOT, 'src', 'mosts_driver')).exec_depends}
+    assert 'mosts_sim' not in deps and 'scvt_control' not in deps
+    for dirpath, _, files in os.walk(os.path.join(ROOT, 'src', 'mosts_driver', 'mosts_driver')):
+        for f in files:
+            if f.endswith('.py'):
+                src = open(os.path.join(dirpath, f)).read()
+                assert 'import mosts_sim' not in src and 'from mosts_sim' not in src, f
+                assert 'import scvt_control' not in src and 'from scvt_control' not in src, f
+    ctl = open  # scvt_control must not import mosts_sim
+    for dirpath, _, files in os.walk(os.path.join(ROOT, 'src', 'scvt_control', 'scvt_control')):
+        for f in files:
+            if f.endswith('.py'):
+                src = ctl(os.path.join(dirpath, f)).read()
+                assert 'from mosts_sim' not in src and 'import mosts_sim' not in src, f
+
+
+def test_cores_do_not_import_rclpy():
+    """Functional core, thin shell: only nodes/ (and testing helpers) touch rclpy."""
+    for pkg in PY_PACKAGES:
+        base = os.path.join(ROOT, 'src', pkg, pkg)
+        for dirpath, _, files in os.walk(base):
+            rel = os.path.relpath(dirpath, base)
+            if rel.split(os.sep)[0] == 'nodes':
+                continue
+            for f in files:
+                if not f.endswith('.py') or f.endswith('_node.py'):
+                    continue
+                src = open(os.path.join(dirpath, f)).read()
+                assert 'import rclpy' not in src and 'from rclpy' not in src, \
+                    f'{pkg}/{rel}/{f} imports rclpy but is not a node module'
