@@ -1,0 +1,179 @@
+"""Send a mission to the variator planner's `follow_mission` action and follow it.
+
+A small rclpy client (used by tools/demo.py and the end-to-end tests): waits for the
+graph to be up (action server, sensor stream), sends the goal, reports feedback, and
+cancels on request. On a stock ROS install the same is
+`ros2 action send_goal /follow_mission scvt_msgs/action/FollowMission "{mission_file: ...}" --feedback`.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass, field
+
+import rclpy
+from rclpy.action import ActionClient
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+from nav_msgs.msg import Odometry
+from scvt_msgs.action import FollowMission
+from scvt_msgs.msg import MissionState, MotorState, ScvtState
+
+
+@dataclass
+class Progress:
+    segment_index: int = 0
+    segment_count: int = 0
+    segment_label: str = ''
+    segment_progress: float = 0.0
+    elapsed: float = 0.0
+    distance: float = 0.0
+    energy: float = 0.0
+    feedback_count: int = 0
+
+
+@dataclass
+class Outcome:
+    accepted: bool = False
+    finished: bool = False
+    success: bool = False
+    message: str = ''
+    elapsed: float = 0.0
+    distance: float = 0.0
+    energy: float = 0.0
+    status: int = 0
+    mission_states: list = field(default_factory=list)
+
+
+class MissionClient(Node):
+    def __init__(self):
+        super().__init__('mosts_mission_client')
+        self._client = ActionClient(self, FollowMission, 'follow_mission')
+        self.progress = Progress()
+        self.state_count = 0
+        self.motor_count = 0
+        self.last_odom: Odometry | None = None
+        self.mission_states: list[MissionState] = []
+        self.create_subscription(ScvtState, 'scvt/state', self._on_state, qos_profile_sensor_data)
+        self.create_subscription(MotorState, 'motor/state', self._on_motor, qos_profile_sensor_data)
+        self.create_subscription(Odometry, 'odom', self._on_odom, qos_profile_sensor_data)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(MissionState, 'mission/state', self.mission_states.append, latched)
+        self._goal_handle = None
+        self._lock = threading.Lock()
+
+    def _on_state(self, msg):
+        self.state_count += 1
+
+    def _on_motor(self, msg):
+        self.motor_count += 1
+
+    def _on_odom(self, msg):
+        self.last_odom = msg
+
+    def server_ready(self) -> bool:
+        return self._client.server_is_ready()
+
+    def _feedback(self, fb_msg):
+        fb = fb_msg.feedback
+        with self._lock:
+            p = self.progress
+            p.segment_index, p.segment_count = fb.segment_index, fb.segment_count
+            p.segment_label, p.segment_progress = fb.segment_label, fb.segment_progress
+            p.elapsed, p.distance, p.energy = fb.elapsed, fb.distance, fb.energy
+            p.feedback_count += 1
+
+    def cancel(self):
+        gh = self._goal_handle
+        if gh is not None:
+            return gh.cancel_goal_async()
+        return None
+
+
+class Runner:
+    """Owns rclpy in a background executor thread; the caller polls."""
+
+    def __init__(self):
+        rclpy.init()
+        self.node = MissionClient()
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._stop = False
+        self._thread.start()
+        self.outcome = Outcome()
+        self._result_future = None
+
+    def _spin(self):
+        while not self._stop and rclpy.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # noqa: BLE001 - shutting down
+                if self._stop:
+                    return
+                raise
+
+    def wait_graph(self, timeout: float) -> str | None:
+        """None when ready, else what is missing."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.node.server_ready() and self.node.state_count > 10 and self.node.motor_count > 10:
+                return None
+            time.sleep(0.1)
+        missing = []
+        if not self.node.server_ready():
+            missing.append('follow_mission action server')
+        if self.node.state_count <= 10:
+            missing.append('scvt/state stream')
+        if self.node.motor_count <= 10:
+            missing.append('motor/state stream')
+        return ', '.join(missing)
+
+    def send(self, mission_file: str = '', mission_yaml: str = '', timeout: float = 10.0) -> bool:
+        goal = FollowMission.Goal(mission_file=mission_file, mission_yaml=mission_yaml)
+        fut = self.node._client.send_goal_async(goal, feedback_callback=self.node._feedback)
+        deadline = time.monotonic() + timeout
+        while not fut.done() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        if not fut.done():
+            return False
+        gh = fut.result()
+        self.node._goal_handle = gh
+        self.outcome.accepted = bool(gh.accepted)
+        if gh.accepted:
+            self._result_future = gh.get_result_async()
+        return self.outcome.accepted
+
+    def done(self) -> bool:
+        return self._result_future is not None and self._result_future.done()
+
+    def result(self) -> Outcome:
+        if self.done():
+            res = self._result_future.result()
+            r = res.result
+            o = self.outcome
+            o.finished, o.status = True, res.status
+            o.success, o.message = r.success, r.message
+            o.elapsed, o.distance, o.energy = r.elapsed, r.distance, r.energy
+        self.outcome.mission_states = list(self.node.mission_states)
+        return self.outcome
+
+    def cancel(self, timeout: float = 10.0) -> bool:
+        fut = self.node.cancel()
+        if fut is None:
+            return False
+        deadline = time.monotonic() + timeout
+        while not fut.done() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        return fut.done()
+
+    def close(self):
+        self._stop = True
+        self._thread.join(timeout=2.0)
+        try:
+            self.node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
