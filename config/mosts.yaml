@@ -13,15 +13,22 @@
       # Solid steel sphere (rho = 7850 kg/m^3): m = rho 4/3 pi R^3 = 0.888 kg,
       # I_s = 2/5 m R^2 = 3.20e-4 kg m^2. chosen (material of a friction drive)
       sphere_inertia: 3.20e-4         # I_s [kg m^2]
-      # Variator: a steel roller of radius eps = 10 mm, 20 mm wide: m ~ 0.05 kg,
-      # I_v = 1/2 m eps^2 = 2.5e-6 kg m^2. chosen
-      variator_mass: 0.05             # m [kg]
-      variator_inertia: 2.5e-6        # I_v [kg m^2]
+      # Variator: a steel roller of radius 20 mm, 6 mm wide (m = 7850 pi 0.02^2 0.006
+      # = 0.059 kg, I = 1/2 m r^2 = 1.18e-5) with its shaft, bearings and yoke: m = 0.12 kg,
+      # I_v = 1.2e-5 kg m^2. chosen. Check against the paper: with these values
+      # a12/a22 = 0.40, so the shifting effort of the paper's tracking test (F_i = F_o = 1 N,
+      # theta_d = pi/3 sin(pi t/2 + phi)) swings between about -0.15 and +0.56 N, the
+      # range of Fig. 10(b) (-0.2 .. 0.6 N). (The earlier 0.05 kg / 2.5e-6 gave a12/a22 =
+      # 0.12 and a peak of 0.17 N, a third of the figure.) Open-loop saddle at F_i = F_o
+      # = 1 N: eigenvalues +-11.9 1/s.
+      variator_mass: 0.12             # m [kg]
+      variator_inertia: 1.2e-5        # I_v [kg m^2]
       # Shifting-actuator shaft and connecting rod, a 6 mm steel shaft with a small
       # crank: I_a ~ 1e-6 kg m^2. chosen
       actuator_inertia: 1.0e-6        # I_a [kg m^2]
-      # Eccentric distance between actuator shaft and variator centres; also the
-      # variator's rolling radius in R omega = eps omega_v (eqs. 6-7). chosen
+      # Eccentric distance between actuator shaft and variator centres (the crank
+      # the shifting force acts on; also used as the variator's rolling radius in
+      # R omega = eps omega_v, eqs. 6-7). chosen
       eccentric_distance: 0.010       # eps [m]
       # Disc contact radii r_i, r_o: the paper's traction example uses r = 0.02 m with
       # mu_s = 0.1 and N = 981 N (T_max = 1.962 Nm). chosen equal -> ratio = tan(theta)
@@ -54,9 +61,14 @@
       rated_voltage: 12.0             # [V], paper
       # Equivalent inertia at the motor shaft, paper §5.3 (0.01 kg m^2)
       equivalent_inertia: 0.01        # J_eq [kg m^2], paper
-      # Bearing/brush friction of the motor: zero in the paper's ideal simulation;
-      # the measured run shows ~4 A at start (~0.066 Nm). Used only with losses on. chosen
-      friction_torque: 0.0            # [Nm]
+      # Bearing/brush friction at the motor / S-CVT input shaft: the paper's measured run
+      # shows ~4 A at start (K_t * 4 A = 0.066 Nm). The paper's ideal simulation has none:
+      # the plant applies it only with losses on (PlantOptions.bearing_friction). chosen
+      friction_torque: 0.066          # [Nm]
+      # Rotor inertia of each 150 W motor of the differential-drive baseline (the paper
+      # gives none; a 150 W, 40 mm brushed motor, e.g. maxon RE 40: 142 g cm^2). The
+      # MOSTS motor uses equivalent_inertia (motor + S-CVT input side). chosen
+      rotor_inertia: 1.42e-5          # [kg m^2]
     vehicle:
       mass: 50.0                      # [kg], paper target (vehicle + payload)
       # Wheel radius: not given; the body radius is 260 mm. 80 mm wheels put the
@@ -74,6 +86,9 @@
       rolling_resistance: 0.015       # [-]
       road_grade: 0.0                 # [rad]; the paper's climb target is 10 deg = 0.1745
       gravity: 9.81                   # [m/s^2]
+      # Yaw inertia about the centre: 50 kg as a uniform disc of the body radius 0.26 m,
+      # 1/2 m R^2 = 1.69 kg m^2 (sets the wheel-side inertia in a pivot). chosen
+      yaw_inertia: 1.69               # [kg m^2]
     pivot:
       # Pivot switch: an uncontrolled motor swinging the internal gear, turned off at a
       # preset current limit; auxiliary period about 2 s (paper §5.1, §5.3).

@@ -44,8 +44,8 @@ def _finite(name, v):
 class ScvtParams:
     sphere_radius: float = 0.030
     sphere_inertia: float = 3.20e-4
-    variator_mass: float = 0.05
-    variator_inertia: float = 2.5e-6
+    variator_mass: float = 0.12
+    variator_inertia: float = 1.2e-5
     actuator_inertia: float = 1.0e-6
     eccentric_distance: float = 0.010
     input_contact_radius: float = 0.020
@@ -83,7 +83,8 @@ class MotorParams:
     armature_inductance: float = 1.0e-4
     rated_voltage: float = 12.0
     equivalent_inertia: float = 0.01
-    friction_torque: float = 0.0
+    friction_torque: float = 0.066
+    rotor_inertia: float = 1.42e-5
 
     def __post_init__(self):
         for f in fields(self):
@@ -101,6 +102,7 @@ class VehicleParams:
     rolling_resistance: float = 0.015
     road_grade: float = 0.0
     gravity: float = 9.81
+    yaw_inertia: float = 1.69
 
     def __post_init__(self):
         for f in fields(self):

@@ -1,0 +1,48 @@
+# mosts_driver/driver: node-specific parameters (the physical ones come from
+# config/mosts.yaml: vehicle.wheel_radius, vehicle.track_width, vehicle.wheel_gear_ratio,
+# scvt.input_contact_radius, scvt.output_contact_radius, scvt.shifting_force_max).
+#   driver --ros-args --params-file config/mosts.yaml --params-file config/driver.yaml
+# The MCU emulator (mosts_sim/mcu_emulator) reads the calibration table below too, so
+# both ends of the emulated link share one table.
+driver:
+  ros__parameters:
+    port: /tmp/mosts_mcu              # serial device (udev symlink on the robot)
+    # 921600 baud carries the 1 kHz telemetry (38 wire bytes/frame = 380 kbit/s) with
+    # 2.4x headroom for commands; ignored by a pty. chosen
+    baudrate: 921600
+    autostart: false                  # configure + activate on start
+    hello_timeout: 5.0                # opening a port can reset the MCU for a few s [s]
+    stale_periods: 3.0                # telemetry stale after this many periods
+    min_stale_timeout: 0.0            # floor of the stale timeout [s] (0 = 3 periods only)
+    command_timeout: 0.2              # ROS command older than this -> HOLD / OFF [s]
+    ack_timeout: 0.5                  # deactivate waits this long for the safe ack [s]
+    reconnect_backoff_min: 0.05       # [s]
+    reconnect_backoff_max: 1.0        # [s]
+    slow_rate: 100.0                  # joint_states, odom, pivot_switch/state [Hz]
+    velocity_window: 0.005            # speed = count difference over this MCU time [s]
+    # Kinematic slip: |omega_out - (r_i/r_o) tan(theta) omega_in| above
+    # slip_speed_tolerance + slip_relative_tolerance * |expected|. chosen: 1 rad/s is
+    # ~4 encoder counts in the 5 ms window; 10 % covers contact creep.
+    slip_speed_tolerance: 1.0         # [rad/s]
+    slip_relative_tolerance: 0.1      # [-]
+    frame_id: base_link
+    odom_frame_id: odom
+    calibration:
+      # 1000-line quadrature encoders (x4) on the input and both output shafts. chosen
+      input_counts_per_rev: 4000.0
+      output_counts_per_rev: 4000.0
+      input_sign: 1.0                 # +1/-1: counting direction -> REP-103 / + forward
+      left_sign: 1.0
+      right_sign: 1.0
+      # 14-bit absolute magnetic angle sensor on the actuator shaft, zero at neutral. chosen
+      variator_radians_per_count: 3.8349519697141029e-04   # 2 pi / 16384
+      variator_zero_count: 0.0
+      # 16-bit ADCs. Armature voltage through a +-20 V divider at mid-scale. chosen
+      motor_voltage_gain: 6.103515625e-04        # 20 V / 32768 [V/code]
+      motor_voltage_offset: 32768.0
+      # Hall current sensor +-120 A (stall current 12 V / 0.1174 ohm = 102 A). chosen
+      motor_current_gain: 3.662109375e-03        # 120 A / 32768 [A/code]
+      motor_current_offset: 32768.0
+      # Pivot-switch motor shunt 0..5 A (stall 3 A, limit 1.5 A). chosen
+      pivot_current_gain: 7.62951094834821e-05   # 5 A / 65535 [A/code]
+      pivot_current_offset: 0.0

@@ -1,0 +1,26 @@
+# pivot_sequencer node parameters (physical parameters come from config/mosts.yaml:
+#   pivot_sequencer --ros-args --params-file config/mosts.yaml \
+#                   --params-file config/pivot_sequencer.yaml)
+# Output speeds are the S-CVT output shafts' (scvt/state left/right_output_speed).
+pivot_sequencer:
+  ros__parameters:
+    # The wheels count as stopped below 0.5 rad/s at the output shaft (0.125 rad/s at
+    # the wheel with the 4:1 gear, 10 mm/s at the rim) for stop_settle_time.
+    stopped_speed: 0.5            # [rad/s]
+    # A switch request is refused outright while an output turns faster than this: the
+    # planner must bring the variator to neutral first.
+    refuse_speed: 5.0             # [rad/s]
+    stop_settle_time: 0.1         # [s]
+    stop_timeout: 3.0             # give up waiting for the wheels [s]
+    # The switch swings end stop to end stop in pivot.switch_time (2 s); twice that
+    # without the current crossing pivot.current_limit is a fault.
+    switch_timeout: 4.0           # [s]
+    confirm_timeout: 0.5          # target mode must be reported this soon after [s]
+    feedback_timeout: 0.5         # scvt/state, pivot_switch/state stale after [s]
+    command_rate: 20.0            # pivot_switch/command re-send rate [Hz]
+    step_rate: 100.0              # state machine rate [Hz]
+    state_rate: 10.0              # pivot_sequencer/state re-publish rate [Hz]
+    # The `pivot` action turns at up to 0.6 m/s at the rim (7.5 rad/s at the wheel).
+    pivot_max_speed: 0.6          # [m/s]
+    server_timeout: 5.0           # wait for follow_mission [s]
+    diagnostics_period: 1.0       # [s]

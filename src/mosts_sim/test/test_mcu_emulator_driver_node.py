@@ -1,0 +1,216 @@
+"""Process level: mosts_driver/driver (lifecycle node) against mcu_emulator over a pty.
+
+Generous timing margins only (shared machine); exact bounds are tested in the pure cores.
+"""
+import math
+import os
+import signal
+import tempfile
+import time
+
+import pytest
+
+from scvt_control.testing import NodeProcess, free_domain_id
+
+DOMAIN = free_domain_id()
+os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
+
+import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
+from lifecycle_msgs.msg import State, Transition  # noqa: E402
+from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from mosts_sim.mcu_emulator import control_request  # noqa: E402
+
+
+@pytest.fixture(scope='module')
+def ros():
+    rclpy.init()
+    node = rclpy.create_node('driver_test_probe')
+    yield node
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+class Probe:
+    def __init__(self, node):
+        self.node = node
+        self.msgs = {'scvt': [], 'motor': [], 'joints': [], 'odom': [], 'diag': []}
+        q = qos_profile_sensor_data
+        self.subs = [
+            node.create_subscription(ScvtState, 'scvt/state', self.msgs['scvt'].append, q),
+            node.create_subscription(MotorState, 'motor/state', self.msgs['motor'].append, q),
+            node.create_subscription(JointState, 'joint_states', self.msgs['joints'].append, q),
+            node.create_subscription(Odometry, 'odom', self.msgs['odom'].append, q),
+            node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, 10),
+        ]
+        self.shift_pub = node.create_publisher(ShiftCommand, 'scvt/shift_command', 10)
+        self.change = node.create_client(ChangeState, 'driver/change_state')
+        self.get = node.create_client(GetState, 'driver/get_state')
+
+    def _diag(self, m):
+        for s in m.status:
+            if s.name == 'mosts_driver: link':
+                self.msgs['diag'].append((time.monotonic(), s.level,
+                                          {kv.key: kv.value for kv in s.values}, s.message))
+
+    def spin(self, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+
+    def spin_until(self, cond, timeout):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if cond():
+                return True
+            rclpy.spin_once(self.node, timeout_sec=0.02)
+        return cond()
+
+    def transition(self, tid, timeout=15.0):
+        assert self.change.wait_for_service(timeout)
+        fut = self.change.call_async(ChangeState.Request(transition=Transition(id=tid)))
+        assert self.spin_until(fut.done, timeout)
+        return fut.result().success
+
+    def state(self):
+        assert self.get.wait_for_service(15.0)
+        fut = self.get.call_async(GetState.Request())
+        assert self.spin_until(fut.done, 10.0)
+        return fut.result().current_state.id
+
+    def destroy(self):
+        for s in self.subs:
+            self.node.destroy_subscription(s)
+        self.node.destroy_publisher(self.shift_pub)
+        self.node.destroy_client(self.change)
+        self.node.destroy_client(self.get)
+
+
+@pytest.fixture
+def tmp():
+    with tempfile.TemporaryDirectory(prefix='mosts-drv-') as d:
+        yield d
+
+
+def _emulator(tmp, *extra):
+    port, ctl = os.path.join(tmp, 'mcu'), os.path.join(tmp, 'mcu.ctl')
+    emu = NodeProcess('mosts_sim', 'mcu_emulator',
+                      ['--port', port, '--control', ctl, '--telemetry-rate', '250', *extra],
+                      domain_id=DOMAIN, log_dir=tmp)
+    deadline = time.monotonic() + 20
+    while not (os.path.exists(port) and os.path.exists(ctl)):
+        assert emu.alive(), emu.output()
+        assert time.monotonic() < deadline, 'emulator did not come up'
+        time.sleep(0.05)
+    return emu, port, ctl
+
+
+def _driver(tmp, port, *params):
+    args = ['--ros-args', '-p', f'port:={port}', '-p', 'min_stale_timeout:=0.1']
+    for p in params:
+        args += ['-p', p]
+    return NodeProcess('mosts_driver', 'driver', args, domain_id=DOMAIN, log_dir=tmp)
+
+
+def test_lifecycle_telemetry_faults_and_clean_shutdown(ros, tmp):
+    emu, port, ctl = _emulator(tmp)
+    drv = _driver(tmp, port)
+    probe = Probe(ros)
+    try:
+        assert probe.state() == State.PRIMARY_STATE_UNCONFIGURED
+        assert probe.transition(Transition.TRANSITION_CONFIGURE)
+        probe.spin(0.5)
+        assert probe.msgs['scvt'] == []                       # inactive: nothing published
+        assert probe.transition(Transition.TRANSITION_ACTIVATE)
+        assert probe.spin_until(lambda: len(probe.msgs['scvt']) > 50
+                                and probe.msgs['joints'] and probe.msgs['odom'], 15.0)
+        s = probe.msgs['scvt'][-1]
+        assert math.isnan(s.input_force) and math.isnan(s.output_force)
+        assert math.isnan(s.traction_margin) and s.header.frame_id == 'base_link'
+        assert s.input_speed > 100.0                        # motor spinning up at 12 V
+        m = probe.msgs['motor'][-1]
+        assert m.armature_voltage == pytest.approx(12.0, abs=0.01)
+        assert probe.msgs['joints'][-1].name == ['input_shaft', 'left_wheel_joint',
+                                                 'right_wheel_joint', 'variator_joint']
+        od = probe.msgs['odom'][-1]
+        assert od.header.frame_id == 'odom' and od.child_frame_id == 'base_link'
+
+        # commands flow: a FORCE command reaches the MCU; NaN is refused -> HOLD
+        probe.shift_pub.publish(ShiftCommand(mode=ShiftCommand.MODE_FORCE, shifting_force=0.2))
+        assert probe.spin_until(lambda: control_request(ctl, {'cmd': 'stats'})['stats']
+                                ['shift_mode'] == 0, 5.0)
+        probe.shift_pub.publish(ShiftCommand(mode=ShiftCommand.MODE_FORCE,
+                                             shifting_force=float('nan')))
+        assert probe.spin_until(lambda: control_request(ctl, {'cmd': 'stats'})['stats']
+                                ['shift_mode'] == 1, 5.0)
+
+        # stall: diagnostics ERROR, the driver's 50 Hz timer keeps firing
+        probe.msgs['diag'].clear()
+        control_request(ctl, {'cmd': 'stall', 'seconds': 2.0})
+        assert probe.spin_until(lambda: any(lvl == DiagnosticStatus.ERROR and
+                                            v.get('link_state') == 'stale'
+                                            for _, lvl, v, _ in probe.msgs['diag']), 5.0)
+        t_err = time.monotonic()
+        n_scvt = len(probe.msgs['scvt'])
+        probe.spin_until(lambda: time.monotonic() - t_err > 1.0, 2.0)
+        assert len(probe.msgs['scvt']) - n_scvt < 5          # stale data not republished
+        ticks = [int(v['executor_ticks']) for _, _, v, _ in probe.msgs['diag']]
+        assert probe.spin_until(lambda: any(lvl == DiagnosticStatus.OK for _, lvl, _, _
+                                            in probe.msgs['diag'][-1:]), 6.0)
+        ticks = [int(v['executor_ticks']) for _, _, v, _ in probe.msgs['diag']]
+        assert ticks[-1] - ticks[0] >= 20                    # executor alive during the stall
+
+        # unplug + replug: ERROR, then reconnected
+        probe.msgs['diag'].clear()
+        control_request(ctl, {'cmd': 'unplug', 'seconds': 0.5})
+        assert probe.spin_until(lambda: any(v.get('link_state') == 'disconnected'
+                                            for _, _, v, _ in probe.msgs['diag']), 5.0)
+        assert probe.spin_until(lambda: probe.msgs['diag'] and
+                                probe.msgs['diag'][-1][2].get('reconnects') == '1' and
+                                probe.msgs['diag'][-1][1] == DiagnosticStatus.OK, 10.0)
+
+        # deactivate: safe command acknowledged, MCU holds
+        probe.shift_pub.publish(ShiftCommand(mode=ShiftCommand.MODE_FORCE, shifting_force=0.2))
+        probe.spin(0.2)
+        assert probe.transition(Transition.TRANSITION_DEACTIVATE)
+        st = control_request(ctl, {'cmd': 'stats'})['stats']
+        assert st['shift_mode'] == 1 and st['pivot_direction'] == 0
+        assert 'safe command acknowledged' in drv.output()
+        assert probe.transition(Transition.TRANSITION_CLEANUP)
+        assert probe.state() == State.PRIMARY_STATE_UNCONFIGURED
+
+        # SIGTERM: clean exit, no traceback
+        drv.signal(signal.SIGTERM)
+        drv.proc.wait(10)
+        assert drv.proc.returncode == 0, drv.output()
+        assert 'Traceback' not in drv.output()
+    finally:
+        probe.destroy()
+        drv.stop()
+        emu.stop()
+    assert 'Traceback' not in emu.output()
+
+
+def test_configure_fails_with_reasons(ros, tmp):
+    probe = Probe(ros)
+    drv = _driver(tmp, os.path.join(tmp, 'no_such_port'))
+    emu = None
+    try:
+        assert not probe.transition(Transition.TRANSITION_CONFIGURE)
+        assert probe.state() == State.PRIMARY_STATE_UNCONFIGURED
+        assert drv.wait_for_output('does not exist', 5.0)
+        drv.stop()
+        emu, port, ctl = _emulator(tmp, '--protocol-version', '2')
+        drv = _driver(tmp, port, 'autostart:=true')
+        assert drv.wait_for_output('protocol version mismatch', 20.0), drv.output()
+        assert probe.state() == State.PRIMARY_STATE_UNCONFIGURED
+    finally:
+        probe.destroy()
+        drv.stop()
+        if emu:
+            emu.stop()

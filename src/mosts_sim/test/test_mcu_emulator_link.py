@@ -1,0 +1,255 @@
+"""The driver's link worker against the MCU emulator over a real pty (in-process).
+
+Fault counters must match the injected faults exactly; late boot, version mismatch,
+wrong port, deactivate ack, stall, unplug/replug and the int32 encoder wrap.
+"""
+import math
+import os
+import tempfile
+import threading
+import time
+
+import pytest
+
+from mosts_driver import protocol as P
+from mosts_driver.conversion import Calibration, Geometry, TelemetryConverter
+from mosts_driver.link import LinkState
+from mosts_driver.transport import SerialTransport, TransportError, open_error_reason
+from mosts_driver.worker import LinkWorker, WorkerConfig
+from mosts_sim.mcu_emulator import (EmulatorOptions, EmulatorRunner, KinematicPlant,
+                                    McuEmulator, PtyPort)
+
+RATE = 250.0   # Hz: lean on the shared machine; the protocol does 1 kHz
+
+
+@pytest.fixture
+def tmpdir_path():
+    with tempfile.TemporaryDirectory(prefix='mosts-link-') as d:
+        yield d
+
+
+class Rig:
+    def __init__(self, path, plant=None, worker_kw=None, **opt):
+        opt.setdefault('telemetry_period', 1.0 / RATE)
+        self.cal = Calibration()
+        self.emu = McuEmulator(plant or KinematicPlant(), self.cal, EmulatorOptions(**opt))
+        self.runner = EmulatorRunner(self.emu, path).start()
+        self.samples = []
+        self.events = []
+        kw = dict(path=path, min_stale_timeout=0.1, hello_timeout=5.0)
+        kw.update(worker_kw or {})
+        self.worker = LinkWorker(WorkerConfig(**kw), TelemetryConverter(self.cal, Geometry()),
+                                 on_sample=lambda s, t: self.samples.append((s, t)),
+                                 on_event=lambda lvl, txt: self.events.append((lvl, txt)))
+
+    def wait(self, cond, timeout=5.0):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if cond():
+                return True
+            time.sleep(0.01)
+        return cond()
+
+    def close(self):
+        self.worker.destroy()
+        self.runner.stop()
+
+
+@pytest.fixture
+def rig_factory(tmpdir_path):
+    rigs = []
+
+    def make(**kw):
+        r = Rig(os.path.join(tmpdir_path, f'mcu{len(rigs)}'), **kw)
+        rigs.append(r)
+        return r
+    yield make
+    for r in rigs:
+        r.close()
+
+
+def test_counters_match_injected_faults(rig_factory):
+    rig = rig_factory()
+    res = rig.worker.connect()
+    assert res.ok, res.reason
+    assert rig.wait(lambda: len(rig.samples) > 20)
+    base = rig.worker.snapshot()
+    for _ in range(3):
+        rig.emu.drop(2)
+        time.sleep(0.05)
+        rig.emu.flip(1)
+        time.sleep(0.05)
+        rig.emu.garbage(1)
+        time.sleep(0.05)
+    assert rig.wait(lambda: rig.emu.injected['garbage_bursts'] == 3
+                    and not rig.emu._pending['garbage'])
+    time.sleep(0.1)
+    snap = rig.worker.snapshot()
+    d = {k: snap[k] - base[k] for k in ('crc_errors', 'decode_errors', 'overflows',
+                                        'frames_lost', 'version_errors')}
+    assert d['crc_errors'] + d['decode_errors'] == 3          # one per bit flip
+    assert d['overflows'] == 3                                # one per garbage burst
+    assert d['frames_lost'] == 3 * 2 + 3                      # dropped + corrupted
+    assert d['version_errors'] == 0
+    assert snap['reconnects'] == 0 and snap['disconnects'] == 0
+
+
+def test_boots_two_seconds_late_still_connects(rig_factory):
+    rig = rig_factory(boot_delay=2.0)
+    t0 = time.monotonic()
+    res = rig.worker.connect()
+    assert res.ok, res.reason
+    assert time.monotonic() - t0 >= 1.9
+    assert rig.wait(lambda: len(rig.samples) > 5)
+
+
+def test_wrong_protocol_version_is_a_clear_error(rig_factory):
+    rig = rig_factory(protocol_version=2)
+    res = rig.worker.connect()
+    assert not res.ok
+    assert 'protocol version mismatch' in res.reason
+    assert 'version 2' in res.reason and 'version 1' in res.reason
+    assert not rig.worker.transport.is_open
+
+
+def test_wrong_port_and_permission_reasons(tmpdir_path):
+    w = LinkWorker(WorkerConfig(path=os.path.join(tmpdir_path, 'nope')),
+                   TelemetryConverter(Calibration(), Geometry()))
+    res = w.connect()
+    assert not res.ok and 'does not exist' in res.reason
+    w.destroy()
+    err = open_error_reason('/dev/ttyACM0', PermissionError(13, 'Permission denied'))
+    assert err.kind == 'permission' and 'dialout' in str(err)
+    t = SerialTransport(os.path.join(tmpdir_path, 'nope'))
+    with pytest.raises(TransportError):
+        t.open()
+
+
+def test_no_hello_times_out_with_reason(rig_factory):
+    rig = rig_factory(boot_delay=30.0, worker_kw={'hello_timeout': 0.5})
+    res = rig.worker.connect()
+    assert not res.ok and 'no HELLO' in res.reason
+
+
+def test_deactivate_waits_for_ack_and_reports_missing_ack(rig_factory):
+    rig = rig_factory()
+    assert rig.worker.connect().ok
+    rig.worker.set_active(True)
+    rig.worker.shift_command(P.ShiftMode.FORCE, 0.5)
+    assert rig.wait(lambda: rig.emu.shift_mode == P.ShiftMode.FORCE)
+    ok, reason = rig.worker.send_safe_and_wait(1.0)
+    assert ok, reason
+    assert rig.emu.shift_mode == P.ShiftMode.HOLD and rig.emu.pivot_dir == 0
+    rig.emu.stall(1.0)
+    ok, reason = rig.worker.send_safe_and_wait(0.2)
+    assert not ok and 'not acknowledged' in reason
+
+
+def test_stall_goes_stale_safe_then_recovers(rig_factory):
+    rig = rig_factory()
+    assert rig.worker.connect().ok
+    rig.worker.set_active(True)
+    rig.worker.shift_command(P.ShiftMode.FORCE, 0.5)
+    assert rig.wait(lambda: rig.emu.shift_mode == P.ShiftMode.FORCE)
+    rig.emu.stall(0.5)
+    t0 = time.monotonic()
+    assert rig.wait(lambda: rig.worker.monitor.state == LinkState.STALE, 2.0)
+    assert time.monotonic() - t0 < 0.4        # 0.1 s stale timeout, generous margin
+    n = len(rig.samples)
+    time.sleep(0.2)
+    assert len(rig.samples) == n              # nothing republished while stale
+    assert rig.wait(lambda: rig.worker.monitor.state == LinkState.OK, 2.0)
+    # the old FORCE command is not resumed after the outage: HOLD until a new one
+    time.sleep(0.1)
+    assert rig.emu.shift_mode == P.ShiftMode.HOLD
+    rig.worker.shift_command(P.ShiftMode.FORCE, 0.3)
+    assert rig.wait(lambda: rig.emu.force == pytest.approx(0.3, abs=1e-6))
+
+
+def test_unplug_replug_reconnects_and_positions_continue(rig_factory):
+    rig = rig_factory()
+    assert rig.worker.connect().ok
+    assert rig.wait(lambda: len(rig.samples) > 10)
+    fds = len(os.listdir('/proc/self/fd'))
+    for k in range(3):
+        rig.runner.unplug(0.2)
+        assert rig.wait(lambda: rig.worker.monitor.state == LinkState.DISCONNECTED, 2.0)
+        assert rig.wait(lambda: rig.worker.monitor.state == LinkState.OK, 5.0)
+        time.sleep(0.05)
+    snap = rig.worker.snapshot()
+    assert snap['reconnects'] == 3 and snap['disconnects'] == 3 and snap['mcu_resets'] == 3
+    assert len(os.listdir('/proc/self/fd')) == fds
+    # input angle continues across MCU reboots (counters restart at 0 on each boot)
+    angles = [s.input_angle for s, _ in rig.samples]
+    steps = [b - a for a, b in zip(angles, angles[1:])]
+    assert min(steps) >= -1e-9 and max(steps) < 1.0
+
+
+def test_hundred_unplug_cycles_at_the_transport_level(tmpdir_path):
+    path = os.path.join(tmpdir_path, 'tty')
+    port = PtyPort(path)
+    t = SerialTransport(path)
+    port.open()
+    t.open()
+    t.close()
+    port.close()
+    before = len(os.listdir('/proc/self/fd'))
+    errors = 0
+    for _ in range(100):
+        port.open()
+        t.open()
+        port.write(b'\x00abc\x00')
+        assert t.read(0.5) == b'\x00abc\x00'
+        port.close()                              # unplug
+        with pytest.raises(TransportError) as exc:
+            for _ in range(5):
+                t.read(0.2)
+                t.write(b'\x00x\x00')
+        assert exc.value.kind == 'io'
+        errors += 1
+        t.close()
+        with pytest.raises(TransportError) as exc:
+            t.open()                              # link gone: a clear error, no leak
+        assert exc.value.kind == 'not_found'
+    assert errors == 100
+    assert len(os.listdir('/proc/self/fd')) == before
+
+
+def test_encoder_crossing_int32_max_has_no_discontinuity(rig_factory):
+    # 4000 counts/rev at 50 rad/s = 31831 counts/s: the input encoder crosses
+    # 2^31-1 about 30 ms after boot
+    rig = rig_factory(encoder_offset=2**31 - 1000)
+    assert rig.worker.connect().ok
+    assert rig.wait(lambda: len(rig.samples) > 60)
+    raws = [t.input_counts for _, t in rig.samples]
+    assert raws[0] > 0 and min(raws) < 0              # it did wrap
+    angles = [s.input_angle for s, _ in rig.samples]
+    times = [s.mcu_time for s, _ in rig.samples]
+    for a0, a1, t0, t1 in zip(angles, angles[1:], times, times[1:]):
+        assert (a1 - a0) == pytest.approx(50.0 * (t1 - t0), abs=3 * 2 * math.pi / 4000)
+    assert all(abs(s.input_speed - 50.0) < 1.0 for s, _ in rig.samples[5:])
+
+
+def test_timer_keeps_firing_while_emulator_stalls_or_unplugs(rig_factory):
+    rig = rig_factory()
+    assert rig.worker.connect().ok
+    ticks = []
+    stop = threading.Event()
+
+    def timer():
+        nxt = time.monotonic()
+        while not stop.is_set():
+            nxt += 0.02
+            time.sleep(max(0.0, nxt - time.monotonic()))
+            ticks.append(time.monotonic())
+    th = threading.Thread(target=timer)
+    th.start()
+    try:
+        rig.emu.stall(0.5)
+        time.sleep(0.6)
+        rig.runner.unplug(0.5)
+        time.sleep(0.7)
+    finally:
+        stop.set()
+        th.join()
+    assert len(ticks) >= 40          # ~65 expected at 50 Hz over 1.3 s

@@ -1,0 +1,283 @@
+"""pivot_sequencer executable in its own process against a small fake pivot-switch
+process: switch to pivot and back, the timeout fault, refusals, clean shutdown.
+
+The fake switch is this file run as a script (``python test_pivot_sequencer_node.py
+fake_switch <reach_limit> <swing_time>``): it publishes pivot_switch/state (100 Hz) and
+scvt/state (wheels stopped, 200 Hz) and follows pivot_switch/command like the device:
+MOVING while driven, then the current jumps to the stall current at the end stop (or,
+with reach_limit 0, stays at the running current forever: a switch whose current never
+reaches the preset limit).
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+HERE = os.path.abspath(__file__)
+
+
+def fake_switch_main(reach_limit: bool, swing_time: float):
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+
+    from scvt_msgs.msg import PivotSwitchCommand, PivotSwitchState, ScvtState
+
+    class FakeSwitch(Node):
+        def __init__(self):
+            super().__init__('fake_pivot_switch')
+            self.progress = 0.0
+            self.direction = 0
+            self.last_cmd = None
+            self.commands = 0
+            self.pub = self.create_publisher(PivotSwitchState, 'pivot_switch/state',
+                                             qos_profile_sensor_data)
+            self.spub = self.create_publisher(ScvtState, 'scvt/state', qos_profile_sensor_data)
+            self.create_subscription(PivotSwitchCommand, 'pivot_switch/command', self.on_cmd,
+                                     QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+            self.create_timer(0.01, self.tick)
+            self.create_timer(0.005, self.tick_state)
+            self.t = time.monotonic()
+
+        def on_cmd(self, msg):
+            self.direction = int(msg.direction)
+            self.last_cmd = time.monotonic()
+            self.commands += 1
+
+        def tick(self):
+            now = time.monotonic()
+            dt, self.t = now - self.t, now
+            if self.last_cmd is None or now - self.last_cmd > 0.2:
+                self.direction = 0               # the device's own command watchdog
+            m = PivotSwitchState()
+            m.header.stamp = self.get_clock().now().to_msg()
+            at_end = False
+            if self.direction != 0:
+                self.progress = min(1.0, max(0.0, self.progress + self.direction * dt / swing_time))
+                at_end = self.progress in (0.0, 1.0)
+            if self.direction == 0:
+                current = 0.0
+            elif at_end:
+                current = 3.0 if reach_limit else 0.6
+            else:
+                current = 0.6
+            end_stop = at_end and reach_limit and self.direction != 0
+            if self.progress >= 1.0:
+                m.mode = PivotSwitchState.MODE_PIVOT
+            elif self.progress <= 0.0:
+                m.mode = PivotSwitchState.MODE_DRIVE
+            else:
+                m.mode = PivotSwitchState.MODE_MOVING
+            if end_stop:
+                self.direction = 0               # the switch stops itself at the limit
+                self.last_cmd = None
+            m.motor_on = self.direction != 0
+            m.motor_direction = self.direction
+            m.motor_current = current
+            m.end_stop = end_stop
+            self.pub.publish(m)
+
+        def tick_state(self):
+            s = ScvtState()
+            s.header.stamp = self.get_clock().now().to_msg()
+            s.input_speed = 700.0
+            self.spub.publish(s)
+
+    rclpy.init()
+    node = FakeSwitch()
+    print('fake switch ready', flush=True)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        print(f'fake switch commands received: {node.commands}', flush=True)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__' and len(sys.argv) > 1 and sys.argv[1] == 'fake_switch':
+    fake_switch_main(sys.argv[2] == '1', float(sys.argv[3]))
+    sys.exit(0)
+
+
+# ---- the test ---------------------------------------------------------------------------
+
+rclpy = pytest.importorskip('rclpy')
+from rclpy.action import ActionClient  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+
+from scvt_control.testing import NodeProcess, free_domain_id, ros_env  # noqa: E402
+from scvt_msgs.action import SwitchMode  # noqa: E402
+from scvt_msgs.msg import PivotState, PivotSwitchState  # noqa: E402
+
+DOMAIN = free_domain_id()
+SEQ_ARGS = ['--ros-args', '-p', 'switch_timeout:=2.5', '-p', 'pivot.switch_time:=1.0',
+            '-p', 'stop_settle_time:=0.05']
+
+
+class FakeSwitchProcess:
+    def __init__(self, reach_limit=True, swing_time=1.0):
+        self.log = open(os.path.join('/tmp', f'fake-switch-{os.getpid()}-{time.time_ns()}.log'),
+                        'w+b')
+        self.proc = subprocess.Popen([sys.executable, HERE, 'fake_switch',
+                                      '1' if reach_limit else '0', str(swing_time)],
+                                     stdout=self.log, stderr=subprocess.STDOUT,
+                                     env=ros_env(DOMAIN), start_new_session=True)
+
+    def output(self):
+        self.log.flush()
+        self.log.seek(0)
+        return self.log.read().decode('utf-8', 'replace')
+
+    def stop(self):
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait(5)
+        self.log.close()
+        return self.proc.returncode
+
+
+@pytest.fixture(scope='module')
+def ros():
+    os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init()
+    node = Node('test_pivot_sequencer_client')
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
+def log_of(proc):
+    with open(proc.log_path, 'rb') as fh:
+        return fh.read().decode('utf-8', 'replace')
+
+
+def spin_until(node, cond, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if cond():
+            return True
+    return cond()
+
+
+def send_switch(node, client, mode, timeout=20.0):
+    assert client.wait_for_server(timeout_sec=20.0), 'switch_mode server not up'
+    fut = client.send_goal_async(SwitchMode.Goal(target_mode=mode))
+    assert spin_until(node, fut.done, 10.0)
+    gh = fut.result()
+    if not gh.accepted:
+        return None
+    res = gh.get_result_async()
+    assert spin_until(node, res.done, timeout), 'switch_mode result did not arrive'
+    return res.result().result
+
+
+def test_switch_to_pivot_and_back_then_refusal(ros):
+    fake = FakeSwitchProcess(reach_limit=True, swing_time=1.0)
+    seq = NodeProcess('scvt_control', 'pivot_sequencer', SEQ_ARGS, domain_id=DOMAIN)
+    states = []
+    sub = ros.create_subscription(
+        PivotState, 'pivot_sequencer/state', lambda m: states.append(m.state_name),
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    client = ActionClient(ros, SwitchMode, 'switch_mode')
+    try:
+        assert seq.wait_for_output('pivot_sequencer ready', 30), seq.output()
+        # latched state arrives even though we subscribed late
+        assert spin_until(ros, lambda: bool(states), 15.0), seq.output()
+        assert states[-1] == 'DRIVE'
+        spin_until(ros, lambda: False, 1.0)          # let feedback flow
+        r = send_switch(ros, client, SwitchMode.Goal.MODE_PIVOT)
+        assert r is not None and r.success, (r, seq.output())
+        assert r.mode == PivotSwitchState.MODE_PIVOT
+        assert 0.9 <= r.duration <= 2.5
+        r = send_switch(ros, client, SwitchMode.Goal.MODE_DRIVE)
+        assert r is not None and r.success, (r, seq.output())
+        assert r.mode == PivotSwitchState.MODE_DRIVE
+        spin_until(ros, lambda: states[-1] == 'DRIVE', 3.0)
+        for name in ('STOPPING', 'SWITCHING_TO_PIVOT', 'PIVOT', 'SWITCHING_TO_DRIVE'):
+            assert name in states, states
+        # already there: immediate success
+        r = send_switch(ros, client, SwitchMode.Goal.MODE_DRIVE)
+        assert r.success and 'already' in r.message
+        # a second goal while one runs is rejected
+        assert client.wait_for_server(timeout_sec=5.0)
+        f1 = client.send_goal_async(SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_PIVOT))
+        assert spin_until(ros, f1.done, 10.0) and f1.result().accepted
+        f2 = client.send_goal_async(SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_DRIVE))
+        assert spin_until(ros, f2.done, 10.0)
+        assert not f2.result().accepted
+        res = f1.result().get_result_async()
+        assert spin_until(ros, res.done, 20.0) and res.result().result.success
+    finally:
+        ros.destroy_subscription(sub)
+        client.destroy()
+        rc = seq.stop()
+        fake.stop()
+    out = log_of(seq)
+    assert rc == 0, out
+    assert 'Traceback' not in out, out
+
+
+def test_switch_timeout_ends_in_fault_with_switch_off(ros):
+    fake = FakeSwitchProcess(reach_limit=False, swing_time=1.0)
+    seq = NodeProcess('scvt_control', 'pivot_sequencer', SEQ_ARGS, domain_id=DOMAIN)
+    client = ActionClient(ros, SwitchMode, 'switch_mode')
+    states = []
+    sub = ros.create_subscription(
+        PivotState, 'pivot_sequencer/state', lambda m: states.append((m.state_name, m.detail)),
+        QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    switch_states = []
+    from rclpy.qos import qos_profile_sensor_data
+    sub2 = ros.create_subscription(PivotSwitchState, 'pivot_switch/state',
+                                   lambda m: switch_states.append(m), qos_profile_sensor_data)
+    try:
+        assert seq.wait_for_output('pivot_sequencer ready', 30), seq.output()
+        spin_until(ros, lambda: len(switch_states) > 20, 10.0)
+        r = send_switch(ros, client, SwitchMode.Goal.MODE_PIVOT, timeout=20.0)
+        assert r is not None and not r.success, seq.output()
+        assert 'timed out' in r.message and 'limit 1.50 A' in r.message, r.message
+        assert spin_until(ros, lambda: states and states[-1][0] == 'FAULT', 3.0), states
+        # the switch motor is OFF afterwards (the device saw OFF commands)
+        switch_states.clear()
+        spin_until(ros, lambda: False, 0.6)
+        assert switch_states and not any(m.motor_on for m in switch_states[-10:])
+    finally:
+        ros.destroy_subscription(sub)
+        ros.destroy_subscription(sub2)
+        client.destroy()
+        rc = seq.stop()
+        fake.stop()
+    assert rc == 0 and 'Traceback' not in log_of(seq), log_of(seq)
+
+
+def test_sigterm_and_bad_parameters():
+    seq = NodeProcess('scvt_control', 'pivot_sequencer', ['--ros-args', '-p',
+                                                          'switch_timeout:=0.5'],
+                      domain_id=DOMAIN)
+    seq.proc.wait(30)
+    seq.stop()
+    out = log_of(seq)
+    assert seq.proc.returncode != 0 and 'switch_timeout' in out, out
+    seq = NodeProcess('scvt_control', 'pivot_sequencer', [], domain_id=DOMAIN)
+    try:
+        assert seq.wait_for_output('pivot_sequencer ready', 30), seq.output()
+        seq.signal(signal.SIGTERM)
+        seq.proc.wait(15)
+    finally:
+        seq.stop()
+    assert seq.proc.returncode == 0, log_of(seq)
+    assert 'Traceback' not in log_of(seq)

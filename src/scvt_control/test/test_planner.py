@@ -1,0 +1,386 @@
+"""Planning core: the paper's mission plan, profile continuity, the variator reference,
+the motor-speed predictor and the refusal of unreachable missions (pure Python)."""
+import math
+import os
+
+import numpy as np
+import pytest
+
+from scvt_control import model, vehicle
+from scvt_control.mission import MissionError, default_missions_dir, load_mission
+from scvt_control.params import load_parameters
+from scvt_control.planner import (MotorSpeedPredictor, mode_wheel_inertia, SineProfile, StopRamp, plan_mission,
+                                  traction_acceleration_limit, variator_reference)
+
+PARAMS = load_parameters()
+PAPER = os.path.join(default_missions_dir(), 'paper.yaml')
+
+
+@pytest.fixture(scope='module')
+def plan():
+    return plan_mission(load_mission(PAPER), PARAMS)
+
+
+def test_paper_plan_distance_and_time(plan):
+    assert plan.duration == pytest.approx(22.0, abs=1e-3)
+    assert plan.total_distance == pytest.approx(20.0, rel=0.01)
+    # distance actually covered by integrating the planned wheel speed
+    t = np.linspace(0, plan.duration, 44001)
+    v, _, _ = plan.wheel_arrays(t)
+    drive = np.array([plan.segment_at(x).mode == 'drive' for x in t[::50]])
+    covered = np.trapezoid(np.abs(v), t) * PARAMS.vehicle.wheel_radius
+    pivot_rim = sum(abs(s.wheel_angle) for s in plan.segments if s.type == 'pivot') \
+        * PARAMS.vehicle.wheel_radius
+    assert covered - pivot_rim == pytest.approx(20.0, rel=0.01)
+    assert drive.any()
+    end = plan.sample(plan.duration, prediction=False)
+    assert end.distance == pytest.approx(20.0, rel=0.01)
+    assert end.yaw == pytest.approx(0.0, abs=1e-9)    # +90 then -90
+
+
+def test_paper_plan_structure_and_switch_periods(plan):
+    types = [s.type for s in plan.segments]
+    assert types == ['straight', 'switch_to_pivot', 'pivot', 'switch_to_drive', 'straight',
+                     'switch_to_pivot', 'pivot', 'switch_to_drive', 'straight']
+    for s in plan.segments:
+        if s.type.startswith('switch'):
+            assert s.duration == pytest.approx(2.0)
+            assert plan.wheel(s.t_start + 0.5 * s.duration) == (0.0, 0.0, 0.0)
+    # contiguous timeline
+    for a, b in zip(plan.segments, plan.segments[1:]):
+        assert b.t_start == pytest.approx(a.t_end)
+
+
+def test_pivots_give_plus_minus_90_degrees(plan):
+    pivots = [s for s in plan.segments if s.type == 'pivot']
+    turns = [vehicle.pivot_heading_change(s.wheel_angle, PARAMS.vehicle) for s in pivots]
+    assert turns[0] == pytest.approx(math.pi / 2, abs=1e-9)
+    assert turns[1] == pytest.approx(-math.pi / 2, abs=1e-9)
+    # integrated: right wheel displacement over each pivot segment
+    for s, want in zip(pivots, (math.pi / 2, -math.pi / 2)):
+        t = np.linspace(s.t_start, s.t_end - 1e-9, 20001)
+        v, _, _ = plan.wheel_arrays(t)
+        angle = np.trapezoid(v, t)
+        assert vehicle.pivot_heading_change(angle, PARAMS.vehicle) == pytest.approx(want, rel=1e-3)
+        mid = plan.sample(0.5 * (s.t_start + s.t_end))
+        assert mid.wheel_speed_left == pytest.approx(-mid.wheel_speed_right)
+        assert mid.mode == 'pivot'
+        # positive theta turns counter-clockwise
+        assert math.copysign(1, mid.theta_d) == math.copysign(1, want)
+
+
+def test_theta_within_ratio_range_and_paper_figures(plan):
+    sp = PARAMS.scvt
+    assert plan.theta_d.min() >= sp.variator_angle_min
+    assert plan.theta_d.max() <= sp.variator_angle_max
+    # Fig. 14: a few degrees; Fig. 15: motor 6500..7000 rpm (we report the figures)
+    assert math.degrees(plan.theta_d.max()) < 15.0
+    assert math.degrees(plan.theta_d.min()) > -15.0
+    rpm = plan.motor_speed * 60 / (2 * math.pi)
+    assert rpm.max() <= 7000.0
+    assert rpm.min() > 6000.0
+
+
+def test_profile_continuous_in_speed_and_acceleration(plan):
+    dt = 1e-4
+    t = np.arange(0.0, plan.duration, dt)
+    v, a, j = plan.wheel_arrays(t)
+    # bounded jumps: |dv| <= max|a| dt, |da| <= max|j| dt (plus float slack)
+    assert np.max(np.abs(np.diff(v))) <= np.max(np.abs(a)) * dt * 1.01 + 1e-9
+    assert np.max(np.abs(np.diff(a))) <= np.max(np.abs(j)) * dt * 1.01 + 1e-9
+    # at every segment boundary speed and acceleration are zero (rest-to-rest)
+    for s in plan.segments:
+        for tb in (s.t_start, s.t_end - 1e-12):
+            vs, as_, _ = plan.wheel(tb)
+            assert abs(vs) < 1e-6 and abs(as_) < 1e-6
+    # the acceleration is the derivative of the speed
+    assert np.allclose(np.gradient(v, dt)[5:-5], a[5:-5], atol=0.05 * np.max(np.abs(a)))
+
+
+def test_limits_respected(plan):
+    lim = plan.mission.limits
+    r_w = PARAMS.vehicle.wheel_radius
+    for s in plan.segments:
+        if s.profile:
+            a_trac = traction_acceleration_limit(PARAMS, lim.traction_fraction, s.mode)
+            assert s.profile.peak_speed * r_w <= lim.max_speed + 1e-9
+            assert s.profile.peak_acceleration * r_w <= min(lim.max_acceleration, a_trac) + 1e-9
+            # output contact torque under the traction limit
+            jw = mode_wheel_inertia(s.mode, PARAMS.vehicle)
+            torque = (PARAMS.vehicle.load_torque + jw * s.profile.peak_acceleration) / (
+                2 * PARAMS.vehicle.wheel_gear_ratio)
+            slips, margin = model.slip_check(torque, PARAMS.scvt,
+                                             PARAMS.scvt.output_contact_radius)
+            assert not slips and margin >= 1 - lim.traction_fraction - 1e-9
+
+
+def test_sine_profile_exact_displacement():
+    p = SineProfile(-5.0, 3.0, 0.8)
+    s, v, a, j = p.evaluate(3.0)
+    assert s == pytest.approx(-5.0) and v == 0.0 and a == pytest.approx(0.0, abs=1e-12)
+    s, v, a, _ = p.evaluate(1.5)
+    assert v == pytest.approx(-p.peak_speed) and a == 0.0
+    t = np.linspace(0, 3, 30001)
+    _, vv, aa, _ = p.evaluate(t)
+    assert np.trapezoid(vv, t) == pytest.approx(-5.0, rel=1e-6)
+    assert np.max(np.abs(aa)) == pytest.approx(p.peak_acceleration, rel=1e-4)
+
+
+def test_stop_ramp():
+    r = StopRamp.for_limit(20.0, 30.0)
+    assert r.evaluate(0.0)[0] == pytest.approx(20.0) and r.evaluate(0.0)[1] == pytest.approx(0.0)
+    assert r.evaluate(r.duration)[0] == 0.0
+    t = np.linspace(0, r.duration, 1001)
+    acc = [r.evaluate(x)[1] for x in t]
+    assert min(acc) == pytest.approx(-30.0, rel=1e-3)
+
+
+def test_variator_reference_derivatives_match_finite_differences(plan):
+    """theta_dot_d and theta_ddot_d are the time derivatives of theta_d along the plan."""
+    seg = plan.segments[0]
+    t = np.linspace(seg.t_start + 0.2, seg.t_start + 1.2, 2001)
+    th, thd, thdd = [], [], []
+    for x in t:
+        s = plan.sample(x)
+        th.append(s.theta_d)
+        thd.append(s.theta_dot_d)
+        thdd.append(s.theta_ddot_d)
+    th, thd, thdd = map(np.array, (th, thd, thdd))
+    h = t[1] - t[0]
+    num_d = np.gradient(th, h)
+    num_dd = np.gradient(thd, h)
+    assert np.max(np.abs(num_d[3:-3] - thd[3:-3])) < 1e-3 * max(1.0, np.max(np.abs(thd)))
+    assert np.max(np.abs(num_dd[3:-3] - thdd[3:-3])) < 2e-2 * max(1.0, np.max(np.abs(thdd)))
+
+
+def test_variator_reference_basic():
+    G = PARAMS.vehicle.wheel_gear_ratio
+    th, thd, thdd = variator_reference(25.0, 0.0, 700.0, 0.0, PARAMS)
+    assert math.tan(th) * PARAMS.scvt.input_contact_radius / PARAMS.scvt.output_contact_radius \
+        == pytest.approx(G * 25.0 / 700.0)
+    assert thd == 0.0 and thdd == 0.0
+    assert variator_reference(0.0, 0.0, 700.0, -10.0, PARAMS) == (0.0, 0.0, 0.0)
+    assert variator_reference(-5.0, 0.0, 700.0, 0.0, PARAMS)[0] < 0   # reverse
+    # the motor slowing down needs a larger angle for the same wheel speed
+    assert variator_reference(25.0, 0.0, 700.0, -50.0, PARAMS)[1] > 0
+    for bad in (math.nan, math.inf):
+        with pytest.raises(ValueError):
+            variator_reference(bad, 0.0, 700.0, 0.0, PARAMS)
+    with pytest.raises(ValueError):
+        variator_reference(1.0, 0.0, 0.0, 0.0, PARAMS)
+
+
+def test_motor_predictor_no_load_and_load():
+    pred = MotorSpeedPredictor(PARAMS)
+    w0 = pred.motor.no_load_speed(12.0)
+    assert w0 == pytest.approx(12.0 / PARAMS.motor.back_emf_constant)
+    assert pred.motor_accel(w0, 0.0, 0.0) == pytest.approx(0.0, abs=1e-9)
+    # with the motor's friction on, the no-load speed is not held
+    assert MotorSpeedPredictor(PARAMS, friction=True).motor_accel(w0, 0.0, 0.0) < 0 \
+        or PARAMS.motor.friction_torque == 0
+    # steady state at constant wheel speed: motor torque = load power / motor speed
+    n = 20001                          # mechanical time constant J R_a/(K_t K_b) = 4.4 s
+    t = np.linspace(0, 40.0, n)
+    ws = np.full(2 * n - 1, 25.0)
+    wa = np.zeros(2 * n - 1)
+    w = pred.simulate(t, ws, wa, w0)
+    p_load = PARAMS.vehicle.load_torque * 25.0
+    torque = PARAMS.motor.torque_constant * pred.motor_current(w[-1])
+    assert torque * w[-1] == pytest.approx(p_load, rel=1e-3)
+    assert w[-1] < w0
+    # re-planning on a measured speed: prediction starts from it
+    wm, dw, ddw = pred.predict(650.0, (25.0, 0.0, 0.0))
+    assert wm == 650.0 and dw > 0            # below its loaded steady state: speeds up
+    assert math.isfinite(ddw)
+
+
+def test_min_time_runs_respect_limits():
+    m = load_mission("""
+name: fast
+limits: {max_speed: 1.5, max_acceleration: 1.0}
+segments:
+  - {type: straight, distance: 5.0, max_speed: 1.2}
+  - {type: straight, distance: 0.1, max_speed: 1.2}
+  - {type: pivot, angle_deg: 30, direction: ccw, max_speed: 0.4}
+""")
+    plan = plan_mission(m, PARAMS)
+    r_w = PARAMS.vehicle.wheel_radius
+    s0, s1 = plan.segments[0], plan.segments[1]
+    assert s0.profile.peak_speed * r_w == pytest.approx(1.2)
+    assert s0.profile.peak_acceleration * r_w == pytest.approx(1.0)
+    assert s1.profile.peak_speed * r_w < 1.2                    # too short to reach it
+    assert s1.profile.peak_acceleration * r_w == pytest.approx(1.0)
+    assert abs(s1.wheel_angle) * r_w == pytest.approx(0.1)
+    assert [s.type for s in plan.segments][2:] == ['switch_to_pivot', 'pivot', 'switch_to_drive']
+    assert plan.segments[2].duration == PARAMS.pivot.switch_time
+
+
+@pytest.mark.parametrize('text, entry, words', [
+    # impossible timing: 20 m in 2 s
+    ('name: t\nsegments:\n  - {type: straight, distance: 20, time: 2}\n',
+     'segments[0]', 'speed limit'),
+    # too much acceleration for the traction limit
+    ('name: t\nlimits: {max_speed: 30}\nsegments:\n  - {type: straight, distance: 4, time: 2}\n',
+     'segments[0]', 'acceleration'),
+    # an unreachable speed for the motor and the ratio range
+    ('name: t\nlimits: {max_speed: 30, max_acceleration: 1000, traction_fraction: 1}\n'
+     'segments:\n  - {type: straight, distance: 300, max_speed: 28}\n',
+     'segments[0]', ''),
+    # duration constraint not met
+    ('name: t\nduration: 10\nsegments:\n  - {type: straight, distance: 2, time: 4}\n',
+     'mission', 'mission duration'),
+    # explicit ramp that breaks the acceleration limit
+    ('name: t\nsegments:\n  - {type: straight, distance: 5, time: 4, ramp_time: 0.1}\n',
+     'segments[0]', 'ramp_time'),
+    ('name: t\nlimits: {max_speed: 1}\nsegments:\n  - {type: straight, distance: 5, max_speed: 2}\n',
+     'segments[0]', 'exceeds the mission limit'),
+])
+def test_unreachable_missions_refused(text, entry, words):
+    with pytest.raises(MissionError) as exc:
+        plan_mission(load_mission(text), PARAMS)
+    msg = str(exc.value)
+    assert msg.startswith(entry), msg
+    assert words in msg, msg
+
+
+def test_unreachable_speed_names_motor_or_variator():
+    # 12 m/s at the rim: 150 rad/s wheel, 600 rad/s output: the variator must exceed
+    # the usable range or the motor collapses -> refused with the reason
+    text = ('name: t\nlimits: {max_speed: 30, max_acceleration: 1000, traction_fraction: 1}\n'
+            'segments:\n  - {type: straight, distance: 300, max_speed: 12}\n')
+    with pytest.raises(MissionError) as exc:
+        plan_mission(load_mission(text), PARAMS.replace(vehicle={'mass': 1.0}))
+    assert 'variator angle' in str(exc.value) or 'motor' in str(exc.value)
+
+
+def test_plan_from_text_and_without_prediction():
+    plan = plan_mission(open(PAPER).read(), PARAMS, predict=False)
+    assert plan.motor_speed is None
+    s = plan.sample(1.0)
+    assert math.isnan(s.theta_d) and s.wheel_speed > 0
+
+
+# ---- MissionRunner (on-line execution core) --------------------------------------------
+
+from scvt_control.planner import MissionRunner  # noqa: E402
+
+
+class RunnerRig:
+    def __init__(self, plan, omega=731.0, **kw):
+        self.r = MissionRunner(plan, **kw)
+        self.now = 0.0
+        self.omega = omega
+        self.feed = True
+        self.r.observe_motor_speed(self.now, omega)
+        self.r.start(self.now)
+        self.outs = []
+
+    def tick(self, n=1, dt=1e-3, on_switch=None):
+        o = None
+        for _ in range(n):
+            self.now += dt
+            if self.feed:
+                self.r.observe_motor_speed(self.now, self.omega)
+            o = self.r.step(self.now)
+            if o.switch_request and on_switch:
+                on_switch(self, o)
+            self.outs.append(o)
+            if o.finished:
+                break
+        return o
+
+
+def _ok(rig, o):
+    rig.r.switch_result(o.segment_index, True, 'ok')
+
+
+def test_runner_follows_the_plan_and_ends_at_neutral(plan):
+    rig = RunnerRig(plan)
+    o = rig.tick(30000, on_switch=_ok)
+    assert o.finished and o.success and o.phase == 'done'
+    assert not o.track and o.theta_d == 0.0
+    assert o.elapsed == pytest.approx(22.0, abs=2e-3)
+    assert o.distance == pytest.approx(20.0, rel=0.01)
+    reqs = [x.switch_request for x in rig.outs if x.switch_request]
+    assert reqs == ['pivot', 'drive', 'pivot', 'drive']
+    # the reference tracks what the plan's offline prediction gives at the same speed
+    mid = next(x for x in rig.outs if abs(x.plan_time - 2.0) < 5e-4)
+    s = plan.sample(mid.plan_time, prediction=False)
+    th, _, _ = variator_reference(s.wheel_speed, 0.0, 731.0, 0.0, PARAMS)
+    assert mid.theta_d == pytest.approx(th, rel=1e-6)
+
+
+def test_runner_replans_on_measured_motor_speed(plan):
+    a, b = RunnerRig(plan, omega=731.0), RunnerRig(plan, omega=650.0)
+    oa, ob = a.tick(2000), b.tick(2000)
+    assert oa.wheel_speed == pytest.approx(ob.wheel_speed)
+    # a slower motor needs a larger variator angle for the same wheel speed
+    assert ob.theta_d > oa.theta_d > 0
+    G = PARAMS.vehicle.wheel_gear_ratio
+    assert math.tan(ob.theta_d) == pytest.approx(G * ob.wheel_speed / 650.0, rel=1e-3)
+
+
+def test_runner_holds_plan_clock_until_switch_confirmed(plan):
+    rig = RunnerRig(plan, switch_wait_timeout=3.0)
+    pending = []
+    o = rig.tick(8000, on_switch=lambda r, o: pending.append(o.segment_index))
+    assert pending == [1]                       # asked once, not confirmed
+    assert o.phase == 'switching' and o.plan_time == pytest.approx(6.1, abs=1e-3)
+    assert o.wheel_speed == 0.0 and o.theta_d == 0.0
+    rig.r.switch_result(1, True)
+    o = rig.tick(100)
+    assert o.phase == 'running' and o.segment_type == 'pivot'
+    assert o.elapsed - o.plan_time == pytest.approx(8.0 - 6.1, abs=2e-3)
+
+
+def test_runner_fails_on_switch_failure_and_timeout(plan):
+    rig = RunnerRig(plan)
+    o = rig.tick(30000, on_switch=lambda r, o: r.r.switch_result(o.segment_index, False,
+                                                                 'FAULT: timed out'))
+    assert o.finished and not o.success and o.phase == 'failed'
+    assert 'timed out' in o.message and o.theta_d == 0.0 and not o.track
+    rig2 = RunnerRig(plan, switch_wait_timeout=0.5)
+    o = rig2.tick(30000)
+    assert o.finished and not o.success and 'no switch confirmation' in o.message
+    assert o.elapsed == pytest.approx(6.1 + 0.5, abs=5e-3)
+
+
+def test_runner_cancel_ramps_smoothly_to_neutral(plan):
+    rig = RunnerRig(plan, stop_accel=2.0)
+    o = rig.tick(2000)                          # mid run 1, fast
+    v0 = o.wheel_speed
+    assert v0 > 10
+    rig.r.cancel(rig.now)
+    stop = []
+    while not o.finished:
+        o = rig.tick()
+        stop.append(o)
+    assert o.phase == 'aborted' and not o.success and not o.track and o.theta_d == 0.0
+    ramp = [x for x in stop if x.phase == 'stopping']
+    speeds = np.array([x.wheel_speed for x in ramp])
+    assert np.all(np.diff(speeds) <= 1e-12)     # monotonic down, no jump
+    assert abs(speeds[0] - v0) < 0.05 and speeds[-1] < 0.05
+    thetas = np.array([x.theta_d for x in ramp])
+    assert np.max(np.abs(np.diff(thetas))) < 1e-3
+    duration = ramp[-1].elapsed - ramp[0].elapsed
+    assert duration == pytest.approx(math.pi * v0 * PARAMS.vehicle.wheel_radius / (2 * 2.0),
+                                     abs=5e-3)
+    assert all(x.segment_type == 'stopping' for x in ramp)
+
+
+def test_runner_stale_motor_speed_stops(plan):
+    rig = RunnerRig(plan, motor_timeout=0.1)
+    rig.tick(1500)
+    rig.feed = False
+    o = rig.tick(20000)
+    assert o.finished and o.phase == 'failed' and 'stale' in o.message
+    assert not o.track and o.theta_d == 0.0
+    assert all(math.isfinite(x.theta_d) for x in rig.outs)
+
+
+def test_runner_rejects_bad_motor_speed(plan):
+    r = MissionRunner(plan)
+    assert r.observe_motor_speed(0.0, math.nan) is not None
+    assert r.observe_motor_speed(0.0, -5.0) is not None
+    with pytest.raises(RuntimeError):
+        r.start(0.0)

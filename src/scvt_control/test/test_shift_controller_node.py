@@ -1,0 +1,305 @@
+"""shift_controller node in its own process against a plant process over DDS.
+
+The plant (test/shift_test_plant.py) integrates eq. 3 with scvt_control.model in real
+time at 1 kHz. Asserted: the variator converges to a regulated target, gains changes
+are validated at run time, NaN references are refused without reaching the actuator,
+the hold service works, and after the plant stops the controller commands HOLD and
+reports STALE. No timing is asserted tightly (shared 2-core machine).
+"""
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
+
+from scvt_control import testing  # noqa: E402
+from scvt_msgs.msg import ScvtState, ShiftCommand, ShiftControllerStatus, \
+    ShiftReference  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = testing.workspace_root()
+MOSTS_YAML = os.path.join(ROOT, 'config', 'mosts.yaml')
+NODE_YAML = os.path.join(ROOT, 'config', 'shift_controller.yaml')
+DOMAIN = testing.free_domain_id()
+
+
+class Probe:
+    """Test-side node: publishes references, records what the controller does."""
+
+    def __init__(self):
+        self.node = rclpy.create_node('shift_controller_probe')
+        self.lock = threading.Lock()
+        self.state = None
+        self.status = None
+        self.cmds = []
+        self.node.create_subscription(ScvtState, 'scvt/state', self._on_state,
+                                      qos_profile_sensor_data)
+        self.node.create_subscription(ShiftControllerStatus, 'shift_controller/status',
+                                      self._on_status, qos_profile_sensor_data)
+        self.node.create_subscription(ShiftCommand, 'scvt/shift_command', self._on_cmd,
+                                      QoSProfile(depth=50,
+                                                 reliability=ReliabilityPolicy.RELIABLE))
+        self.ref_pub = self.node.create_publisher(
+            ShiftReference, 'scvt/shift_reference',
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self.hold = self.node.create_client(SetBool, 'shift_controller/hold')
+        self.params = self.node.create_client(SetParameters, 'shift_controller/set_parameters')
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while self.running:
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def _on_state(self, msg):
+        with self.lock:
+            self.state = msg
+
+    def _on_status(self, msg):
+        with self.lock:
+            self.status = msg
+
+    def _on_cmd(self, msg):
+        with self.lock:
+            self.cmds.append((time.monotonic(), msg.mode, msg.shifting_force))
+            del self.cmds[:-2000]
+
+    def reference(self, theta_d, mode=ShiftReference.MODE_REGULATE):
+        m = ShiftReference()
+        m.mode = mode
+        m.variator_angle = theta_d
+        self.ref_pub.publish(m)
+
+    def wait(self, pred, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                if pred(self):
+                    return True
+            time.sleep(0.02)
+        return False
+
+    def call(self, client, request, timeout=10.0):
+        assert client.wait_for_service(timeout_sec=timeout)
+        fut = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not fut.done() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert fut.done(), 'service call timed out'
+        return fut.result()
+
+    def set_double(self, name, value):
+        req = SetParameters.Request()
+        req.parameters = [Parameter(name=name, value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=value))]
+        return self.call(self.params, req).results[0]
+
+    def close(self):
+        self.running = False
+        self.thread.join(2.0)
+        self.node.destroy_node()
+
+
+def _start_plant(args, log_dir):
+    log = open(os.path.join(log_dir, 'shift_test_plant.log'), 'wb')
+    proc = subprocess.Popen([sys.executable, os.path.join(HERE, 'shift_test_plant.py'), *args],
+                            stdout=log, stderr=subprocess.STDOUT,
+                            env=testing.ros_env(DOMAIN), start_new_session=True)
+    return proc, log
+
+
+def _stop(proc, log):
+    if proc.poll() is None:
+        proc.send_signal(2)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    log.close()
+    return proc.returncode
+
+
+@pytest.fixture(scope='module')
+def ros():
+    os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rclpy.init()
+    probe = Probe()
+    yield probe
+    probe.close()
+    rclpy.try_shutdown()
+
+
+def _log(proc):
+    """The process's whole log (also after stop(), which closes NodeProcess's handle)."""
+    with open(proc.log_path, 'rb') as fh:
+        return fh.read().decode('utf-8', 'replace')
+
+
+def _controller(extra=(), name='shift_controller'):
+    return testing.NodeProcess(
+        'scvt_control', 'shift_controller',
+        ['--ros-args', '--params-file', MOSTS_YAML, '--params-file', NODE_YAML, *extra],
+        domain_id=DOMAIN, name=name)
+
+
+def _converged(target, tol):
+    def pred(pr):
+        s = pr.state
+        return s is not None and abs(s.variator_angle - target) < tol and \
+            abs(s.variator_velocity) < 0.05 and pr.status is not None and \
+            pr.status.state == ShiftControllerStatus.STATE_RUNNING
+    return pred
+
+
+def test_closed_loop_regulation_then_hold_when_plant_stops(ros):
+    ctrl = _controller(['-p', 'shift_controller:force_source:=state'])
+    plant, plog = _start_plant(['--theta0', '0.3', '--fi', '1.0', '--fo', '1.0'], ctrl.log_dir)
+    try:
+        assert ctrl.wait_for_output('shift_controller running', 20), ctrl.output()
+        assert ros.wait(lambda pr: pr.state is not None, 20), 'no plant state'
+        # no reference yet: IDLE, commanding HOLD, plant stays put at 0.3 (a saddle!)
+        assert ros.wait(lambda pr: pr.status is not None and
+                        pr.status.state == ShiftControllerStatus.STATE_IDLE, 10)
+        assert abs(ros.state.variator_angle - 0.3) < 1e-9
+        with ros.lock:
+            assert all(m == ShiftCommand.MODE_HOLD for _, m, _ in ros.cmds)
+        target = 0.5
+        for _ in range(5):
+            ros.reference(target)
+            time.sleep(0.05)
+        assert ros.wait(_converged(target, 2e-3), 15), \
+            f'no convergence: state={ros.state}, status={ros.status}\n{ctrl.output()}'
+        st = ros.status
+        assert st.phi == pytest.approx(math.pi / 4)
+        assert st.input_force == 1.0 and st.output_force == 1.0
+        assert abs(st.tracking_error) < 5e-3 and not st.saturated
+        assert st.loop_period > 0
+
+        # a second target, through the saddle's other side of phi = 45 deg
+        ros.reference(1.0)
+        assert ros.wait(_converged(1.0, 2e-3), 15), f'state={ros.state}'
+
+        # NaN / out-of-range reference: refused, HOLD (FAULT), nothing non-finite sent
+        ros.reference(math.nan)
+        assert ros.wait(lambda pr: pr.status.state == ShiftControllerStatus.STATE_FAULT, 10)
+        ros.reference(5.0)
+        time.sleep(0.2)
+        with ros.lock:
+            assert all(math.isfinite(f) for _, _, f in ros.cmds)
+            assert ros.cmds[-1][1] == ShiftCommand.MODE_HOLD
+        assert ros.state.variator_velocity == 0.0      # held
+        ros.reference(0.6)
+        assert ros.wait(_converged(0.6, 2e-3), 15), f'state={ros.state}'
+
+        # plant stops publishing: HOLD and STALE (timeout 50 ms + generous margin)
+        t_stop = time.monotonic()
+        assert _stop(plant, plog) is not None
+        assert ros.wait(lambda pr: pr.status.state == ShiftControllerStatus.STATE_STALE, 10)
+
+        time.sleep(0.2)
+        with ros.lock:
+            cmds = list(ros.cmds)
+        assert cmds[-1][1] == ShiftCommand.MODE_HOLD
+        # first HOLD of the final, unbroken HOLD run
+        k = len(cmds) - 1
+        while k > 0 and cmds[k - 1][1] == ShiftCommand.MODE_HOLD:
+            k -= 1
+        print(f'\nHOLD {cmds[k][0] - t_stop:.3f} s after the plant process was told to stop')
+        assert cmds[k][0] - t_stop < 2.0
+        assert ctrl.wait_for_output('HOLD: scvt/state stale', 5)
+
+        # the plant comes back: the controller recovers by itself
+        plant, plog = _start_plant(['--theta0', '0.6'], ctrl.log_dir)
+        assert ros.wait(_converged(0.6, 2e-3), 20), f'no recovery: {ros.status}'
+    finally:
+        _stop(plant, plog)
+        rc = ctrl.stop()
+    out = _log(ctrl)
+    assert rc == 0, out
+    assert 'Traceback' not in out, out
+
+
+def test_estimated_forces_gains_and_hold_service(ros):
+    ros.state = ros.status = None
+    ctrl = _controller(['-p', 'shift_controller:estimator.motor_friction:=false'],
+                       name='ctrl_estimate')
+    # F_o from the reflected paper load, here at a crawl (wheel 2.5 mrad/s, inside the
+    # load's tanh smoothing: F_o = 31.5 N * tanh(0.05) = 1.57 N, so the open-loop pole
+    # stays near the paper's ~12 1/s; at full load it is ~58 1/s and a loaded 2-core
+    # machine's DDS latency spikes would dominate the test). F_i = 0.67 N: phi ~ 0.4 rad.
+    plant, plog = _start_plant(['--forces', 'estimate', '--theta0', '0.35', '--fi', '0.67',
+                                '--output-speed', '0.01'], ctrl.log_dir)
+    try:
+        assert ctrl.wait_for_output('shift_controller running', 20), ctrl.output()
+        assert ros.wait(lambda pr: pr.state is not None, 20)
+        ros.reference(0.45)
+        assert ros.wait(_converged(0.45, 2e-3), 15), f'{ros.status}\n{ctrl.output()}'
+        st = ros.status
+        assert math.isnan(ros.state.input_force)           # hardware-like: no force sensors
+        assert st.input_force == pytest.approx(0.67, rel=1e-3)
+        assert st.output_force == pytest.approx(2.5215 / 4.0 / 0.02 * math.tanh(0.05), rel=1e-2)
+        assert st.phi == pytest.approx(math.atan2(0.67, st.output_force), rel=1e-3)
+
+        # gains: an unstable set is refused with a reason, case B accepted
+        res = ros.set_double('k1', -5.0)
+        assert not res.successful and 'k1' in res.reason
+        res = ros.set_double('k2', 1e5)
+        assert not res.successful
+        assert ros.set_double('k1', 50.0).successful
+        assert ros.set_double('k2', 10.0 * math.sqrt(2.0)).successful
+        ros.reference(0.40)
+        assert ros.wait(_converged(0.40, 2e-3), 15), f'{ros.state}\n{ros.status}\n{_log(ctrl)}'
+
+        # hold service: HOLD while requested, released afterwards
+        assert ros.call(ros.hold, SetBool.Request(data=True)).success
+        t0 = time.monotonic()
+        assert ros.wait(lambda pr: pr.cmds and pr.cmds[-1][1] == ShiftCommand.MODE_HOLD
+                        and pr.cmds[-1][0] > t0, 5)
+        ros.reference(0.5)
+        time.sleep(0.3)
+        assert abs(ros.state.variator_angle - 0.40) < 3e-3      # locked, not moving
+        assert ros.call(ros.hold, SetBool.Request(data=False)).success
+        assert ros.wait(_converged(0.5, 2e-3), 15), f'{ros.state}\n{ros.status}\n{_log(ctrl)}'
+    finally:
+        _stop(plant, plog)
+        rc = ctrl.stop()
+    assert rc == 0 and 'Traceback' not in _log(ctrl), _log(ctrl)
+
+
+def test_sigterm_exits_cleanly():
+    ctrl = _controller(name='ctrl_sigterm')
+    try:
+        assert ctrl.wait_for_output('shift_controller running', 20), ctrl.output()
+        ctrl.signal(15)
+        ctrl.proc.wait(10)
+    finally:
+        ctrl.stop()
+    assert ctrl.proc.returncode == 0, _log(ctrl)
+    assert 'Traceback' not in _log(ctrl), ctrl.output()
+
+
+def test_invalid_startup_parameters_refused():
+    ctrl = _controller(['-p', 'shift_controller:k1:=-1.0'], name='ctrl_bad')
+    try:
+        ctrl.proc.wait(20)
+    finally:
+        ctrl.stop()
+    out = _log(ctrl)
+    assert ctrl.proc.returncode == 1, out
+    assert 'k1' in out and 'Traceback' not in out, out

@@ -1,0 +1,91 @@
+"""Shared pieces of the end-to-end tests: run a mission through the graph, read the bag."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+
+ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), '..'))
+sys.path.insert(0, os.path.join(ROOT, 'tools'))
+
+from mosts_graph import Graph, GraphOptions  # noqa: E402
+from scvt_control.mission import PivotSegment, StraightSegment, load_mission  # noqa: E402
+from scvt_control.testing import executable_path  # noqa: E402
+
+PAPER_MISSION = os.path.join(ROOT, 'config', 'missions', 'paper.yaml')
+
+
+def expected_pose(mission_path: str):
+    """Final (x, y, yaw) and path length of a mission, from its geometry alone."""
+    m = load_mission(mission_path)
+    x = y = yaw = 0.0
+    length = 0.0
+    for seg in m.segments:
+        if isinstance(seg, StraightSegment):
+            d = -seg.distance if getattr(seg, 'reverse', False) else seg.distance
+            x += d * math.cos(yaw)
+            y += d * math.sin(yaw)
+            length += seg.distance
+        elif isinstance(seg, PivotSegment):
+            yaw += seg.signed_angle if hasattr(seg, 'signed_angle') else (
+                seg.angle if seg.direction == 'ccw' else -seg.angle)
+    return x, y, math.atan2(math.sin(yaw), math.cos(yaw)), length
+
+
+@dataclass
+class RunResult:
+    outcome: object
+    bag: str
+    report: dict
+    codes: dict
+    logs: str
+    wall_time: float
+    extra: dict = field(default_factory=dict)
+
+
+def energy_report(bag: str, out_dir: str) -> dict:
+    js = os.path.join(out_dir, 'report.json')
+    proc = subprocess.run([executable_path('scvt_control', 'energy_report'), bag,
+                           '--json', js, '--figures', os.path.join(out_dir, 'figures')],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, f'energy_report failed:\n{proc.stdout}\n{proc.stderr}'
+    with open(js) as fh:
+        return json.load(fh)
+
+
+def run_mission(tmp_dir: str, hardware: str = 'sim', mission: str = PAPER_MISSION,
+                extra_params: dict | None = None, during=None, timeout: float = 120.0) -> RunResult:
+    """Whole graph as processes, one mission, recorded; `during(graph, runner)` is called
+    every 0.1 s while the mission runs (fault injection) and may return True to stop."""
+    opts = GraphOptions(hardware=hardware, record=True, bag=os.path.join(tmp_dir, 'bag'),
+                        log_dir=os.path.join(tmp_dir, 'logs'), extra_params=extra_params or {})
+    graph = Graph(opts)
+    os.environ['ROS_DOMAIN_ID'] = str(graph.domain_id)
+    from mission_client import Runner
+    t0 = time.monotonic()
+    runner = None
+    outcome = None
+    extra = {}
+    try:
+        graph.start()
+        runner = Runner()
+        missing = runner.wait_graph(60.0)
+        assert missing is None, f'graph did not come up: {missing}\n{graph.logs()}'
+        assert runner.send(mission_file=mission), 'mission refused\n' + graph.logs()
+        deadline = time.monotonic() + timeout
+        while not runner.done() and time.monotonic() < deadline:
+            if during is not None and during(graph, runner, extra):
+                break
+            time.sleep(0.1)
+        outcome = runner.result()
+    finally:
+        if runner is not None:
+            runner.close()
+        logs = graph.logs()
+        codes = graph.stop()
+    report = energy_report(opts.bag, tmp_dir) if os.path.isdir(opts.bag) else {}
+    return RunResult(outcome, opts.bag, report, codes, logs, time.monotonic() - t0, extra)
