@@ -7,13 +7,17 @@
 driver:
   ros__parameters:
     port: /tmp/mosts_mcu              # serial device (udev symlink on the robot)
-    # 921600 baud carries the 1 kHz telemetry (38 wire bytes/frame = 380 kbit/s) with
-    # 2.4x headroom for commands; ignored by a pty. chosen
+    # 921600 baud carries the 1 kHz telemetry (39 wire bytes/frame = 390 kbit/s) with
+    # 2.4x headroom for acks and hellos; ignored by a pty. chosen
     baudrate: 921600
     autostart: false                  # configure + activate on start
     hello_timeout: 5.0                # opening a port can reset the MCU for a few s [s]
     stale_periods: 3.0                # telemetry stale after this many periods
-    min_stale_timeout: 0.0            # floor of the stale timeout [s] (0 = 3 periods only)
+    # Floor of the stale timeout [s]. 3 periods of 1 kHz telemetry = 3 ms flapped about
+    # 20 times a second on the (non-real-time, loaded) test host, each flap latching the
+    # command side to HOLD; USB CDC also delivers in bursts. 20 ms = 20 periods is still
+    # 10x below the 200 ms command watchdog. chosen (0 = exactly stale_periods periods)
+    min_stale_timeout: 0.02
     command_timeout: 0.2              # ROS command older than this -> HOLD / OFF [s]
     ack_timeout: 0.5                  # deactivate waits this long for the safe ack [s]
     reconnect_backoff_min: 0.05       # [s]
@@ -44,5 +48,5 @@ driver:
       motor_current_gain: 3.662109375e-03        # 120 A / 32768 [A/code]
       motor_current_offset: 32768.0
       # Pivot-switch motor shunt 0..5 A (stall 3 A, limit 1.5 A). chosen
-      pivot_current_gain: 7.62951094834821e-05   # 5 A / 65535 [A/code]
+      pivot_current_gain: 7.629510948348211e-05  # 5 A / 65535 [A/code]
       pivot_current_offset: 0.0

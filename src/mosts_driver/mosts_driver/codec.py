@@ -60,8 +60,8 @@ class FrameError(ValueError):
 def decode_raw(raw: bytes, version: int = P.PROTOCOL_VERSION) -> Frame:
     """Check and parse a raw frame; raises FrameError(kind, reason).
 
-    A HELLO is parsed whatever its version (its layout is frozen), so a host can name
-    the version of a firmware it does not speak.
+    HELLO and HELLO_REQUEST are parsed whatever their version (their layouts are frozen),
+    so host and firmware of different versions can still tell each other theirs.
     """
     if len(raw) < P.HEADER_SIZE + P.CRC_SIZE:
         raise FrameError('decode', f'frame of {len(raw)} bytes is shorter than a header')
@@ -69,7 +69,7 @@ def decode_raw(raw: bytes, version: int = P.PROTOCOL_VERSION) -> Frame:
     if crc16(body) != crc:
         raise FrameError('crc', 'CRC mismatch')
     ver, msg_type, seq = P.HEADER.unpack_from(body)
-    if ver != version and msg_type != P.MsgType.HELLO:
+    if ver != version and msg_type not in (P.MsgType.HELLO, P.MsgType.HELLO_REQUEST):
         raise FrameError('version', f'frame of protocol version {ver}, expected {version}')
     try:
         msg = P.unpack_payload(msg_type, bytes(body[P.HEADER_SIZE:]))

@@ -18,7 +18,7 @@ from . import protocol as P
 
 __all__ = ['wrap_delta', 'Unwrapper', 'Calibration', 'Geometry', 'VelocityEstimator',
            'Odometry', 'ClockMapper', 'Sample', 'TelemetryConverter', 'kinematic_slip',
-           'CalibrationError']
+           'CalibrationError', 'Decimator']
 
 TWO_PI = 2.0 * math.pi
 
@@ -181,6 +181,26 @@ class Geometry:
     def speed_ratio(self, theta: float) -> float:
         """Eq. (1) of the paper: omega_out / omega_in = (r_i / r_o) tan(theta)."""
         return self.input_contact_radius / self.output_contact_radius * math.tan(theta)
+
+
+class Decimator:
+    """``due(t)`` is true once per ``period`` of sample time, on a steady cadence; a jump
+    of the time base (backwards by more than ``resync`` s, or forwards past a period)
+    restarts the cadence."""
+
+    def __init__(self, period: float, resync: float = 1.0):
+        _check_positive('period', period)
+        self.period, self.resync = period, resync
+        self._next = -math.inf
+
+    def due(self, t: float) -> bool:
+        if self._next - self.resync <= t + 1e-9 < self._next:
+            return False
+        if abs(t - self._next) < self.period:
+            self._next += self.period
+        else:
+            self._next = t + self.period
+        return True
 
 
 class VelocityEstimator:

@@ -16,6 +16,7 @@ only store commands. Conversion and odometry: mosts_driver.conversion (pure).
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
 
@@ -34,7 +35,8 @@ from scvt_msgs.msg import MotorState, PivotSwitchCommand, PivotSwitchState, Scvt
 from sensor_msgs.msg import JointState
 
 from . import protocol as P
-from .conversion import Calibration, CalibrationError, Geometry, TelemetryConverter
+from .conversion import (Calibration, CalibrationError, Decimator, Geometry,
+                         TelemetryConverter)
 from .link import LinkState
 from .worker import LinkWorker, WorkerConfig
 
@@ -57,7 +59,8 @@ LINK_PARAMETERS = {
     'autostart': (False, 'configure and activate on start', None),
     'hello_timeout': (5.0, 'configure waits this long for the MCU hello [s]', (0.1, 60.0)),
     'stale_periods': (3.0, 'telemetry is stale after this many telemetry periods', (1.0, 1000.0)),
-    'min_stale_timeout': (0.0, 'floor of the stale timeout [s]', (0.0, 10.0)),
+    'min_stale_timeout': (0.02, 'floor of the stale timeout [s] (0: stale_periods only)',
+                          (0.0, 10.0)),
     'command_timeout': (0.2, 'a ROS command older than this gives HOLD / OFF [s]', (0.01, 1.0)),
     'ack_timeout': (0.5, 'deactivate waits this long for the safe ack [s]', (0.01, 10.0)),
     'reconnect_backoff_min': (0.05, 'first reconnect delay [s]', (0.001, 10.0)),
@@ -96,8 +99,9 @@ PHYSICAL_PARAMETERS = {
     'scvt.shifting_force_max': (5.0, '|F_s| limit; larger commands are refused (HOLD) [N]'),
 }
 # parameters that shape the link: only changed while unconfigured
-_CONFIG_TIME = set(LINK_PARAMETERS) | {'calibration.' + k for k in CALIBRATION_DESCRIPTIONS} \
-    | set(PHYSICAL_PARAMETERS)
+_CONFIG_TIME = ((set(LINK_PARAMETERS) - {'ack_timeout', 'autostart'})
+                | {'calibration.' + k for k in CALIBRATION_DESCRIPTIONS}
+                | set(PHYSICAL_PARAMETERS))
 
 
 def _yaw_to_quaternion(yaw):
@@ -128,7 +132,7 @@ class MostsDriver(LifecycleNode):
         self._active = False
         self._pubs: dict = {}
         self._subs: list = []
-        self._next_slow = -math.inf
+        self._slow = Decimator(0.01)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         # 50 Hz supervision tick: proves the executor stays free while the link is down
@@ -196,8 +200,7 @@ class MostsDriver(LifecycleNode):
                                   slip_abs_tolerance=g('slip_speed_tolerance'),
                                   slip_rel_tolerance=g('slip_relative_tolerance'))
         self._frame_id, self._odom_frame = g('frame_id'), g('odom_frame_id')
-        self._slow_period = 1.0 / g('slow_rate')
-        self._next_slow = -math.inf
+        self._slow = Decimator(1.0 / g('slow_rate'))
         self._pubs = {
             'scvt': self.create_lifecycle_publisher(ScvtState, 'scvt/state',
                                                     qos_profile_sensor_data),
@@ -333,10 +336,9 @@ class MostsDriver(LifecycleNode):
         mm.armature_current = s.motor_current
         mm.speed = s.input_speed
         pubs['motor'].publish(mm)
-        if s.mcu_time + 1e-9 < self._next_slow:
+        # slow topics on the sample time (host-mapped: continuous across MCU resets)
+        if not self._slow.due(s.stamp):
             return
-        self._next_slow = max(self._next_slow + self._slow_period, s.mcu_time) \
-            if math.isfinite(self._next_slow) else s.mcu_time + self._slow_period
         conv = self._worker.converter if self._worker else None
         if conv is None:
             return
@@ -432,6 +434,9 @@ class MostsDriver(LifecycleNode):
 
 
 def main(args=None):
+    # The I/O thread handles 1 kHz telemetry: a 1 ms GIL switch interval (default 5 ms)
+    # keeps the executor's timers responsive.
+    sys.setswitchinterval(0.001)
     rclpy.init(args=args)
     node = MostsDriver()
     try:

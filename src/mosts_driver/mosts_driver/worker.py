@@ -34,7 +34,7 @@ class WorkerConfig:
     hello_timeout: float = 5.0          # configure waits this long for the MCU hello
     hello_request_period: float = 0.25
     stale_periods: float = 3.0
-    min_stale_timeout: float = 0.0
+    min_stale_timeout: float = 0.02
     command_timeout: float = P.COMMAND_TIMEOUT
     command_refresh_period: float = 0.02   # re-send the current command at 50 Hz
     heartbeat_period: float = 0.1
@@ -95,7 +95,9 @@ class LinkWorker:
         self._wake_r, self._wake_w = os.pipe()
         os.set_blocking(self._wake_r, False)
         os.set_blocking(self._wake_w, False)
-        self._dirty = False
+        self._dirty = False           # send both commands now (state change)
+        self._dirty_shift = False     # a new shift command to forward
+        self._dirty_pivot = False
         self._next = {'cmd': 0.0, 'hb': 0.0, 'hello_req': 0.0, 'reopen': 0.0}
         self._first = threading.Event()
         self._first_result: ConnectResult | None = None
@@ -158,14 +160,14 @@ class LinkWorker:
     def shift_command(self, mode: int, force: float) -> str | None:
         with self._lock:
             r = self.gate.on_shift(self.clock(), mode, force)
-            self._dirty = True
+            self._dirty_shift = True
         self._wake()
         return r
 
     def pivot_command(self, direction: int) -> str | None:
         with self._lock:
             r = self.gate.on_pivot(self.clock(), direction)
-            self._dirty = True
+            self._dirty_pivot = True
         self._wake()
         return r
 
@@ -366,14 +368,15 @@ class LinkWorker:
                                                                P.FLAG_ACK_REQUEST))
                 self._next['cmd'] = now + self.cfg.command_refresh_period
                 self._dirty = False
-            if self._dirty or now >= self._next['cmd']:
-                fresh = self.monitor.fresh
-                if self.active or self._dirty:
-                    s = self.gate.shift_output(now, self.active, fresh)
-                    self._write(P.ShiftCommand(s.mode, s.force))
-                    self._write(P.PivotCommand(self.gate.pivot_output(now, self.active,
-                                                                      fresh)))
-                self._dirty = False
+            periodic = now >= self._next['cmd']
+            fresh = self.monitor.fresh
+            if self._dirty or self._dirty_shift or (periodic and self.active):
+                s = self.gate.shift_output(now, self.active, fresh)
+                self._write(P.ShiftCommand(s.mode, s.force))
+            if self._dirty or self._dirty_pivot or (periodic and self.active):
+                self._write(P.PivotCommand(self.gate.pivot_output(now, self.active, fresh)))
+            self._dirty = self._dirty_shift = self._dirty_pivot = False
+            if periodic:
                 self._next['cmd'] = now + self.cfg.command_refresh_period
             if now >= self._next['hb']:
                 self._next['hb'] = now + self.cfg.heartbeat_period

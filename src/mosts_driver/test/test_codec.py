@@ -179,3 +179,10 @@ def test_sequence_tracker_wraps():
     assert t.missing == 2 and t.gaps == 1 and t.restarts == 0
     t.update(30000)   # a jump far ahead is a sender restart, not 25000 lost frames
     assert t.restarts == 1 and t.missing == 2
+
+
+def test_wire_examples_of_protocol_md():
+    assert encode_frame(P.Heartbeat(), 7).hex(' ') == '00 04 01 12 07 03 e0 46 00'
+    assert encode_frame(P.ShiftCommand(P.ShiftMode.HOLD, 0.0, P.FLAG_ACK_REQUEST), 3).hex(' ') \
+        == '00 04 01 10 03 02 01 01 01 01 04 01 76 40 00'
+    assert len(encode_frame(P.Telemetry(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0), 0)) == 39

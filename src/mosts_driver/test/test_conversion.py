@@ -134,3 +134,12 @@ def test_converter_no_discontinuity_at_encoder_and_clock_wrap():
     # odometry: both wheels the same -> straight line, distance = r * wheel angle
     wheel = prev.left_output_angle / g.wheel_gear_ratio
     assert prev.x == pytest.approx(g.wheel_radius * wheel) and abs(prev.yaw) < 1e-12
+
+
+def test_decimator_steady_cadence_and_resync():
+    from mosts_driver.conversion import Decimator
+    d = Decimator(0.01)
+    hits = [i for i in range(1000) if d.due(100.0 + i * 0.001)]
+    assert len(hits) == 100 and all(b - a == 10 for a, b in zip(hits, hits[1:]))
+    assert d.due(50.0)                 # time base jumped back (> 1 s): restart at once
+    assert not d.due(50.005) and d.due(50.0101)

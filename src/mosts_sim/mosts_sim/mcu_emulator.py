@@ -9,9 +9,10 @@ Behaves as PROTOCOL.md says the firmware must: HELLO after boot and on HELLO_REQ
 telemetry at a fixed period, ACKs on request (heartbeats always), and the 200 ms
 command watchdog (shift HOLD, pivot OFF).
 
-Fault knobs (CLI at start-up, the control socket or the Python API at run time):
-garbage bursts, bit flips, dropped frames, delay, stall, reset (late hello), unplug,
-and a firmware protocol version.
+Fault knobs at run time (control socket or Python API): garbage bursts, bit flips,
+dropped frames, delay, stall, reset (with a late hello), unplug (with replug). At
+start-up (CLI / config): boot delay (late hello), firmware protocol version, encoder
+offset (int32 wrap), telemetry rate.
 
 Usage:
   mcu_emulator --port /tmp/mosts_mcu [--config config/mcu_emulator.yaml]
@@ -214,10 +215,12 @@ class McuEmulator:
         with self._lock:
             self._pending['garbage'] += [int(length)] * int(count)
 
-    def delay(self, seconds: float, duration: float):
+    def delay(self, seconds: float, duration: float, now: float | None = None):
+        """Hold every outgoing byte back by ``seconds`` for ``duration`` (order kept)."""
         with self._lock:
+            now = time.monotonic() if now is None else now
             self._delay_s = float(seconds)
-            self._delay_until = time.monotonic() + float(duration)
+            self._delay_until = now + float(duration)
 
     def stall(self, seconds: float, now: float | None = None):
         with self._lock:
@@ -238,7 +241,7 @@ class McuEmulator:
                 return b''   # stalled or booting: bytes are lost
             for f in self.decoder.feed(data):
                 out += self._on_frame(f, now)
-        return bytes(out)
+        return self._through_delay(bytes(out), now)
 
     def _ack(self, f, result=P.AckResult.OK) -> bytes:
         self.rx['acks_sent'] += 1
@@ -387,21 +390,39 @@ class McuEmulator:
                     length = self._pending['garbage'].pop(0)
                     self.injected['garbage_bursts'] += 1
                     out += bytes(self.rng.randrange(1, 256) for _ in range(length)) + b'\x00'
-            if self._delay_s > 0 and time.monotonic() < self._delay_until:
-                self._delayed.append((now + self._delay_s, bytes(out)))
+        return self._through_delay(bytes(out), now)
+
+    def _through_delay(self, out: bytes, now: float) -> bytes:
+        """Every outgoing byte (telemetry, acks, hellos) passes here, so a delay keeps
+        the order of the MCU's sequence numbers."""
+        with self._lock:
+            delaying = self._delay_s > 0 and now < self._delay_until
+            if out and (delaying or self._delayed):
+                release = now + self._delay_s if delaying else now
+                if self._delayed:
+                    release = max(release, self._delayed[-1][0])
+                self._delayed.append((release, out))
                 self.injected['delayed'] += 1
-                out = bytearray()
-            while self._delayed and self._delayed[0][0] <= now:
-                out += self._delayed.popleft()[1]
-        return bytes(out)
+                out = b''
+            if self._delayed and self._delayed[0][0] <= now:
+                buf = bytearray(out)
+                while self._delayed and self._delayed[0][0] <= now:
+                    buf += self._delayed.popleft()[1]
+                out = bytes(buf)
+        return out
 
     def time_to_next(self, now: float) -> float:
         with self._lock:
             if now < self.ready_at:
                 return min(0.01, self.ready_at - now)
-            if self.next_telemetry is None:
-                return 0.0
-            return max(0.0, min(0.01, self.next_telemetry - now))
+            if now < self._stall_until:                  # hung: no busy loop
+                return min(0.01, self._stall_until - now)
+            due = [0.01]
+            if self._delayed:
+                due.append(self._delayed[0][0] - now)
+            if self.next_telemetry is not None:
+                due.append(self.next_telemetry - now)
+            return max(0.0, min(due))
 
     def stats(self) -> dict:
         with self._lock:

@@ -128,3 +128,19 @@ def test_simulated_plant_counts_match_calibration():
     assert cal.motor_current(last.motor_current_adc) == pytest.approx(s.armature_current,
                                                                       abs=4e-3)
     assert cal.variator_angle(last.variator_raw) == pytest.approx(s.variator_angle, abs=4e-4)
+
+
+def test_delay_keeps_order_and_loses_nothing():
+    e = _emu()
+    e.tick(0.0)
+    e.delay(0.05, 0.3, now=0.0)
+    dec = FrameDecoder()
+    seqs = []
+    t = 0.0
+    while t < 0.6:
+        t += 0.002
+        seqs += [f.seq for f in dec.feed(e.tick(t))]
+        if t < 0.05:
+            assert seqs == []
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    assert len(seqs) >= 590

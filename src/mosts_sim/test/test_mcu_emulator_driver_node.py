@@ -21,7 +21,9 @@ from lifecycle_msgs.msg import State, Transition  # noqa: E402
 from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand  # noqa: E402
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
+from scvt_msgs.msg import MotorState, PivotSwitchCommand, ScvtState, ShiftCommand  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from mosts_sim.mcu_emulator import control_request  # noqa: E402
@@ -49,6 +51,8 @@ class Probe:
             node.create_subscription(DiagnosticArray, '/diagnostics', self._diag, 10),
         ]
         self.shift_pub = node.create_publisher(ShiftCommand, 'scvt/shift_command', 10)
+        self.pivot_pub = node.create_publisher(PivotSwitchCommand, 'pivot_switch/command', 10)
+        self.setp = node.create_client(SetParameters, 'driver/set_parameters')
         self.change = node.create_client(ChangeState, 'driver/change_state')
         self.get = node.create_client(GetState, 'driver/get_state')
 
@@ -77,6 +81,17 @@ class Probe:
         assert self.spin_until(fut.done, timeout)
         return fut.result().success
 
+    def set_param(self, name, value):
+        assert self.setp.wait_for_service(10.0)
+        if isinstance(value, float):
+            pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+        else:
+            pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+        fut = self.setp.call_async(SetParameters.Request(
+            parameters=[Parameter(name=name, value=pv)]))
+        assert self.spin_until(fut.done, 10.0)
+        return fut.result().results[0]
+
     def state(self):
         assert self.get.wait_for_service(15.0)
         fut = self.get.call_async(GetState.Request())
@@ -87,6 +102,8 @@ class Probe:
         for s in self.subs:
             self.node.destroy_subscription(s)
         self.node.destroy_publisher(self.shift_pub)
+        self.node.destroy_publisher(self.pivot_pub)
+        self.node.destroy_client(self.setp)
         self.node.destroy_client(self.change)
         self.node.destroy_client(self.get)
 
@@ -149,6 +166,26 @@ def test_lifecycle_telemetry_faults_and_clean_shutdown(ros, tmp):
         assert probe.spin_until(lambda: control_request(ctl, {'cmd': 'stats'})['stats']
                                 ['shift_mode'] == 1, 5.0)
 
+        # pivot command reaches the MCU; the pivot motor is stopped when commands stop
+        def pivot_dir():
+            return control_request(ctl, {'cmd': 'stats'})['stats']['pivot_direction']
+        seen = False
+        for _ in range(10):
+            probe.pivot_pub.publish(PivotSwitchCommand(
+                direction=PivotSwitchCommand.DIRECTION_TO_PIVOT))
+            probe.spin(0.05)
+            seen = seen or pivot_dir() == 1
+        assert seen
+        assert probe.spin_until(lambda: pivot_dir() == 0, 5.0)
+
+        # run-time parameter validation: link parameters refused while configured
+        r = probe.set_param('port', '/dev/ttyUSB9')
+        assert not r.successful and 'configure' in r.reason
+        r = probe.set_param('ack_timeout', float('nan'))
+        assert not r.successful
+        r = probe.set_param('ack_timeout', 0.4)
+        assert r.successful, r.reason
+
         # stall: diagnostics ERROR, the driver's 50 Hz timer keeps firing
         probe.msgs['diag'].clear()
         control_request(ctl, {'cmd': 'stall', 'seconds': 2.0})
@@ -193,7 +230,8 @@ def test_lifecycle_telemetry_faults_and_clean_shutdown(ros, tmp):
         probe.destroy()
         drv.stop()
         emu.stop()
-    assert 'Traceback' not in emu.output()
+    with open(emu.log_path) as fh:
+        assert 'Traceback' not in fh.read()
 
 
 def test_configure_fails_with_reasons(ros, tmp):

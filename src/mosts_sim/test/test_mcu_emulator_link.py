@@ -253,3 +253,31 @@ def test_timer_keeps_firing_while_emulator_stalls_or_unplugs(rig_factory):
         stop.set()
         th.join()
     assert len(ticks) >= 40          # ~65 expected at 50 Hz over 1.3 s
+
+
+def test_mcu_reset_with_late_hello_recovers_and_continues(rig_factory):
+    rig = rig_factory()
+    assert rig.worker.connect().ok
+    assert rig.wait(lambda: len(rig.samples) > 10)
+    rig.emu.reset(boot_delay=0.5)
+    assert rig.wait(lambda: rig.worker.monitor.state == LinkState.STALE, 2.0)
+    assert rig.wait(lambda: rig.worker.monitor.mcu_resets == 1
+                    and rig.worker.monitor.state == LinkState.OK, 5.0)
+    time.sleep(0.1)
+    snap = rig.worker.snapshot()
+    assert snap['frames_lost'] == 0 and snap['reconnects'] == 0
+    angles = [s.input_angle for s, _ in rig.samples]
+    assert all(b - a >= -1e-9 for a, b in zip(angles, angles[1:]))
+
+
+def test_delayed_frames_are_not_lost(rig_factory):
+    rig = rig_factory()
+    assert rig.worker.connect().ok
+    assert rig.wait(lambda: len(rig.samples) > 10)
+    n0 = len(rig.samples)
+    rig.emu.delay(0.05, 0.5)
+    time.sleep(0.8)
+    snap = rig.worker.snapshot()
+    assert snap['frames_lost'] == 0 and snap['mcu_restarts'] == 0
+    assert snap['crc_errors'] == 0 and snap['decode_errors'] == 0
+    assert len(rig.samples) - n0 > 0.6 * RATE
