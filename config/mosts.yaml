@@ -61,10 +61,13 @@
       rated_voltage: 12.0             # [V], paper
       # Equivalent inertia at the motor shaft, paper §5.3 (0.01 kg m^2)
       equivalent_inertia: 0.01        # J_eq [kg m^2], paper
-      # Bearing/brush friction at the motor / S-CVT input shaft: the paper's measured run
-      # shows ~4 A at start (K_t * 4 A = 0.066 Nm). The paper's ideal simulation has none:
-      # the plant applies it only with losses on (PlantOptions.bearing_friction). chosen
-      friction_torque: 0.066          # [Nm]
+      # Bearing/brush friction at the motor / S-CVT input shaft, applied by the plant only
+      # with losses on (PlantOptions.bearing_friction). The paper's measured run draws
+      # ~4 A at start (K_t * 4 A = 0.066 Nm); the spin loss of the six contacts at the
+      # level of Fig. 8 (mean 0.072 Nm at 3000 rpm, i.e. scvt.mu_kinetic ~ 0.035) alone
+      # is 0.070 Nm = 4.3 A at the input at 7000 rpm and theta = 0, so no separate
+      # friction is left to explain. Kept as a term; 0 by default. chosen
+      friction_torque: 0.0            # [Nm]
       # Rotor inertia of each 150 W motor of the differential-drive baseline (the paper
       # gives none; a 150 W, 40 mm brushed motor, e.g. maxon RE 40: 142 g cm^2). The
       # MOSTS motor uses equivalent_inertia (motor + S-CVT input side). chosen

@@ -25,15 +25,19 @@ def cfg(name: str) -> str:
     return os.path.join(CONFIG, name)
 
 
-def ros_args(*param_files: str, params: dict | None = None, remaps: dict | None = None):
+def ros_args(*param_files: str, params: dict | None = None, remaps: dict | None = None,
+             node: str = ''):
+    """--ros-args for a node; `params` become node-specific `-p node:name:=value`, which
+    override the node's section of a parameter file (a plain `-p` would lose to it)."""
     args = ['--ros-args']
+    prefix = f'{node}:' if node else ''
     for f in param_files:
         if os.path.isfile(f):
             args += ['--params-file', f]
     for k, v in (params or {}).items():
         if isinstance(v, bool):
             v = 'true' if v else 'false'
-        args += ['-p', f'{k}:={v}']
+        args += ['-p', f'{prefix}{k}:={v}']
     for k, v in (remaps or {}).items():
         args += ['-r', f'{k}:={v}']
     return args
@@ -80,17 +84,19 @@ class Graph:
         phys = cfg('mosts.yaml')
         if o.hardware == 'sim':
             self._start('plant', 'mosts_sim', 'plant', ros_args(
-                phys, cfg('plant.yaml'),
+                phys, cfg('plant.yaml'), node='plant',
                 params={'publish_clock': o.use_sim_time, 'real_time_factor': o.real_time_factor,
                         **self._extra('plant')}))
         elif o.hardware in ('hil', 'robot'):
             port = o.port or os.path.join(self.log_dir, 'mosts-mcu')
             if o.hardware == 'hil':
-                self._start('mcu_emulator', 'mosts_sim', 'mcu_emulator', ros_args(
-                    phys, cfg('mcu_emulator.yaml'),
-                    params={'link': port, **self._extra('mcu_emulator')}))
+                emu = ['--config', cfg('mcu_emulator.yaml'), '--driver-config', cfg('driver.yaml'),
+                       '--port', port]
+                for k, v in self._extra('mcu_emulator').items():
+                    emu += [f'--{k.replace("_", "-")}', str(v)]
+                self._start('mcu_emulator', 'mosts_sim', 'mcu_emulator', emu)
             self._start('driver', 'mosts_driver', 'driver', ros_args(
-                phys, cfg('driver.yaml'),
+                phys, cfg('driver.yaml'), node='driver',
                 params={'port': port, 'autostart': True, **self._extra('driver')}))
         else:
             raise ValueError(f'unknown hardware option {o.hardware!r}')
@@ -100,18 +106,18 @@ class Graph:
         phys = cfg('mosts.yaml')
         st = {'use_sim_time': o.use_sim_time}
         self._start('shift_controller', 'scvt_control', 'shift_controller', ros_args(
-            phys, cfg('shift_controller.yaml'),
-            params={**st, 'control_rate': o.control_rate, **self._extra('shift_controller')}))
+            phys, cfg('shift_controller.yaml'), node='shift_controller',
+            params={**st, 'rate': o.control_rate, **self._extra('shift_controller')}))
         self._start('pivot_sequencer', 'scvt_control', 'pivot_sequencer', ros_args(
-            phys, cfg('pivot_sequencer.yaml'), params={**st, **self._extra('pivot_sequencer')}))
+            phys, cfg('pivot_sequencer.yaml'), node='pivot_sequencer', params={**st, **self._extra('pivot_sequencer')}))
         self._start('variator_planner', 'scvt_control', 'variator_planner', ros_args(
-            phys, cfg('variator_planner.yaml'), params={**st, **self._extra('variator_planner')}))
+            phys, cfg('variator_planner.yaml'), node='variator_planner', params={**st, **self._extra('variator_planner')}))
 
     def start_recorder(self):
         o = self.opts
         bag = o.bag or os.path.join(self.log_dir, 'bag')
         self._start('recorder', 'scvt_control', 'recorder', ros_args(
-            cfg('recorder.yaml'),
+            cfg('recorder.yaml'), node='recorder',
             params={'use_sim_time': o.use_sim_time, 'output': bag, **self._extra('recorder')}))
         return bag
 

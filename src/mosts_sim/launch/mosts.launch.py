@@ -68,7 +68,7 @@ def generate_launch_description():
         Node(package='scvt_control', executable='shift_controller', name='shift_controller',
              output='screen',
              parameters=[params_file, cfg('scvt_control', 'shift_controller.yaml'),
-                         sim_time_hw, {'control_rate': rate}]),
+                         sim_time_hw, {'rate': rate}]),
         Node(package='scvt_control', executable='pivot_sequencer', name='pivot_sequencer',
              output='screen',
              parameters=[params_file, cfg('scvt_control', 'pivot_sequencer.yaml'), sim_time_hw]),

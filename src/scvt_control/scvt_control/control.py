@@ -16,14 +16,16 @@ Case A (default) k1 = 100, k2 = 20 (ω_n = 10 rad/s); case B k1 = 50, k2 = 10√
 About the paper's settling times (0.7 s case A, 1.2 s case B, "time to reach the zero
 tracking error", read off Fig. 10a). With ė(0) = 0 a critically damped error is
 e0 (1 + ω_n t) e^(−ω_n t) and reaches 1 % of e0 at ω_n t ≈ 6.64: 0.66 s (A), 0.94 s
-(B). In the paper's test ė(0) ≠ 0: θ̇(0) = 0 but θ̇_d(0) = (π/3)(π/2) cos φ = 0.58 rad/s,
-so the error first grows to a peak (≈ −0.026 rad in A, −0.036 rad in B; Fig. 10a's
-axis reaches −0.06) and then decays as (e0 + (ė0 + ω_n e0) t) e^(−ω_n t). Its time to
-1 % of the peak is ≈ 0.76 s (A) and ≈ 1.07 s (B); to 1 % of the tiny e0 = −0.0075 rad
-≈ 0.90 s / 1.32 s. The ratio of the paper's two figures, 1.2/0.7 = 1.7, is larger than
-the √2 = 1.41 the two ω_n allow for any fixed threshold; the paper's 1.2 s is an
-eyeball reading of a curve that approaches zero slowly (case B's tail). The tests
-compute and print these figures (tests/test_control.py); none are hard-coded.
+(B). In the paper's test ė(0) ≠ 0: θ̇(0) = 0 but θ̇_d(0) = (π/3)(π/2) cos φ = 1.16 rad/s,
+so the error e(t) = (e0 + (ė0 + ω_n e0) t) e^(−ω_n t) first grows from e0 = −0.0074 rad
+to a peak of −0.048 rad (A) / −0.066 rad (B) — exactly the −0.06 rad scale of Fig. 10a,
+which supports the "+φ" reading — and then decays without overshoot. Measured on this
+model (continuous-time law): 1 % of the peak after 0.76 s (A) and 1.08 s (B); 1 % of
+the small e0 after 0.97 s / 1.42 s. The paper's 0.7 s matches the first measure; its
+1.2 s for case B is longer than the 1.08 s it gives: for any fixed threshold the two
+cases' times scale as ω_nA/ω_nB = √2 (1.08/0.76 = 1.42), while 1.2/0.7 = 1.71. The
+paper's figures are eyeball readings of where the curves look flat (case B's slow tail);
+we report ours as measured (tests/test_control.py prints them; none are hard-coded).
 """
 from __future__ import annotations
 
@@ -418,11 +420,14 @@ def simulate_shift(p: ScvtParams, law: Optional[ShiftControlLaw], t_end: float,
                    input_force: float = 1.0, output_force: float = 1.0,
                    reference: Optional[Callable[[float], tuple]] = None,
                    dt: float = 1e-3, control_period: float | None = None) -> SimulationResult:
-    """Integrate eq. 3 with RK4 at ``dt``; the law runs every ``control_period`` (zero-order
-    hold, like the 1 kHz node; default ``dt``) or, with ``control_period=0``, inside every
-    RK4 stage (continuous-time law, as in the paper's simulation). ``law=None`` is open loop (F_s = 0). ``reference(t)``
-    returns (θ_d, θ̇_d, θ̈_d); default the paper's with φ from the forces. Stops early if
-    θ leaves (−π/2, π/2) (open-loop divergence)."""
+    """Integrate eq. 3 with RK4 at ``dt``; the law runs every ``control_period``.
+
+    ``control_period`` > 0: zero-order hold, like the 1 kHz node (default ``dt``);
+    ``control_period=0``: the law inside every RK4 stage (continuous-time law, as in
+    the paper's simulation). ``law=None`` is open loop (F_s = 0). ``reference(t)``
+    returns (θ_d, θ̇_d, θ̈_d); default the paper's with φ from the forces. Stops early
+    if θ leaves (−π/2, π/2) (open-loop divergence).
+    """
     phi = model.equilibrium_angle(input_force, output_force)
     if reference is None:
         def reference(t, _phi=phi):

@@ -83,7 +83,7 @@ class MotorParams:
     armature_inductance: float = 1.0e-4
     rated_voltage: float = 12.0
     equivalent_inertia: float = 0.01
-    friction_torque: float = 0.066
+    friction_torque: float = 0.0
     rotor_inertia: float = 1.42e-5
 
     def __post_init__(self):

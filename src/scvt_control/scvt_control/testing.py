@@ -111,7 +111,8 @@ class NodeProcess:
         return self.proc.poll() is None
 
     def output(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         with open(self.log_path, 'rb') as fh:
             return fh.read().decode('utf-8', 'replace')
 

@@ -6,6 +6,20 @@ Not the project's plant (that is mosts_sim); a minimal stand-in so the shift con
 can be tested across processes over DDS. The shifting actuator: MODE_FORCE applies F_s,
 MODE_HOLD locks θ (θ̇ = 0); HOLD also after 200 ms without a command and at start.
 
+Time: real time by default (a 1 kHz steady timer integrates up to the wall clock, at
+most 50 ms per tick). ``--lockstep``: one 1 ms step per received command stamped after the
+last published state (the state is published after each step, and at 100 Hz while no
+command comes), so CPU starvation on a
+loaded machine slows the closed loop down instead of letting the unstable open loop run
+with a stale force; stamps are then the simulated time.
+
+``--track-paper``: the plant also publishes the paper's tracking reference (MODE_TRACK,
+θ_d = (π/3) sin(π t/2 + φ)) on scvt/shift_reference after every step, its clock t
+starting at the first FORCE command (before that θ_d(0)); ``--trace FILE`` writes
+(t, θ, θ_d, mode) after every step (not the keep-alive re-publications) to FILE (CSV)
+at exit. Reference and plant share one
+process and one simulated clock, so process stalls cannot skew them.
+
 Forces: ``--forces state`` publishes the constant F_i, F_o (``--fi``, ``--fo``) in
 ScvtState; ``--forces estimate`` publishes NaN there (like hardware) and a motor current
 and output-shaft speeds from which scvt_control.estimator.ForceEstimator (ideal motor,
@@ -21,9 +35,12 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
+from builtin_interfaces.msg import Time
+
 from scvt_control import model, vehicle
 from scvt_control.params import load_parameters
-from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand
+from scvt_control.control import paper_reference
+from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand, ShiftReference
 
 STEP = 1e-3
 
@@ -59,7 +76,21 @@ class TestPlant(Node):
                                                qos_profile_sensor_data)
         self.create_subscription(ShiftCommand, 'scvt/shift_command', self.on_cmd,
                                  QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        self.create_timer(1.0 / a.rate, self.tick, clock=self.steady)
+        self.track_paper = a.track_paper
+        self.track_start = None
+        self.trace_path = a.trace
+        self.trace = []
+        self.phi = model.equilibrium_angle(self.fi, self.fo)
+        self.ref_pub = self.create_publisher(
+            ShiftReference, 'scvt/shift_reference',
+            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self.lockstep = a.lockstep
+        self.last_publish = 0.0
+        self.last_publish_ros = 0
+        if self.lockstep:
+            self.create_timer(0.01, self.keepalive, clock=self.steady)
+        else:
+            self.create_timer(1.0 / a.rate, self.tick, clock=self.steady)
         self.get_logger().info(f'test plant up: theta0={self.theta} F_i={self.fi} F_o={self.fo}')
 
     def now(self):
@@ -71,6 +102,23 @@ class TestPlant(Node):
             self.mode, self.fs = msg.mode, msg.shifting_force
         else:
             self.mode, self.fs = ShiftCommand.MODE_HOLD, 0.0
+        if self.track_paper and self.track_start is None and \
+                msg.mode == ShiftCommand.MODE_FORCE:
+            self.track_start = self.t_sim
+        if self.lockstep:
+            # step only for commands stamped after our last state went out: commands
+            # that queued up while this process was stalled were computed from an old
+            # state and would each be taken as a 1 ms step (time that never passed here)
+            stamp = msg.header.stamp.sec * 1000000000 + msg.header.stamp.nanosec
+            if stamp >= self.last_publish_ros:
+                self.step(STEP)
+                self.publish()
+
+    def keepalive(self):
+        if self.now() - self.last_publish > 0.009:
+            if self.last_cmd is None or self.now() - self.last_cmd > 0.2:
+                self.mode = ShiftCommand.MODE_HOLD
+            self.publish(record=False)
 
     def tick(self):
         now = self.now()
@@ -83,7 +131,17 @@ class TestPlant(Node):
             n += 1
         if n == 50:
             self.t_sim = target
-        stamp = self.get_clock().now().to_msg()
+        self.publish()
+
+    def publish(self, record=True):
+        self.last_publish = self.now()
+        self.last_publish_ros = self.get_clock().now().nanoseconds
+        if self.lockstep:
+            t = self.t_sim + 1.0   # simulated time (offset: stamp 0 means 'unstamped')
+            ns = int(round(t * 1e9))
+            stamp = Time(sec=ns // 1000000000, nanosec=ns % 1000000000)
+        else:
+            stamp = self.get_clock().now().to_msg()
         s = ScvtState()
         s.header.stamp = stamp
         s.header.frame_id = 'base_link'
@@ -103,6 +161,23 @@ class TestPlant(Node):
         m.armature_current = self.current
         m.speed = self.motor_speed
         self.motor_pub.publish(m)
+        if self.track_paper:
+            tr = 0.0 if self.track_start is None else self.t_sim - self.track_start
+            r = ShiftReference()
+            r.header.stamp = stamp
+            r.mode = ShiftReference.MODE_TRACK
+            r.variator_angle, r.variator_velocity, r.variator_acceleration = \
+                paper_reference(tr, self.phi)
+            self.ref_pub.publish(r)
+            if record and self.trace_path and self.track_start is not None:
+                self.trace.append((tr, self.theta, r.variator_angle, self.mode))
+
+    def write_trace(self):
+        if self.trace_path:
+            with open(self.trace_path, 'w') as fh:
+                fh.write('t,theta,theta_d,mode\n')
+                for row in self.trace:
+                    fh.write('%.6f,%.9f,%.9f,%d\n' % row)
 
     def step(self, h):
         self.t_sim += h
@@ -137,6 +212,9 @@ def main(argv=None):
     ap.add_argument('--motor-speed', type=float, default=700.0)
     ap.add_argument('--output-speed', type=float, default=40.0)
     ap.add_argument('--rate', type=float, default=1000.0)
+    ap.add_argument('--lockstep', action='store_true')
+    ap.add_argument('--track-paper', action='store_true')
+    ap.add_argument('--trace', default='')
     a, ros_args = ap.parse_known_args(argv)
     rclpy.init(args=[sys.argv[0]] + ros_args)
     node = TestPlant(a)
@@ -145,6 +223,7 @@ def main(argv=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        node.write_trace()
         node.destroy_node()
         rclpy.try_shutdown()
 

@@ -1,5 +1,4 @@
 """Shift control law (eqs. 23-28), supervisor, and the paper's tracking test (Figs. 9-10)."""
-import dataclasses
 import math
 
 import numpy as np
@@ -265,3 +264,15 @@ def test_supervisor_bad_timeouts():
         ShiftSupervisor(P, state_timeout=0.0)
     with pytest.raises(ValueError):
         ShiftSupervisor(P, reference_timeout=math.nan)
+
+
+def test_plot_script_writes_figures(tmp_path, capsys):
+    from scvt_control.plots import shift_tracking
+    assert shift_tracking.main([str(tmp_path), '--t-end', '2.0']) == 0
+    for name in ('fig9_shift_tracking.png', 'fig10_error_control.png'):
+        f = tmp_path / name
+        assert f.is_file() and f.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    out = capsys.readouterr().out
+    assert 'case A' in out and 'overshoot False' in out
+    with pytest.raises(SystemExit):
+        shift_tracking.main([str(tmp_path), '--t-end', '-1'])

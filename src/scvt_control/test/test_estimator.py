@@ -1,7 +1,6 @@
 """Force estimator: F_i, F_o from motor current/speed and output-shaft speeds."""
 import math
 
-import numpy as np
 import pytest
 
 from scvt_control import model, vehicle

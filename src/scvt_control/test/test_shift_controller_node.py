@@ -13,10 +13,12 @@ import sys
 import threading
 import time
 
+import numpy as np
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -43,6 +45,11 @@ class Probe:
         self.state = None
         self.status = None
         self.cmds = []
+        self.trace = None
+        self.t_ref = None
+        self.state_reference = None
+        self.diagnostics = []
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
         self.node.create_subscription(ScvtState, 'scvt/state', self._on_state,
                                       qos_profile_sensor_data)
         self.node.create_subscription(ShiftControllerStatus, 'shift_controller/status',
@@ -68,6 +75,24 @@ class Probe:
     def _on_state(self, msg):
         with self.lock:
             self.state = msg
+            ref = self.state_reference
+        if ref is not None:   # reference as a function of the plant's (simulated) time
+            t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            if self.t_ref is None:
+                self.t_ref = t
+            r = ref(t - self.t_ref)
+            self.ref_pub.publish(r)
+            with self.lock:
+                if self.trace is not None:
+                    running = self.status is not None and \
+                        self.status.state == ShiftControllerStatus.STATE_RUNNING
+                    self.trace.append((t - self.t_ref, running,
+                                       msg.variator_angle - r.variator_angle))
+
+    def _on_diag(self, msg):
+        with self.lock:
+            self.diagnostics.extend(st for st in msg.status
+                                    if st.name.startswith('shift_controller'))
 
     def _on_status(self, msg):
         with self.lock:
@@ -93,6 +118,17 @@ class Probe:
             time.sleep(0.02)
         return False
 
+    def regulate(self, target, tol=2e-3, timeout=15.0):
+        """Send a REGULATE target (re-sent every 0.2 s: discovery may still be under way,
+        and the topic is not latched) until the variator settles there."""
+        pred = _converged(target, tol)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.reference(target)
+            if self.wait(pred, 0.2):
+                return True
+        return False
+
     def call(self, client, request, timeout=10.0):
         assert client.wait_for_service(timeout_sec=timeout)
         fut = client.call_async(request)
@@ -114,8 +150,9 @@ class Probe:
         self.node.destroy_node()
 
 
-def _start_plant(args, log_dir):
+def _start_plant(args, log_dir, lockstep=True):
     log = open(os.path.join(log_dir, 'shift_test_plant.log'), 'wb')
+    args = [*args, '--lockstep'] if lockstep else list(args)
     proc = subprocess.Popen([sys.executable, os.path.join(HERE, 'shift_test_plant.py'), *args],
                             stdout=log, stderr=subprocess.STDOUT,
                             env=testing.ros_env(DOMAIN), start_new_session=True)
@@ -180,10 +217,7 @@ def test_closed_loop_regulation_then_hold_when_plant_stops(ros):
         with ros.lock:
             assert all(m == ShiftCommand.MODE_HOLD for _, m, _ in ros.cmds)
         target = 0.5
-        for _ in range(5):
-            ros.reference(target)
-            time.sleep(0.05)
-        assert ros.wait(_converged(target, 2e-3), 15), \
+        assert ros.regulate(target), \
             f'no convergence: state={ros.state}, status={ros.status}\n{ctrl.output()}'
         st = ros.status
         assert st.phi == pytest.approx(math.pi / 4)
@@ -192,8 +226,7 @@ def test_closed_loop_regulation_then_hold_when_plant_stops(ros):
         assert st.loop_period > 0
 
         # a second target, through the saddle's other side of phi = 45 deg
-        ros.reference(1.0)
-        assert ros.wait(_converged(1.0, 2e-3), 15), f'state={ros.state}'
+        assert ros.regulate(1.0), f'state={ros.state}'
 
         # NaN / out-of-range reference: refused, HOLD (FAULT), nothing non-finite sent
         ros.reference(math.nan)
@@ -204,8 +237,7 @@ def test_closed_loop_regulation_then_hold_when_plant_stops(ros):
             assert all(math.isfinite(f) for _, _, f in ros.cmds)
             assert ros.cmds[-1][1] == ShiftCommand.MODE_HOLD
         assert ros.state.variator_velocity == 0.0      # held
-        ros.reference(0.6)
-        assert ros.wait(_converged(0.6, 2e-3), 15), f'state={ros.state}'
+        assert ros.regulate(0.6), f'state={ros.state}'
 
         # plant stops publishing: HOLD and STALE (timeout 50 ms + generous margin)
         t_stop = time.monotonic()
@@ -223,10 +255,15 @@ def test_closed_loop_regulation_then_hold_when_plant_stops(ros):
         print(f'\nHOLD {cmds[k][0] - t_stop:.3f} s after the plant process was told to stop')
         assert cmds[k][0] - t_stop < 2.0
         assert ctrl.wait_for_output('HOLD: scvt/state stale', 5)
+        # ... and reported on /diagnostics (1 Hz) as an error naming the staleness
+        with ros.lock:
+            ros.diagnostics.clear()
+        assert ros.wait(lambda pr: any(d.level == DiagnosticStatus.ERROR and 'stale' in d.message
+                                       for d in pr.diagnostics), 5), ros.diagnostics
 
         # the plant comes back: the controller recovers by itself
         plant, plog = _start_plant(['--theta0', '0.6'], ctrl.log_dir)
-        assert ros.wait(_converged(0.6, 2e-3), 20), f'no recovery: {ros.status}'
+        assert ros.regulate(0.6, timeout=20), f'no recovery: {ros.status}'
     finally:
         _stop(plant, plog)
         rc = ctrl.stop()
@@ -235,10 +272,68 @@ def test_closed_loop_regulation_then_hold_when_plant_stops(ros):
     assert 'Traceback' not in out, out
 
 
+def test_paper_tracking_test_over_dds(ros):
+    """The paper's test (theta0 = 42 deg, F_i = F_o = 1 N, theta_d = pi/3 sin(pi t/2 + phi))
+    with the controller and the plant in separate processes. The plant publishes the
+    reference on its own simulated clock (lockstep) and traces theta - theta_d; the trace
+    must follow the model's (control.simulate_shift, case A, 1 kHz sampled loop).
+    The controller's delay compensation is off: in lockstep the loop delay is one to two
+    steps, not the half period it assumes."""
+    from scvt_control import control
+    from scvt_control.params import load_parameters
+    duration = 3.0
+    # Timeouts 0.5 s here: on a loaded machine the plant process stalls > 50 ms now and
+    # then; the controller then rightly HOLDs, and a HOLD (which locks the variator, its
+    # velocity of ~1 rad/s going to 0) kicks the error by ~0.04 rad. In lockstep a stalled
+    # plant does not advance, so waiting longer is harmless; staleness itself is tested
+    # with the default 50 ms above.
+    ctrl = _controller(['-p', 'shift_controller:force_source:=state',
+                        '-p', 'shift_controller:delay_compensation:=false',
+                        '-p', 'shift_controller:state_timeout:=0.5',
+                        '-p', 'shift_controller:force_timeout:=0.5',
+                        '-p', 'shift_controller:reference_timeout:=0.5'], name='ctrl_track')
+    trace_path = os.path.join(ctrl.log_dir, 'trace.csv')
+    plant, plog = _start_plant(['--theta0', repr(control.PAPER_INITIAL_ANGLE), '--track-paper',
+                                '--trace', trace_path], ctrl.log_dir)
+    try:
+        assert ctrl.wait_for_output('shift_controller running', 20), ctrl.output()
+
+        def advanced(pr):
+            s = pr.state
+            return s is not None and s.header.stamp.sec + s.header.stamp.nanosec * 1e-9 \
+                > 1.0 + duration + 1.0
+        assert ros.wait(advanced, 90), 'plant did not advance'
+    finally:
+        _stop(plant, plog)
+        ctrl.stop()
+    data = np.loadtxt(trace_path, delimiter=',', skiprows=1, ndmin=2)
+    m = data[:, 0] <= duration
+    t, theta, theta_d, mode = data[m, 0], data[m, 1], data[m, 2], data[m, 3]
+    e = theta - theta_d
+    held = int(np.sum(mode == ShiftCommand.MODE_HOLD))
+    p = load_parameters().scvt
+    sim = control.simulate_shift(p, control.ShiftControlLaw(p), duration,
+                                 control.PAPER_INITIAL_ANGLE, control_period=1e-3)
+    dev = np.abs(e - np.interp(t, sim.t, sim.error))
+    late = t > 1.5
+    print(f'\nDDS tracking: peak error {e.min():.4f} rad (model {sim.error.min():.4f}), '
+          f'max |e| after 1.5 s {np.abs(e[late]).max():.2e} rad, deviation from the model '
+          f'median {np.median(dev):.1e} max {dev.max():.1e} rad; {len(t)} steps, {held} held')
+    assert len(t) > 0.9 * duration / 1e-3
+    assert held <= 2, f'{held} steps were taken in HOLD'
+    assert dev.max() < 0.02             # lockstep loop delay is 1-3 steps, not the model's ZOH
+    assert np.median(dev) < 5e-3
+    assert np.abs(e[late]).max() < 0.01
+    assert -0.1 < e.min() < -0.02          # the paper-like error dip (model: -0.048)
+    assert e.max() < 5e-3                  # no overshoot beyond loop noise
+
+
 def test_estimated_forces_gains_and_hold_service(ros):
     ros.state = ros.status = None
-    ctrl = _controller(['-p', 'shift_controller:estimator.motor_friction:=false'],
-                       name='ctrl_estimate')
+    # (timeouts 0.5 s: see test_paper_tracking_test_over_dds; staleness is tested above)
+    ctrl = _controller(['-p', 'shift_controller:estimator.motor_friction:=false',
+                        '-p', 'shift_controller:state_timeout:=0.5',
+                        '-p', 'shift_controller:force_timeout:=0.5'], name='ctrl_estimate')
     # F_o from the reflected paper load, here at a crawl (wheel 2.5 mrad/s, inside the
     # load's tanh smoothing: F_o = 31.5 N * tanh(0.05) = 1.57 N, so the open-loop pole
     # stays near the paper's ~12 1/s; at full load it is ~58 1/s and a loaded 2-core
@@ -248,13 +343,39 @@ def test_estimated_forces_gains_and_hold_service(ros):
     try:
         assert ctrl.wait_for_output('shift_controller running', 20), ctrl.output()
         assert ros.wait(lambda pr: pr.state is not None, 20)
-        ros.reference(0.45)
-        assert ros.wait(_converged(0.45, 2e-3), 15), f'{ros.status}\n{ctrl.output()}'
+        assert ros.regulate(0.45), f'{ros.status}\n{ctrl.output()}'
         st = ros.status
         assert math.isnan(ros.state.input_force)           # hardware-like: no force sensors
         assert st.input_force == pytest.approx(0.67, rel=1e-3)
         assert st.output_force == pytest.approx(2.5215 / 4.0 / 0.02 * math.tanh(0.05), rel=1e-2)
         assert st.phi == pytest.approx(math.atan2(0.67, st.output_force), rel=1e-3)
+
+        # running: /diagnostics reports OK with the loop figures
+        with ros.lock:
+            ros.diagnostics.clear()
+        assert ros.wait(lambda pr: any(d.level == DiagnosticStatus.OK and
+                                       {'rate_achieved_hz', 'saturated_steps'} <=
+                                       {kv.key for kv in d.values}
+                                       for d in pr.diagnostics), 5), ros.diagnostics
+        # saturation is reported, not hidden: a force limit (0.04 N) below the demand of a
+        # step 0.45 -> 0.40 rad (about 0.053 N at first) but above the force the saddle
+        # needs in between (< 0.034 N), so the variator still gets there
+        with ros.lock:
+            ros.diagnostics.clear()
+        assert ros.set_double('scvt.shifting_force_max', 0.04).successful
+        seen = []
+
+        def saturated(pr):
+            if pr.status.saturated:
+                seen.append((pr.status.shifting_force, pr.status.shifting_force_demand))
+            return bool(seen)
+        ros.reference(0.40)
+        assert ros.wait(saturated, 5)
+        assert seen[0][0] == pytest.approx(-0.04) and seen[0][1] < -0.04
+        assert ros.regulate(0.40)
+        assert ros.wait(lambda pr: any(d.level == DiagnosticStatus.WARN and 'saturated' in
+                                       d.message for d in pr.diagnostics), 5), ros.diagnostics
+        assert ros.set_double('scvt.shifting_force_max', 5.0).successful
 
         # gains: an unstable set is refused with a reason, case B accepted
         res = ros.set_double('k1', -5.0)
@@ -263,8 +384,7 @@ def test_estimated_forces_gains_and_hold_service(ros):
         assert not res.successful
         assert ros.set_double('k1', 50.0).successful
         assert ros.set_double('k2', 10.0 * math.sqrt(2.0)).successful
-        ros.reference(0.40)
-        assert ros.wait(_converged(0.40, 2e-3), 15), f'{ros.state}\n{ros.status}\n{_log(ctrl)}'
+        assert ros.regulate(0.43), f'{ros.state}\n{ros.status}\n{_log(ctrl)}'
 
         # hold service: HOLD while requested, released afterwards
         assert ros.call(ros.hold, SetBool.Request(data=True)).success
@@ -273,9 +393,9 @@ def test_estimated_forces_gains_and_hold_service(ros):
                         and pr.cmds[-1][0] > t0, 5)
         ros.reference(0.5)
         time.sleep(0.3)
-        assert abs(ros.state.variator_angle - 0.40) < 3e-3      # locked, not moving
+        assert abs(ros.state.variator_angle - 0.43) < 3e-3      # locked, not moving
         assert ros.call(ros.hold, SetBool.Request(data=False)).success
-        assert ros.wait(_converged(0.5, 2e-3), 15), f'{ros.state}\n{ros.status}\n{_log(ctrl)}'
+        assert ros.regulate(0.5), f'{ros.state}\n{ros.status}\n{_log(ctrl)}'
     finally:
         _stop(plant, plog)
         rc = ctrl.stop()

@@ -19,7 +19,8 @@ use_sim_time) feed the estimator's derivatives and stamp the outputs.
 from __future__ import annotations
 
 import math
-import time
+import signal
+import threading
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -27,9 +28,10 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 ParameterType, SetParametersResult)
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import SetBool
 
 from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand, ShiftControllerStatus, \
@@ -337,7 +339,10 @@ class ShiftController(Node):
                 self.get_logger().info('closed loop running', throttle_duration_sec=self._throttle)
             self._was_hold = False
             th, thd = sup.state
-            _, td, tdd, tddd = sup.reference
+            track, td, tdd, tddd = sup.reference
+            if track:   # the reference arrived `age` ago: move it along its derivatives
+                age = min(max(now - sup.reference_time, 0.0), sup.reference_timeout)
+                td, tdd = td + (tdd + 0.5 * tddd * age) * age, tdd + tddd * age
             out = self._law.compute(th, thd, fi, fo, td, tdd, tddd)
             if not math.isfinite(out.shifting_force):   # cannot happen with valid inputs
                 cmd.mode = ShiftCommand.MODE_HOLD
@@ -412,12 +417,30 @@ class ShiftController(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    """Spin until SIGINT/SIGTERM.
+
+    Signals set a flag the spin loop checks (at least every 0.1 s, in practice every
+    tick) instead of letting rclpy shut the context down under a running wait set:
+    with rclpy 7.1.6 that race surfaces as an RCLError traceback ("failed to
+    initialize wait set: the given context is not valid") instead of
+    ExternalShutdownException.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+
+    def _on_signal(signum, frame):
+        stop.set()
+
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
     node = None
     rc = 0
     try:
         node = ShiftController()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as exc:   # refused start-up parameters
