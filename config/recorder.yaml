@@ -1,8 +1,9 @@
 # recorder node (scvt_control/recorder): what to record and how.
 recorder:
   ros__parameters:
-    # Bag directory to create; empty -> bags/mosts_<UTC time> in the working directory.
-    output: ''
+    # output (bag directory to create; default bags/mosts_<UTC time> in the working
+    # directory) is per run, so it is NOT set here: a node-specific entry of a params
+    # file takes precedence over a command-line `-p output:=...` (wildcard) in rcl.
     # Everything the energy account (energy_report) and the paper's figures need.
     topics:
       - scvt/state

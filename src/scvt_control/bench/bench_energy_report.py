@@ -47,11 +47,15 @@ def main():
         print(f'bag: {n} messages, {size / 1e6:.1f} MB on disk ({args.storage}), '
               f'written in {t_write:.1f} s ({n / t_write:,.0f} msgs/s)')
         print(f'open/scan only:            {t_open:7.3f} s  {n / t_open:12,.0f} msgs/s')
-        t0 = time.perf_counter()
-        fast, _r, _b = report(path, baseline=False)
-        t_fast = time.perf_counter() - t0
+        times = []
+        for _ in range(3):          # best of 3: the machine is shared
+            t0 = time.perf_counter()
+            fast, _r, _b = report(path, baseline=False)
+            times.append(time.perf_counter() - t0)
+        t_fast = min(times)
         print(f'energy_report, bulk path:  {t_fast:7.3f} s  {n / t_fast:12,.0f} msgs/s '
-              f'(goal >= 500,000)   E = {fast["energy"]:.6f} J')
+              f'(goal >= 500,000; best of 3, worst {n / max(times):,.0f})   '
+              f'E = {fast["energy"]:.6f} J')
         t0 = time.perf_counter()
         withb, _r, _b = report(path, baseline=True)
         t_b = time.perf_counter() - t0

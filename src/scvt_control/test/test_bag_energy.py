@@ -120,8 +120,9 @@ def test_bulk_layouts_match_the_deserializer(store):
 
 
 def test_layout_change_falls_back_to_generic(tmp_path, store):
-    """A frame_id that changes length mid-bag breaks the fixed layout: the generic path
-    must take over and decode every message correctly."""
+    """A frame_id that changes length mid-bag breaks the single fixed layout: it is
+    detected, and the messages are decoded correctly (one layout per size, or the
+    generic path) -- identical to the per-message reference."""
     T = store.types['builtin_interfaces/msg/Time']
     H = store.types['std_msgs/msg/Header']
     M = store.types['scvt_msgs/msg/MotorState']
@@ -138,9 +139,14 @@ def test_layout_change_falls_back_to_generic(tmp_path, store):
         rec.write(h, k, r)
     rec.close()
     bag = open_bag(tmp_path / 'b')
-    arr = BagDecoder(bag).decode('/motor/state', ['armature_current'])
-    assert arr.method == 'generic'
+    dec = BagDecoder(bag)
+    arr = dec.decode('/motor/state', ['armature_current', 'header.frame_id'])
+    assert arr.method == 'bulk (2 layouts)'
     assert arr['armature_current'].tolist() == [float(k) for k in range(10)]
+    assert arr['header.frame_id'].tolist() == ['base_link'] * 5 + ['b'] * 5
+    ref = dec.decode('/motor/state', ['armature_current', 'header.frame_id'], generic=True)
+    assert ref.method == 'generic'
+    assert ref['header.frame_id'].tolist() == arr['header.frame_id'].tolist()
 
 
 def test_non_finite_samples_counted(tmp_path, store):

@@ -226,3 +226,53 @@ def test_metadata_count_disagreement_is_reported(tmp_path, store):
     (tmp_path / 'b' / 'metadata.yaml').write_text(yaml.safe_dump(doc))
     bag = open_bag(tmp_path / 'b')
     assert any('/motor/state' in i and 'metadata.yaml gives' in i for i in bag.issues)
+
+
+def test_old_sqlite3_layout_without_definitions(tmp_path, store):
+    """A Humble-style sqlite3 bag (no message_definitions table, no type hash column,
+    no metadata.yaml): types come from the built-in Jazzy + scvt_msgs store."""
+    import sqlite3
+    run = SyntheticRun(duration=2.0)
+    t = run.t
+    ns = STAMP0_NS + np.round(t * 1e9).astype(np.int64)
+    M = store.types['scvt_msgs/msg/MotorState']
+    msgs = bulk_serialize(store, 'scvt_msgs/msg/MotorState', M(_stamp(store, 0), 0., 0., 0.),
+                          t.size, {'header.stamp.sec': ns // 10**9,
+                                   'header.stamp.nanosec': ns % 10**9,
+                                   'armature_voltage': run.voltage(t),
+                                   'armature_current': run.current(t)})
+    (tmp_path / 'old').mkdir()
+    con = sqlite3.connect(tmp_path / 'old' / 'old_0.db3')
+    con.executescript('''
+        CREATE TABLE schema(schema_version INTEGER PRIMARY KEY, ros_distro TEXT NOT NULL);
+        CREATE TABLE metadata(id INTEGER PRIMARY KEY, metadata_version INTEGER NOT NULL,
+                              metadata TEXT NOT NULL);
+        CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL,
+                            serialization_format TEXT NOT NULL,
+                            offered_qos_profiles TEXT NOT NULL);
+        CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL,
+                              timestamp INTEGER NOT NULL, data BLOB NOT NULL);
+        INSERT INTO schema VALUES (3, 'humble');''')
+    con.execute('INSERT INTO topics VALUES (1, ?, ?, ?, ?)',
+                ('/motor/state', 'scvt_msgs/msg/MotorState', 'cdr', QOS_SENSOR))
+    con.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES (1, ?, ?)',
+                    [(int(a), b) for a, b in zip(ns, msgs)])
+    con.commit()
+    con.close()
+    acc, _r, bag = report(tmp_path / 'old', baseline=False)
+    assert bag.storage == 'sqlite3'
+    assert acc['energy'] == pytest.approx(run.energy_exact(), rel=1e-7)
+    assert any('no metadata.yaml' in i for i in bag.issues)
+
+
+def test_progress_bar_only_when_enabled(capsys):
+    from scvt_control.bag.energy_report import Progress
+    p = Progress(100, enabled=True)
+    p(50)
+    p(50)
+    p.close()
+    assert '100.0%' in capsys.readouterr().err
+    q = Progress(100, enabled=False)
+    q(100)
+    q.close()
+    assert capsys.readouterr().err == ''

@@ -16,7 +16,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 rclpy = pytest.importorskip('rclpy')
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from scvt_msgs.msg import MissionState, MotorState  # noqa: E402
+from scvt_msgs.msg import MissionState, MotorState, ScvtState, ShiftCommand  # noqa: E402
 
 from scvt_control.bag.storage import open_bag  # noqa: E402
 
@@ -41,10 +41,12 @@ def _out(proc):
         return fh.read().decode('utf8', 'replace')
 
 
-def _wait_subscribed(node, pub, proc, timeout=30.0):
+def _wait_subscribed(node, pub, proc, topic='/motor/state', timeout=60.0):
+    """Until THIS recorder process says it subscribed (a subscription count alone could
+    come from another process) and the publisher sees it."""
     t0 = time.monotonic()
-    while pub.get_subscription_count() == 0:
-        assert proc.alive(), proc.output()
+    while f'subscribed to {topic} ' not in _out(proc) or pub.get_subscription_count() == 0:
+        assert proc.alive(), _out(proc)
         assert time.monotonic() - t0 < timeout, 'recorder did not subscribe'
         rclpy.spin_once(node, timeout_sec=0.05)
     time.sleep(0.3)
@@ -134,17 +136,69 @@ def test_sigkill_loses_at_most_the_flush_period_and_salvage_restores(node, tmp_p
     assert cur == [float(k) for k in range(got)]
 
 
-def test_sigterm_closes_and_existing_output_is_refused(tmp_path):
+def test_parameters_validated_sigterm_closes_existing_output_refused(node, tmp_path):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
     proc = _start(tmp_path, 'term')
-    assert proc.wait_for_output('recording to', timeout=30), proc.output()
-    proc.signal(signal.SIGTERM)
-    proc.proc.wait(15)
-    rc = proc.stop()
+    try:
+        assert proc.wait_for_output('recording to', timeout=60), _out(proc)
+        client = AsyncParameterClient(node, 'recorder')
+        assert client.wait_for_services(timeout_sec=30.0)
+        results = []
+        for value in (-1.0, 1000.0, 0.25):
+            fut = client.set_parameters([Parameter('flush_period', value=value)])
+            rclpy.spin_until_future_complete(node, fut, timeout_sec=20.0)
+            results.append(fut.result().results[0])
+        assert [r.successful for r in results] == [False, False, True]
+        assert 'flush_period' in results[0].reason
+        fut = client.set_parameters([Parameter('storage', value='sqlite3')])   # read-only
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=20.0)
+        assert not fut.result().results[0].successful
+        proc.signal(signal.SIGTERM)
+        proc.proc.wait(30)
+    finally:
+        rc = proc.stop()
     assert rc == 0, _out(proc)
+    assert 'Traceback' not in _out(proc)
     assert (tmp_path / 'term' / 'metadata.yaml').exists()
     again = _start(tmp_path, 'term')
-    again.proc.wait(30)
-    again.stop()
+    try:
+        again.proc.wait(60)
+    finally:
+        again.stop()
     out = _out(again)
     assert again.proc.returncode != 0
     assert 'exists already' in out and 'Traceback' not in out
+
+
+def test_three_1khz_streams_at_once(node, tmp_path):
+    """scvt/state, motor/state and scvt/shift_command at 1 kHz each: none lost."""
+    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    pubs = [node.create_publisher(MotorState, 'motor/state', qos),
+            node.create_publisher(ScvtState, 'scvt/state', qos),
+            node.create_publisher(ShiftCommand, 'scvt/shift_command', qos)]
+    msgs = [MotorState(), ScvtState(), ShiftCommand()]
+    proc = _start(tmp_path, 'three')
+    n = 3000
+    try:
+        for p, topic in zip(pubs, ('/motor/state', '/scvt/state', '/scvt/shift_command')):
+            _wait_subscribed(node, p, proc, topic)
+        t0 = time.monotonic()
+        for k in range(n):
+            stamp = node.get_clock().now().to_msg()
+            for p, m in zip(pubs, msgs):
+                m.header.stamp = stamp
+                p.publish(m)
+            d = t0 + (k + 1) / 1000.0 - time.monotonic()
+            if d > 0:
+                time.sleep(d)
+        time.sleep(1.0)
+    finally:
+        rc = proc.stop()
+        for p in pubs:
+            node.destroy_publisher(p)
+    assert rc == 0, _out(proc)
+    bag = open_bag(tmp_path / 'three')
+    counts = {t: bag.topics[t].count for t in ('/motor/state', '/scvt/state',
+                                                '/scvt/shift_command')}
+    assert counts == dict.fromkeys(counts, n), counts

@@ -112,13 +112,13 @@ def _segments(t, bounds):
     n = t.size
     if n == 0:
         return []
-    starts = [(float(t[0]), -1, 0, 'before mission', '')]
+    starts = [(float(t[0]), -1, 0, 'before mission' if bounds else 'whole run', '')]
     starts += [(tc, idx, typ, SEGMENT_NAMES.get(typ, f'type {typ}'), label)
                for tc, idx, typ, label in bounds]
     segs = []
     for k, (ts, idx, typ, name, label) in enumerate(starts):
         has_next = k + 1 < len(starts)
-        te = starts[k + 1][0] if has_next else float(t[-1])
+        te = starts[k + 1][0] if has_next else max(ts, float(t[-1]))
         a = 0 if k == 0 else min(int(np.searchsorted(t, ts, 'left')), n - 1)
         b = min(int(np.searchsorted(t, te, 'left')), n - 1) if has_next else n - 1
         if k == 0 and b <= a:
@@ -168,9 +168,29 @@ def _sampling(t):
             'irregular_intervals': irregular}
 
 
-def baseline_energy(run: RunData, params, gear_ratio: float = 6.0):
-    """Differential-drive energy on the recorded wheel trajectory (H-SIM's model)."""
-    if run.wheel_t is None or len(run.wheel_t) < 2:
+def _smooth(t, x, window):
+    """Centred moving average over ``window`` seconds (on the sample grid)."""
+    if window <= 0 or t.size < 3:
+        return x
+    dt = float(np.median(np.diff(t)))
+    k = int(round(window / dt)) if dt > 0 else 1
+    if k < 2:
+        return x
+    kernel = np.ones(k) / k
+    pad = k // 2
+    xp = np.concatenate([np.full(pad, x[0]), x, np.full(k - 1 - pad, x[-1])])
+    return np.convolve(xp, kernel, mode='valid')
+
+
+def baseline_energy(run: RunData, params, gear_ratio: float = 6.0, smoothing: float = 0.02):
+    """Differential-drive energy on the recorded wheel trajectory (H-SIM's model).
+
+    The model differentiates the wheel speeds (computed torque), so the recorded speeds
+    are first smoothed by a ``smoothing``-second moving average (sensor noise and
+    quantization would otherwise turn into huge accelerations). Headline: the paper's
+    own load model (constant load torque + rotor inertia, as mosts_sim.batch reports
+    it); also with the 50 kg body's inertia at the wheels."""
+    if run.wheel_t is None or len(run.wheel_t) < 3:
         return {'available': False, 'reason': 'no wheel speeds recorded (scvt/state or '
                 'joint_states)'}
     try:
@@ -181,15 +201,25 @@ def baseline_energy(run: RunData, params, gear_ratio: float = 6.0):
     wl, wr = np.asarray(run.wheel_left, float), np.asarray(run.wheel_right, float)
     ok = np.isfinite(t) & np.isfinite(wl) & np.isfinite(wr)
     t, wl, wr = t[ok], wl[ok], wr[ok]
+    order = np.argsort(t, kind='stable')
+    t, wl, wr = t[order], wl[order], wr[order]
     keep = np.ones(t.size, bool)
     keep[1:] = np.diff(t) > 0
     t, wl, wr = t[keep], wl[keep], wr[keep]
+    wl, wr = _smooth(t, wl, smoothing), _smooth(t, wr, smoothing)
+    out = {'available': True, 'gear_ratio': gear_ratio, 'smoothing': smoothing,
+           'model': "paper's load model: load torque + rotor inertia"}
     try:
-        res = DiffDriveBaseline(params, gear_ratio=gear_ratio).simulate(t, wl, wr)
+        res = DiffDriveBaseline(params, gear_ratio=gear_ratio,
+                                vehicle_inertia=False).simulate(t, wl, wr)
+        out.update(energy=float(res.energy),
+                   peak_current=float(np.max(np.abs(np.asarray(res.peak_current, float)))),
+                   saturated=int(getattr(res, 'saturated', 0)), samples=int(t.size))
+        res2 = DiffDriveBaseline(params, gear_ratio=gear_ratio,
+                                 vehicle_inertia=True).simulate(t, wl, wr)
+        out['energy_with_body_inertia'] = float(res2.energy)
     except Exception as exc:  # noqa: BLE001
         return {'available': False, 'reason': f'baseline failed: {type(exc).__name__}: {exc}'}
-    out = {'available': True, 'gear_ratio': gear_ratio, 'energy': float(res.energy),
-           'peak_current': float(np.max(np.asarray(res.peak_current, float)))}
     return out
 
 

@@ -91,32 +91,10 @@ class BagDecoder:
         note = ''
         if not generic and rt.count:
             try:
-                first = rt.pieces[[len(p) > 0 for p in rt.pieces].index(True)]
-                layout = fastcdr.compile_layout(store, rt.msgtype, first.message(0))
-                rec = fastcdr.decode_fixed(layout, rt.pieces)
-                n = rec.size
-                idx = sorted({0, n // 3, (2 * n) // 3, n - 1})
-                samples = []
-                pos = 0
-                for p in rt.pieces:
-                    for k in idx:
-                        if pos <= k < pos + len(p):
-                            samples.append((k, p.message(k - pos)))
-                    pos += len(p)
-                fastcdr.verify_layout(store, layout, rec, samples)
-                names = layout.dtype.names
-                want = names if paths is None else paths
-                cols = {}
-                for pth in want:
-                    if pth in names:
-                        col = rec[pth]
-                        cols[pth] = (np.char.decode(col, 'utf8', 'replace').astype(object)
-                                     if col.dtype.kind == 'S' else np.array(col))
-                    else:
-                        raise fastcdr.LayoutError(f'field {pth} not in the fixed layout')
+                cols, n, how = _bulk(store, rt, paths)
                 if progress is not None:
                     progress(n)
-                return TopicArrays(topic, rt.msgtype, cols, log_time, 'bulk', n)
+                return TopicArrays(topic, rt.msgtype, cols, log_time, how, n)
             except fastcdr.LayoutError as exc:
                 note = f'generic path: {exc}'
             except Exception as exc:  # noqa: BLE001 - never lose data to the fast path
@@ -137,3 +115,71 @@ class BagDecoder:
                     pass
             log_time = log_time[np.asarray(keep, dtype=np.int64)]
         return TopicArrays(topic, rt.msgtype, cols, log_time, 'generic', n, failed, note)
+
+
+MAX_LAYOUT_GROUPS = 64
+
+
+def _columns(rec, names, want):
+    cols = {}
+    for pth in want:
+        if pth not in names:
+            raise fastcdr.LayoutError(f'field {pth} not in the fixed layout')
+        col = rec[pth]
+        cols[pth] = (np.char.decode(col, 'utf8', 'replace').astype(object)
+                     if col.dtype.kind == 'S' else np.array(col))
+    return cols
+
+
+def _verify(store, layout, rec, pieces):
+    n = rec.size
+    idx = sorted({0, n // 3, (2 * n) // 3, n - 1})
+    samples = []
+    pos = 0
+    for p in pieces:
+        for k in idx:
+            if pos <= k < pos + len(p):
+                samples.append((k, p.message(k - pos)))
+        pos += len(p)
+    fastcdr.verify_layout(store, layout, rec, samples)
+
+
+def _bulk(store, rt, paths):
+    """Bulk decode: one fixed layout, or -- when sizes differ (strings of varying
+    length) -- one layout per message size, scattered back into message order."""
+    from .storage import Piece  # noqa: PLC0415
+    pieces = [p for p in rt.pieces if len(p)]
+    sizes = np.concatenate([p.lengths for p in pieces])
+    usizes = np.unique(sizes)
+    if usizes.size == 1:
+        layout = fastcdr.compile_layout(store, rt.msgtype, pieces[0].message(0))
+        rec = fastcdr.decode_fixed(layout, pieces)
+        _verify(store, layout, rec, pieces)
+        names = layout.dtype.names
+        return _columns(rec, names, names if paths is None else paths), rec.size, 'bulk'
+    if paths is None or usizes.size > MAX_LAYOUT_GROUPS:
+        raise fastcdr.LayoutError(f'{usizes.size} different message sizes')
+    buf_id = np.concatenate([np.full(len(p), k) for k, p in enumerate(pieces)])
+    offs = np.concatenate([p.offsets for p in pieces])
+    lts = np.concatenate([p.log_time for p in pieces])
+    n = sizes.size
+    cols = {}
+    for size in usizes.tolist():
+        sel = np.nonzero(sizes == size)[0]
+        sub = []
+        for k in np.unique(buf_id[sel]).tolist():
+            s2 = sel[buf_id[sel] == k]
+            sub.append(Piece(pieces[k].buf, offs[s2], sizes[s2], lts[s2]))
+        layout = fastcdr.compile_layout(store, rt.msgtype, sub[0].message(0))
+        rec = fastcdr.decode_fixed(layout, sub)
+        _verify(store, layout, rec, sub)
+        order = np.concatenate([s2 for s2 in (sel[buf_id[sel] == k] for k in
+                                              np.unique(buf_id[sel]).tolist())])
+        part = _columns(rec, layout.dtype.names, paths)
+        for pth, col in part.items():
+            if pth not in cols:
+                cols[pth] = np.empty(n, dtype=object if col.dtype == object else col.dtype)
+            elif cols[pth].dtype != col.dtype and col.dtype != object:
+                cols[pth] = cols[pth].astype(np.result_type(cols[pth].dtype, col.dtype))
+            cols[pth][order] = col
+    return cols, n, f'bulk ({usizes.size} layouts)'

@@ -139,8 +139,17 @@ def format_table(acc) -> str:
     if base.get('available'):
         L.append(f"{'differential drive, same wheels':<34} {base['energy']:14.2f} "
                  f"{p['diffdrive_simulation']:18.2f}")
+        if 'energy_with_body_inertia' in base:
+            L.append(f"{'  (with the body inertia at wheels)':<34} "
+                     f"{base['energy_with_body_inertia']:14.2f}")
         L.append(f"{'MOSTS / differential drive':<34} {acc['ratio_to_baseline']:14.3f} "
                  f"{acc['paper_ratio']:18.3f}")
+        if base.get('saturated'):
+            L.append(f"  note: the baseline needs more than its supply voltage on "
+                     f"{base['saturated']} of {base['samples']} samples (trajectory not "
+                     f"followable by the differential drive)")
+        L.append(f"  baseline on the recorded wheel speeds, {base['smoothing'] * 1e3:.0f} ms "
+                 f"moving average, gear {base['gear_ratio']:g}:1")
     else:
         L.append(f"{'differential drive, same wheels':<34} {'n/a':>14} "
                  f"{p['diffdrive_simulation']:18.2f}   ({base.get('reason')})")
@@ -221,16 +230,24 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001 - never a traceback for the user
         print(f'energy_report: internal error: {type(exc).__name__}: {exc}', file=sys.stderr)
         return 3
-    if args.json is not None:
-        text = json.dumps(_clean_json(acc), indent=2, default=_json_default)
-        if args.json == '-':
-            print(text)
+    try:
+        if args.json is not None:
+            text = json.dumps(_clean_json(acc), indent=2, default=_json_default)
+            if args.json == '-':
+                print(text)
+            else:
+                with open(args.json, 'w') as fh:
+                    fh.write(text + '\n')
+                print(format_table(acc))
         else:
-            with open(args.json, 'w') as fh:
-                fh.write(text + '\n')
             print(format_table(acc))
-    else:
-        print(format_table(acc))
+        sys.stdout.flush()
+    except BrokenPipeError:            # e.g. `energy_report BAG | head`
+        import os  # noqa: PLC0415
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except OSError as exc:
+        print(f'energy_report: cannot write output: {exc}', file=sys.stderr)
+        return 2
     return 0
 
 

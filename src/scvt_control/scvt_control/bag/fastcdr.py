@@ -123,20 +123,27 @@ def compile_layout(store, msgtype: str, sample: bytes) -> Layout:
     return Layout(msgtype, len(buf), fields, checks)
 
 
+def rows_view(u8: np.ndarray, size: int) -> np.ndarray:
+    """Zero-copy (len - size + 1, size) view whose row k is u8[k:k+size]: fancy-indexing
+    it with message offsets gathers whole messages with one index per message."""
+    n = u8.size - size + 1
+    if n <= 0:
+        return np.zeros((0, size), np.uint8)
+    return np.lib.stride_tricks.as_strided(u8, shape=(n, size), strides=(1, 1),
+                                           writeable=False)
+
+
 def decode_fixed(layout: Layout, pieces) -> np.ndarray:
     """All messages of ``pieces`` as one structured array; LayoutError if any message
     does not have exactly this layout."""
     out = []
     size = layout.size
-    cols = np.arange(size)
     for p in pieces:
         if len(p) == 0:
             continue
         if not np.all(p.lengths == size):
             raise LayoutError('message sizes differ')
-        offs = p.offsets
-        u8 = p.buf
-        rows = u8[offs[:, None] + cols]                        # (n, size) uint8 gather
+        rows = rows_view(p.buf, size)[p.offsets]              # (n, size) gather
         if not (np.all(rows[:, 0] == 0) and np.all(rows[:, 1] == 1)):
             raise LayoutError('encapsulation differs')
         for off, expect in layout.checks:

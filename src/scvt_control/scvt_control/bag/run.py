@@ -5,8 +5,6 @@ namespace (``/robot1/motor/state``) and by ``ros2 bag record`` (absolute names) 
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .. import vehicle as vehicle_mod
@@ -135,7 +133,7 @@ def load_run(bag, params, decoder: BagDecoder | None = None, progress=None,
     if mi is not None:
         m = decoder.decode(mi, ['header.stamp.sec', 'header.stamp.nanosec', 'mission_name',
                                 'segment_index', 'segment_type', 'segment_label'],
-                           generic=True, progress=progress)
+                           generic=generic, progress=progress)
         used['mission'] = (mi, m.method, m.count, m.failed, m.note)
         if m.count:
             run.mission_t = sec(_stamps(m, notes, 'mission'))
@@ -146,5 +144,4 @@ def load_run(bag, params, decoder: BagDecoder | None = None, progress=None,
     else:
         notes.append('no mission/state: the run is accounted as one segment')
     info = {'topics': used, 'skipped': dict(decoder.skipped)}
-    _ = math
     return run, info

@@ -15,11 +15,10 @@ from __future__ import annotations
 import argparse
 import shutil
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
 
 __all__ = ['salvage', 'main', 'SalvageResult']
-
-from dataclasses import dataclass, field
 
 
 @dataclass
@@ -71,11 +70,9 @@ def salvage(bag_path, out_path=None, storage: str | None = None,
             try:
                 if rt.schema_data and name not in decoder.skipped:
                     store = decoder._store_for(name)
-                    msgdef, _ = store.generate_msgdef(rt.msgtype, ros_version=2)
                     digest = rt.type_description_hash or store.hash_rihs01(rt.msgtype)
                     conns[name] = w.add_connection(name, rt.msgtype, msgdef=rt.schema_data,
                                                    rihs01=digest, offered_qos_profiles=qos)
-                    _ = msgdef
                 elif rt.schema_data:
                     # definition rosbags cannot parse: keep it verbatim anyway
                     conns[name] = w.add_connection(

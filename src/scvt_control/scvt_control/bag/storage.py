@@ -14,11 +14,10 @@ fixed-layout messages can be decoded in bulk (:mod:`.fastcdr`).
 from __future__ import annotations
 
 import mmap
-import os
 import sqlite3
 import struct
-import tempfile
 import shutil
+import tempfile
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -175,9 +174,12 @@ def _parse_channel(buf, pos, end):
 
 
 def _gather(u8: np.ndarray, offs: np.ndarray, n: int, dtype) -> np.ndarray:
+    """Values of ``n`` bytes at byte offsets ``offs`` (unaligned), one index each."""
     if offs.size == 0:
         return np.zeros(0, dtype)
-    return np.ascontiguousarray(u8[offs[:, None] + np.arange(n)]).view(dtype).reshape(-1)
+    view = np.lib.stride_tricks.as_strided(u8, shape=(max(u8.size - n + 1, 0), n),
+                                           strides=(1, 1), writeable=False)
+    return np.ascontiguousarray(view[offs]).view(dtype).reshape(-1)
 
 
 def _decompress(compression: str, data, partial: bool = False) -> bytes:
@@ -489,32 +491,37 @@ def read_sqlite3(f: Path, topics: dict, issues: list) -> dict:
                               r.get('type_description_hash', '') or '')
                 topics[r['name']] = rt
             tmap[r['id']] = rt
-        rows_t: dict = {}
-        rows_d: dict = {}
+        tid_parts, ts_parts, data_parts = [], [], []
         cur = con.execute('SELECT topic_id, timestamp, data FROM messages ORDER BY id')
         try:
             while True:
                 batch = cur.fetchmany(65536)
                 if not batch:
                     break
-                for tid, ts, data in batch:
-                    rows_t.setdefault(tid, []).append(ts)
-                    rows_d.setdefault(tid, []).append(data)
+                tids, tss, datas = zip(*batch)          # C-level transpose
+                tid_parts.append(np.asarray(tids, np.int64))
+                ts_parts.append(np.asarray(tss, np.int64))
+                data_parts.append(datas)
         except sqlite3.DatabaseError as exc:
             info['truncated'] = True
             issues.append(f'{f}: database damaged after '
-                          f'{sum(len(v) for v in rows_t.values())} messages ({exc})')
-        for tid, ts in rows_t.items():
-            rt = tmap.get(tid)
-            datas = rows_d[tid]
-            if rt is None:
-                issues.append(f'{f}: {len(ts)} messages with unknown topic id {tid} skipped')
-                continue
+                          f'{sum(p.size for p in tid_parts)} messages ({exc})')
+        if tid_parts:
+            tids = np.concatenate(tid_parts)
+            tss = np.concatenate(ts_parts)
+            datas = [d for part in data_parts for d in part]
             lens = np.fromiter(map(len, datas), dtype=np.int64, count=len(datas))
             offs = np.zeros(lens.size, np.int64)
             np.cumsum(lens[:-1], out=offs[1:])
             u8 = np.frombuffer(b''.join(datas), dtype=np.uint8)
-            rt.pieces.append(Piece(u8, offs, lens, np.asarray(ts, dtype=np.int64)))
+            for tid in np.unique(tids).tolist():
+                sel = np.nonzero(tids == tid)[0]
+                rt = tmap.get(tid)
+                if rt is None:
+                    issues.append(f'{f}: {sel.size} messages with unknown topic id {tid} '
+                                  'skipped')
+                    continue
+                rt.pieces.append(Piece(u8, offs[sel], lens[sel], tss[sel]))
         con.close()
     finally:
         if tmpdir:

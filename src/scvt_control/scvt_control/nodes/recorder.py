@@ -7,11 +7,14 @@ reliable, else best effort; transient local if every publisher is, so latched
 ``mission/state`` and ``pivot_sequencer/state`` arrive), and a deep queue
 (``queue_depth``) so a 1 kHz stream is not dropped while the bag flushes. Messages are
 taken raw (serialized CDR, no deserialization) and written with the receive time as
-log time. Every ``flush_period`` the pending chunk goes to disk, so a SIGKILL loses at
+log time. They are not dispatched one callback each through the executor (tens of
+microseconds per message in rclpy): the subscriptions live on a helper node that is
+never spun, and a timer drains every queue with ``take_message`` every
+``drain_period`` (a few microseconds per message), so several 1 kHz streams keep up. Every ``flush_period`` the pending chunk goes to disk, so a SIGKILL loses at
 most that much; SIGINT/SIGTERM close the bag cleanly.
 
 Parameters (config/recorder.yaml): output, topics, all_topics, storage, compression,
-flush_period, queue_depth, discovery_period.
+flush_period, queue_depth, discovery_period, drain_period.
 """
 from __future__ import annotations
 
@@ -21,6 +24,8 @@ import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import NotInitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -56,6 +61,10 @@ def _to_bag_qos(q):
                     _dur_ns(q.liveliness_lease_duration))
 
 
+def _never_called(_msg):
+    """Subscriptions on the taker node are drained by take_message, never spun."""
+
+
 class Recorder(Node):
     def __init__(self):
         super().__init__('recorder')
@@ -82,6 +91,10 @@ class Recorder(Node):
         self.declare_parameter('discovery_period', 0.1, ParameterDescriptor(
             description='period of looking for new publishers [s]', **ro,
             floating_point_range=[FloatingPointRange(from_value=0.01, to_value=10.0)]))
+        self.declare_parameter('drain_period', 0.005, ParameterDescriptor(
+            description='period of draining the subscription queues [s]; queue_depth '
+                        'must hold one period of the fastest topic', **ro,
+            floating_point_range=[FloatingPointRange(from_value=0.0005, to_value=0.5)]))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         gp = self.get_parameter
@@ -95,7 +108,22 @@ class Recorder(Node):
         self.recorder = BagRecorder(out, storage=storage, compression=compression,
                                     flush_period=float(gp('flush_period').value),
                                     custom_data={'recorder': 'scvt_control/recorder'})
+        try:
+            self._setup_after_open(gp)
+        except BaseException:
+            self.recorder.close()          # a valid (maybe empty) bag, never a broken one
+            raise
+
+    def _setup_after_open(self, gp):
         self._subs = {}
+        self._write_errors = 0
+        self._last_error = ''
+        # subscriptions live here; this node is never added to an executor
+        self._taker = rclpy.create_node(f'{self.get_name()}_taker', context=self.context,
+                                        namespace=self.get_namespace(),
+                                        start_parameter_services=False,
+                                        enable_rosout=False)
+        self._use_receive_stamp = not self.get_parameter('use_sim_time').value
         self._unrecordable = set()
         self._received = 0
         self._t_diag = time.monotonic()
@@ -104,9 +132,11 @@ class Recorder(Node):
         self._discover_timer = self.create_timer(float(gp('discovery_period').value),
                                                  self._discover)
         self._flush_timer = self.create_timer(float(gp('flush_period').value), self._flush)
+        self._drain_timer = self.create_timer(float(gp('drain_period').value), self._drain)
         self._diag_timer = self.create_timer(1.0, self._diagnostics)
         self.get_logger().info(
-            f'recording to {self.recorder.path} ({storage}, {compression}); topics: '
+            f'recording to {self.recorder.path} ({self.recorder.storage_name}, '
+            f'{self.recorder.compression}); topics: '
             + ('all' if self._all else ', '.join(sorted(self._wanted))))
         self._discover()
 
@@ -157,17 +187,38 @@ class Recorder(Node):
                              durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
                              else DurabilityPolicy.VOLATILE)
             handle = self.recorder.add_topic(topic, msgtype, [_to_bag_qos(q) for q in qs])
-            clock = self.get_clock()
-            write = self.recorder.write
-
-            def cb(data, _h=handle, _now=clock.now, _w=write):
-                _w(_h, _now().nanoseconds, data)
-
-            self._subs[topic] = self.create_subscription(cls, topic, cb, qos, raw=True)
+            sub = self._taker.create_subscription(cls, topic, _never_called, qos, raw=True)
+            self._subs[topic] = (sub, handle)
             self.get_logger().info(
                 f'subscribed to {topic} [{msgtype}] '
                 f'({"reliable" if reliable else "best effort"}'
                 f'{", transient local" if latched else ""}, depth {self._depth})')
+
+    def _drain(self, limit: int = 20000):
+        """Take every queued message of every subscription and write it.
+
+        Log time: the middleware's receive stamp (system time); with use_sim_time the
+        node clock at the drain (so all messages of one drain share it)."""
+        write = self.recorder.write
+        now = self.get_clock().now().nanoseconds
+        use_rx = self._use_receive_stamp
+        for sub, handle in self._subs.values():
+            h = sub.handle
+            mtype = sub.msg_type
+            for _ in range(limit):
+                with h:
+                    got = h.take_message(mtype, True)
+                if got is None:
+                    break
+                stamp = got[1].get('received_timestamp') if use_rx else None
+                try:
+                    write(handle, stamp or now, got[0])
+                except Exception as exc:  # noqa: BLE001 - e.g. disk full: report, go on
+                    self._write_errors += 1
+                    self._last_error = f'{type(exc).__name__}: {exc}'
+                    self.get_logger().error(f'write failed on {handle.name}: '
+                                            f'{self._last_error}',
+                                            throttle_duration_sec=1.0)
 
     def _flush(self):
         try:
@@ -183,6 +234,10 @@ class Recorder(Node):
         st = DiagnosticStatus(level=DiagnosticStatus.OK, name='recorder: bag',
                               message=f'recording {len(self._subs)} topics',
                               hardware_id=str(self.recorder.path))
+        if self._write_errors:
+            st.level = DiagnosticStatus.ERROR
+            st.message = f'{self._write_errors} writes failed; last: {self._last_error}'
+
         st.values = [KeyValue(key='messages', value=str(n)),
                      KeyValue(key='rate', value=f'{rate:.1f}'),
                      KeyValue(key='flushes', value=str(self.recorder.flushes))]
@@ -195,6 +250,10 @@ class Recorder(Node):
 
     def close(self):
         if not self.recorder.closed:
+            try:
+                self._drain()          # what is queued already is not lost
+            except Exception:  # noqa: BLE001 - context may be gone after a signal
+                pass
             n = self.recorder.message_count
             self.recorder.close()
             per = ', '.join(f'{t}: {h.count}' for t, h in sorted(self.recorder.topics.items()))
@@ -208,6 +267,7 @@ class Recorder(Node):
         try:
             self.close()
         finally:
+            self._taker.destroy_node()
             super().destroy_node()
 
 
@@ -222,6 +282,12 @@ def main(args=None):
     except RecorderError as exc:
         print(f'recorder: {exc}', flush=True)
         raise SystemExit(2) from None
+    except (RCLError, NotInitializedException):
+        # rclpy race: a SIGINT/SIGTERM shut the context down in the middle of a call
+        # (building the wait set, or creating the node during start-up). Only a
+        # shutdown is tolerated here; a real error is raised.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
