@@ -36,8 +36,12 @@
       output_contact_radius: 0.020    # r_o [m]
       normal_force: 981.0             # N (= P of the Hertz contact) [N], paper example
       mu_static: 0.10                 # mu_s [-], paper example
-      # Dry steel-on-steel kinetic friction is a little below static. chosen
-      mu_kinetic: 0.08                # mu_k [-]
+      # Kinetic friction at the spinning contact patches. Chosen to reproduce the paper's
+      # Fig. 8 (total spin moment ~0.076 Nm max / 0.072 Nm mean over the six contacts at
+      # 3000 rpm): mu_k = 0.035 gives a mean of 0.074 Nm, and ~4.3 A of spin-loss current
+      # at 7000 rpm, matching the ~4 A the paper measured at start (Fig. 16b). With
+      # mu_k = 0.08 (plain dry steel) the total is ~0.16 Nm, twice the paper's. calibrated
+      mu_kinetic: 0.035               # mu_k [-]
       # Critical Stribeck velocity of dry steel contacts: of the order of mm/s to cm/s. chosen
       stribeck_velocity: 0.01         # V_str [m/s]
       youngs_modulus: 2.06e+11        # E [Pa], steel (paper: c = 0.59 mm at 30 mm)

@@ -168,7 +168,6 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     dd_other = DiffDriveBaseline(params, vehicle_inertia=not diffdrive_vehicle_inertia,
                                  **dd_kw).simulate(tt, wl, ws_ref)
     early = T <= 0.5
-    last = plan.segments[-1]
     end = plan.sample(plan.duration, prediction=False)
     res = BatchResult(
         mission=plan.mission.name, losses=options.losses, duration=float(T[-1]), steps=n,
@@ -187,7 +186,6 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
         distance=dist, max_tracking_error=max_err,
         variator_angle_range_deg=(float(np.degrees(TH.min())), float(np.degrees(TH.max()))),
         slip_steps=int(slip_steps), energy_terms=plant.energy_balance())
-    del last
     if keep_traces:
         res.traces = {'t': T, 'voltage': V, 'current': I, 'motor_speed': W, 'theta': TH,
                       'diffdrive_current': dd.current, 'diffdrive_voltage': dd.voltage}
@@ -250,10 +248,13 @@ def main(argv=None) -> int:
     except (MissionError, ParameterError, ValueError, OSError) as exc:
         print(f'batch_mission: {exc}', file=sys.stderr)
         return 2
-    if a.json:
-        print(json.dumps(r.as_dict(), indent=1, default=float))
-    else:
-        print(_format(r))
+    try:
+        if a.json:
+            print(json.dumps(r.as_dict(), indent=1, default=float))
+        else:
+            print(_format(r))
+    except BrokenPipeError:          # e.g. piped into `head`
+        sys.stderr.close()
     return 0
 
 

@@ -41,7 +41,8 @@ What it models (SI units, radians):
   torque (paper constant or rolling resistance) plus road grade.
 * Pivot device: the switch motor swings the output shaft between the end stops in
   pivot.switch_time; at an end stop its current rises towards the stall current and the
-  device switches itself off when it crosses pivot.current_limit (end_stop flag). While
+  device switches itself off when it crosses pivot.current_limit (end_stop flag, held
+  for ``end_stop_hold`` = 0.1 s, then cleared; the mode stays). While
   the shaft is between the stops (MOVING) the wheels are disengaged from the S-CVT.
 * Sensors as the hardware has them (:meth:`Plant.sensors`): int32 encoder counts of the
   input and the two output shafts, the variator angle (quantised), armature voltage and
@@ -54,7 +55,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from scvt_control import model, spin_loss, vehicle
 from scvt_control.motor import MotorModel
@@ -96,6 +97,9 @@ class PlantOptions:
     initial_pivot_mode: int = PIVOT_DRIVE
     # pivot switch: current time constant (motor electrical + mechanical) [s]. chosen
     pivot_current_tau: float = 0.03
+    # how long pivot_switch/state reports end_stop after the current crossed the limit
+    # (10 samples of the 100 Hz stream) [s]. chosen
+    end_stop_hold: float = 0.1
     # sensors. Encoders: 512-line quadrature = 2048 counts/rev on the input and output
     # shafts; variator angle: 14-bit absolute encoder. chosen
     input_encoder_cpr: int = 2048
@@ -113,7 +117,8 @@ class PlantOptions:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f'PlantOptions.{name} must be finite and > 0, got {v!r}')
 
-        for n in ('step', 'command_timeout', 'pivot_command_timeout', 'pivot_current_tau'):
+        for n in ('step', 'command_timeout', 'pivot_command_timeout', 'pivot_current_tau',
+                  'end_stop_hold'):
             pos(n)
         if self.step > 0.01:
             raise ValueError(f'PlantOptions.step must be <= 10 ms (RK4 vs L/R = 0.85 ms), got {self.step}')
@@ -241,6 +246,10 @@ class Plant:
         self._Tmax_in = model.traction_limit(sp, sp.input_contact_radius)
         self._Tmax_out = 2.0 * model.traction_limit(sp, sp.output_contact_radius)  # two discs
         self._rng = random.Random(o.seed)
+        self._sp = sp
+        self._r_i, self._r_o = sp.input_contact_radius, sp.output_contact_radius
+        self._spin_form = o.spin_form
+        self._paper_forces = o.force_model == 'paper'
         self._angle_q = 2.0 * math.pi / (2 ** o.variator_angle_bits)
 
     def set_voltage(self, voltage: float) -> None:
@@ -261,6 +270,7 @@ class Plant:
         self._t_pivot_cmd = -math.inf
         self._pivot_cmd = DIRECTION_OFF
         self._pivot_latched = 0          # direction whose end stop cut the motor off
+        self._t_end_stop = -math.inf
         pm = o.initial_pivot_mode if pivot_mode is None else pivot_mode
         if pm not in (PIVOT_DRIVE, PIVOT_PIVOT):
             raise ValueError('pivot_mode must be PIVOT_DRIVE (0) or PIVOT_PIVOT (1)')
@@ -269,8 +279,10 @@ class Plant:
         s.pivot_position = 1.0 if pm == PIVOT_PIVOT else 0.0
         self._frame_pivot = pm == PIVOT_PIVOT
         self._slip_kind = _SLIP_NONE
+        self._slip_sign = 1.0
         self._ww = 0.0
         self._hold, self._Fs, self._mode_engaged = True, 0.0, True
+        self._cache = None
         w0 = (self.motor.steady_state_speed(self._V, self._friction)
               if o.initial_motor_speed is None else o.initial_motor_speed)
         th0 = o.initial_variator_angle if variator_angle is None else variator_angle
@@ -295,6 +307,7 @@ class Plant:
         if abs(motor_speed) > 2.0 * self.motor.no_load_speed(max(abs(self._V), 1.0)):
             raise ValueError(f'set_state: motor_speed {motor_speed} beyond twice the no-load speed')
         s = self.state
+        self._cache = None
         s.variator_angle, s.variator_velocity = float(variator_angle), float(variator_velocity)
         s.motor_speed = float(motor_speed)
         s.x, s.y = float(x), float(y)
@@ -335,6 +348,9 @@ class Plant:
         if direction not in (DIRECTION_OFF, DIRECTION_TO_PIVOT, DIRECTION_TO_DRIVE):
             self._pivot_cmd = DIRECTION_OFF
             raise ValueError(f'pivot command: unknown direction {direction!r} (OFF applied)')
+        if direction != DIRECTION_OFF and direction != self._pivot_latched:
+            # a new swing: the latched end-stop flag of the last one clears at once
+            self.state.end_stop = False
         self._pivot_cmd = int(direction)
         self._t_pivot_cmd = self.state.t
 
@@ -354,10 +370,9 @@ class Plant:
     def _derivs(self, i, w, th, thd, ww, want_outputs=False):
         """Derivatives (di, dw, dth, dthd, dww) and stage powers for the RK4."""
         m = self.motor
-        V = self._V
         Tm = m.K_t * i
         Tf = self._friction * math.tanh(w) if self._friction else 0.0
-        Ts = spin_loss.input_loss_torque(th, w, self.params.scvt, self.options.spin_form) if self._spin else 0.0
+        Ts = spin_loss.input_loss_torque(th, w, self._sp, self._spin_form) if self._spin else 0.0
         Tnet = Tm - Tf - Ts
         J = m.J
         engaged = self._mode_engaged
@@ -372,11 +387,11 @@ class Plant:
         slip_kind = self._slip_kind
         P_slip = 0.0
         if not engaged:
-            Tc, Tout = 0.0, 0.0
+            Tc = Tout = 0.0
             dw = Tnet / J
             dww = TL / Iw
         elif slip_kind == _SLIP_NONE:
-            dn = self._k / (ct * ct) / G
+            dn = self._k / (ct * ct * G)
             a = J + n * n * Iw
             kin = J * Iw * dn * thd * w
             Tc = (n * n * Iw * Tnet + n * kin - n * J * TL) / a
@@ -384,39 +399,39 @@ class Plant:
             dw = (Tnet - Tc) / J
             dww = n * dw + dn * thd * w
         else:
-            sp = self.params.scvt
-            N = sp.normal_force
+            sp = self._sp
             if slip_kind == _SLIP_OUTPUT:
-                dv = sp.output_contact_radius * (kap * w - G * ww)
-                F = 2.0 * N * (sp.mu_kinetic + (sp.mu_static - sp.mu_kinetic)
-                               * math.exp(-(dv / sp.stribeck_velocity) ** 2))
-                F = math.copysign(F, dv) if dv != 0.0 else 0.0
-                Tout = sp.output_contact_radius * F
+                dv = self._r_o * (kap * w - G * ww)
+                F = 2.0 * sp.normal_force * (sp.mu_kinetic + (sp.mu_static - sp.mu_kinetic)
+                                             * math.exp(-(dv / sp.stribeck_velocity) ** 2))
+                F = math.copysign(F, dv if dv != 0.0 else self._slip_sign)
+                Tout = self._r_o * F
                 Tc = kap * Tout
             else:
-                dv = sp.input_contact_radius * (w - (G * ww / kap if kap != 0.0 else 0.0))
-                F = N * (sp.mu_kinetic + (sp.mu_static - sp.mu_kinetic)
-                         * math.exp(-(dv / sp.stribeck_velocity) ** 2))
-                F = math.copysign(F, dv) if dv != 0.0 else 0.0
-                Tc = sp.input_contact_radius * F
+                dv = self._r_i * (w - (G * ww / kap if kap != 0.0 else 0.0))
+                F = sp.normal_force * (sp.mu_kinetic + (sp.mu_static - sp.mu_kinetic)
+                                       * math.exp(-(dv / sp.stribeck_velocity) ** 2))
+                F = math.copysign(F, dv if dv != 0.0 else self._slip_sign)
+                Tc = self._r_i * F
                 Tout = Tc / kap if kap != 0.0 else 0.0
             P_slip = F * dv
             dw = (Tnet - Tc) / J
             dww = (G * Tout + TL) / Iw
+        V = self._V
         di = (V - m.R_a * i - m.K_b * w) / m.L_a
         # forces of eq. 3
-        if self.options.force_model == 'paper':
-            Fi = Tnet / self.params.scvt.input_contact_radius
-            Fo = (-TL / (G * self.params.scvt.output_contact_radius)) if engaged else 0.0
+        if self._paper_forces:
+            Fi = Tnet / self._r_i
+            Fo = (-TL / (G * self._r_o)) if engaged else 0.0
         else:
-            Fi = Tc / self.params.scvt.input_contact_radius
-            Fo = Tout / self.params.scvt.output_contact_radius
+            Fi = Tc / self._r_i
+            Fo = Tout / self._r_o
         if self._hold:
-            thdd = 0.0
-            thd = 0.0
+            thdd = thd = 0.0
         else:
-            thdd = model.shift_dynamics(th, thd, self._Fs, Fi, Fo, self.params.scvt)[0]
-        P = (V * i, abs(V * i), m.R_a * i * i, Tf * w, Ts * w, P_slip, -TLc * ww, -TLg * ww)
+            thdd = model.shift_dynamics(th, thd, self._Fs, Fi, Fo, self._sp)[0]
+        vi = V * i
+        P = (vi, abs(vi), m.R_a * i * i, Tf * w, Ts * w, P_slip, -TLc * ww, -TLg * ww)
         if want_outputs:
             return (di, dw, thd, thdd, dww), P, (Tm, Tc, Tout, Fi, Fo)
         return (di, dw, thd, thdd, dww), P
@@ -441,7 +456,15 @@ class Plant:
         slip0 = self._slip_kind
         dv0 = self._slip_velocity(w, th, ww) if slip0 else 0.0
         h2 = 0.5 * h
-        k1, p1 = f(i, w, th, thd, ww)
+        key = (i, w, th, thd, ww, self._mode_engaged, self._frame_pivot, self._slip_kind, self._V)
+        c = self._cache
+        if c is not None and c[0] == key:
+            # first stage = the end of the last step (only theta_ddot depends on F_s / HOLD)
+            (di1, dw1, _, _, dww1), p1, (_, _, _, Fi1, Fo1) = c[1]
+            thdd1 = 0.0 if self._hold else model.shift_dynamics(th, thd, Fs, Fi1, Fo1, self._sp)[0]
+            k1 = (di1, dw1, thd, thdd1, dww1)
+        else:
+            k1, p1 = f(i, w, th, thd, ww)
         k2, p2 = f(i + h2 * k1[0], w + h2 * k1[1], th + h2 * k1[2], thd + h2 * k1[3], ww + h2 * k1[4])
         k3, p3 = f(i + h2 * k2[0], w + h2 * k2[1], th + h2 * k2[2], thd + h2 * k2[3], ww + h2 * k2[4])
         k4, p4 = f(i + h * k3[0], w + h * k3[1], th + h * k3[2], thd + h * k3[3], ww + h * k3[4])
@@ -501,14 +524,23 @@ class Plant:
         s.potential_energy += E[7]
         out = self._derivs(i, w, th, thd, ww, True)
         self._update_outputs(out)
+        self._cache = ((i, w, th, thd, ww, self._mode_engaged, self._frame_pivot,
+                        self._slip_kind, self._V), out)
         # slip onset (decided on the state at the end of the step, applied next step)
         if self._mode_engaged and self._slip_kind == _SLIP_NONE and self._slip_enabled:
             Tc, Tout = abs(s.input_torque), abs(s.output_torque)
             if Tc > self._Tmax_in or Tout > self._Tmax_out:
                 self._slip_kind = (_SLIP_INPUT if Tc / self._Tmax_in > Tout / self._Tmax_out
                                    else _SLIP_OUTPUT)
+                # direction of the friction while the slip velocity is still zero: that of
+                # the torque the sticking contact could not carry
+                self._slip_sign = math.copysign(1.0, s.input_torque if self._slip_kind == _SLIP_INPUT
+                                                else s.output_torque)
                 # report what the slipping contact really carries (friction, not the demand)
-                self._update_outputs(self._derivs(i, w, th, thd, ww, True))
+                out = self._derivs(i, w, th, thd, ww, True)
+                self._update_outputs(out)
+                self._cache = ((i, w, th, thd, ww, self._mode_engaged, self._frame_pivot,
+                                self._slip_kind, self._V), out)
         return s
 
     def advance(self, duration: float) -> PlantState:
@@ -558,11 +590,11 @@ class Plant:
                                                         self.params.vehicle)
         s.slip = self._slip_kind != _SLIP_NONE
         if self._engaged():
-            tc = model.traction_check(Tc / self.params.scvt.input_contact_radius,
-                                      Tout / self.params.scvt.output_contact_radius,
-                                      self.params.scvt)
+            # 1 - |T|/T_max of the most loaded contact (model.traction_check's margin;
+            # the two output discs share T_out, limits from model.traction_limit)
+            margin = 1.0 - max(abs(Tc) / self._Tmax_in, abs(Tout) / self._Tmax_out)
             # slipping: the contact carries only kinetic friction; report the margin < 0
-            s.traction_margin = -abs(tc.margin) if s.slip else tc.margin
+            s.traction_margin = -abs(margin) if s.slip else margin
         else:
             s.traction_margin = 1.0
         J = self.motor.J
@@ -596,8 +628,13 @@ class Plant:
         s.pivot_current += (target - s.pivot_current) * min(1.0, a)
         if on and s.pivot_current >= pp.current_limit and target == pp.stall_current:
             s.end_stop = True
+            self._t_end_stop = s.t
             self._pivot_latched = d      # the device cuts its motor at the current limit
             on = False
+        elif s.end_stop and s.t - self._t_end_stop > self.options.end_stop_hold:
+            # the flag reports the crossing for end_stop_hold, then clears: a stale
+            # flag must not be mistaken for the end stop of the next swing
+            s.end_stop = False
         s.pivot_motor_direction = d if on else 0
         old_engaged = s.pivot_mode != PIVOT_MOVING
         if s.pivot_position <= 0.0:

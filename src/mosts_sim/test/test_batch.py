@@ -30,11 +30,13 @@ def test_paper_mission_ideal(ideal):
 
 
 def test_losses_raise_energy(ideal):
-    r = batch.run_mission(None, load_parameters(), losses=True)
+    params = load_parameters().replace(motor={'friction_torque': 0.02})
+    r = batch.run_mission(None, params, losses=True)
     print(f'losses on: {r.energy:.1f} J (ideal {ideal.energy:.1f} J, measured 1294.92 J); '
           f'spin {r.energy_terms["spin"]:.1f} J, friction {r.energy_terms["friction"]:.1f} J')
     assert r.energy > ideal.energy
     assert r.energy_terms['spin'] > 0 and r.energy_terms['friction'] > 0
+    assert abs(r.energy_terms['residual']) < 0.005 * r.energy
 
 
 def test_cli_json_and_errors(capsys, tmp_path):

@@ -134,6 +134,7 @@ def test_traction_limit_slips_instead_of_impossible_torque(params):
 def test_pivot_switch_timing_and_end_stop(params):
     plant = Plant(params)
     t_moving = t_pivot = None
+    seen = []
     for k in range(2500):
         plant.set_shift_command(MODE_HOLD)
         plant.set_pivot_command(DIRECTION_TO_PIVOT)
@@ -144,8 +145,13 @@ def test_pivot_switch_timing_and_end_stop(params):
             assert s.pivot_current < params.pivot.current_limit
         if t_pivot is None and s.pivot_mode == PIVOT_PIVOT:
             t_pivot = s.t
+        if s.end_stop:
+            seen.append(s.t)
     assert t_pivot - t_moving == pytest.approx(params.pivot.switch_time, abs=0.01)
-    assert s.end_stop and s.pivot_motor_direction == 0   # cut off at the current limit
+    assert s.pivot_motor_direction == 0                 # cut off at the current limit
+    assert not s.end_stop                               # flag held 0.1 s only, long ago
+    assert seen and seen[0] > t_pivot and seen[-1] - seen[0] == pytest.approx(0.1, abs=0.002)
+    assert s.pivot_mode == PIVOT_PIVOT
     # back to drive
     for _ in range(2100):
         plant.set_pivot_command(DIRECTION_TO_DRIVE)
@@ -170,3 +176,20 @@ def test_sensors_encoders_and_noise(params):
     noisy = [Plant(params, PlantOptions(current_noise=0.1, seed=3)) for _ in range(2)]
     a = [p.sensors().armature_current for p in noisy]
     assert a[0] == a[1] != noisy[0].state.armature_current   # seeded: reproducible
+
+
+def test_climbs_ten_degrees(params):
+    """Paper target: a 10 deg climb with 50 kg. Regulated to ~1 m/s uphill: steady, no slip."""
+    climb = params.replace(vehicle={'road_grade': math.radians(10)})
+    plant = Plant(climb, PlantOptions())
+    law = ShiftControlLaw(climb.scvt)
+    theta = math.atan(4.0 * (1.0 / climb.vehicle.wheel_radius) / 700.0)   # ~1 m/s at 700 rad/s
+    s = regulate(plant, law, theta, 6.0)
+    print(f'10 deg climb: v {s.v:.3f} m/s, motor {s.motor_speed * 60 / (2 * math.pi):.0f} rpm, '
+          f'{s.armature_current:.1f} A, traction margin {s.traction_margin:.2f}')
+    assert 0.8 < s.v < 1.2 and not s.slip and s.traction_margin > 0.2
+    x0 = s.x
+    s = regulate(plant, law, theta, 1.0)
+    assert s.x - x0 == pytest.approx(s.v, rel=0.05)            # steady uphill
+    assert s.potential_energy == pytest.approx(
+        climb.vehicle.mass * 9.81 * math.sin(math.radians(10)) * s.x, rel=1e-3)

@@ -52,7 +52,7 @@ class ScvtParams:
     output_contact_radius: float = 0.020
     normal_force: float = 981.0
     mu_static: float = 0.10
-    mu_kinetic: float = 0.08
+    mu_kinetic: float = 0.035
     stribeck_velocity: float = 0.01
     youngs_modulus: float = 206.0e9
     variator_angle_min: float = -1.1345

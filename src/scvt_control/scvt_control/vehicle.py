@@ -8,6 +8,10 @@ Conventions (whole graph):
 - MODE_DRIVE: both wheels turn the same way, theta > 0 drives forward;
 - MODE_PIVOT: the wheels counter-rotate with equal magnitude; theta > 0 gives the left
   wheel backward and the right wheel forward -> counter-clockwise yaw.
+
+The caster is passive: it carries part of the weight and adds no torque beyond what the
+load models contain (the paper's constant 2.5215 Nm, or rolling resistance), no slip.
+The planar model assumes the wheels roll without slipping on the ground.
 """
 from __future__ import annotations
 

@@ -17,9 +17,12 @@ def test_no_load_speed_is_about_6990_rpm(motor):
     print(f'no-load speed {rpm:.1f} rpm (paper: about 7000 rpm)')
     assert 6980 < rpm < 7000
     # with friction the no-load speed is lower, and the current there is friction / K_t
-    w_f = motor.no_load_speed(12.0, friction=True)
-    assert w_f < motor.no_load_speed(12.0)
-    assert math.isclose(motor.steady_state_current(12.0, w_f) * motor.K_t, motor.friction, rel_tol=1e-9)
+    fm = MotorModel(MotorParams(friction_torque=0.066))
+    w_f = fm.no_load_speed(12.0, friction=True)
+    assert w_f < fm.no_load_speed(12.0)
+    assert math.isclose(fm.steady_state_current(12.0, w_f) * fm.K_t, 0.066, rel_tol=1e-9)
+    assert fm.friction_torque(700.0) == pytest.approx(0.066)
+    assert fm.friction_torque(700.0, losses=False) == 0.0
 
 
 def test_electrical_equation(motor):
