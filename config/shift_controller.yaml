@@ -17,8 +17,10 @@ shift_controller:
     # HOLD when the force inputs (motor/state for the estimate) are older than this [s]
     force_timeout: 0.05
     # 'estimate': F_i, F_o from the ForceEstimator (same on sim and hardware);
-    # 'state': ScvtState.input_force/output_force when finite, else the estimate
-    force_source: estimate
+    # 'state': ScvtState.input_force/output_force when finite, else the estimate.
+    # 'state' is the default: the simulated plant publishes its true contact forces, a
+    # hardware interface publishes NaN and the controller falls back to the estimate.
+    force_source: state
     # F_s is held for one period: predict state and reference T/2 ahead. At 1 kHz this
     # cuts the paper-test tracking residual from ~1e-3 rad to ~2e-5 rad.
     delay_compensation: true

@@ -50,7 +50,7 @@ class RunResult:
 def energy_report(bag: str, out_dir: str) -> dict:
     js = os.path.join(out_dir, 'report.json')
     proc = subprocess.run([executable_path('scvt_control', 'energy_report'), bag,
-                           '--json', js, '--figures', os.path.join(out_dir, 'figures')],
+                           '--json', js, '--plots', os.path.join(out_dir, 'figures')],
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f'energy_report failed:\n{proc.stdout}\n{proc.stderr}'
     with open(js) as fh:

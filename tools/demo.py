@@ -139,7 +139,7 @@ def main(argv=None) -> int:
     print(f'[demo] bag {bag}; energy account from the bag:')
     figures = os.path.join(out, 'figures')
     report = subprocess.run([executable_path('scvt_control', 'energy_report'), bag,
-                             '--figures', figures, '--json', os.path.join(out, 'report.json')])
+                             '--plots', figures, '--json', os.path.join(out, 'report.json')])
     if report.returncode != 0:
         return rc or report.returncode
     if os.path.isdir(figures):

@@ -297,7 +297,8 @@ def build_account(run: RunData, params, max_gap: float = 0.05,
     else:
         acc['baseline'] = {'available': False, 'reason': 'disabled'}
     b = acc['baseline']
-    if b.get('available') and b['energy'] > 0:
-        acc['ratio_to_baseline'] = total.energy / b['energy']
+    # NaN when the baseline did no work (the robot never moved): no ratio to give
+    acc['ratio_to_baseline'] = (total.energy / b['energy']
+                                if b.get('available') and b['energy'] > 0 else float('nan'))
     acc['paper_ratio'] = PAPER_TABLE3['mosts_simulation'] / PAPER_TABLE3['diffdrive_simulation']
     return acc
