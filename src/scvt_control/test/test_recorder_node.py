@@ -30,8 +30,9 @@ def node():
     rclpy.try_shutdown()
 
 
-def _start(tmp_path, name, *params):
-    args = ['--ros-args', '-p', f'output:={tmp_path / name}', *sum((['-p', p] for p in params), [])]
+def _start(tmp_path, name, *params, node_name='recorder'):
+    args = ['--ros-args', '-r', f'recorder:__node:={node_name}', '-p', f'output:={tmp_path / name}',
+            *sum((['-p', p] for p in params), [])]
     return NodeProcess('scvt_control', 'recorder', args, domain_id=DOMAIN, log_dir=str(tmp_path),
                        name=name)
 
@@ -139,10 +140,12 @@ def test_sigkill_loses_at_most_the_flush_period_and_salvage_restores(node, tmp_p
 def test_parameters_validated_sigterm_closes_existing_output_refused(node, tmp_path):
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
-    proc = _start(tmp_path, 'term')
+    # a node name of its own: a recorder SIGKILLed by an earlier test can leave its
+    # services in DDS discovery for a while, and a request to that ghost never returns
+    proc = _start(tmp_path, 'term', node_name='recorder_param_test')
     try:
         assert proc.wait_for_output('recording to', timeout=60), _out(proc)
-        client = AsyncParameterClient(node, 'recorder')
+        client = AsyncParameterClient(node, 'recorder_param_test')
         assert client.wait_for_services(timeout_sec=30.0)
         results = []
         for value in (-1.0, 1000.0, 0.25):
