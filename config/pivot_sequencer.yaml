@@ -10,12 +10,18 @@ pivot_sequencer:
     # A switch request is refused outright while an output turns faster than this: the
     # planner must bring the variator to neutral first.
     refuse_speed: 5.0             # [rad/s]
-    stop_settle_time: 0.1         # [s]
+    # Short: the plan's 2 s switch period is the swing itself (pivot.switch_time) plus
+    # this; the wheels are already at rest when the planner asks.
+    stop_settle_time: 0.05        # [s]
     stop_timeout: 3.0             # give up waiting for the wheels [s]
     # The switch swings end stop to end stop in pivot.switch_time (2 s); twice that
     # without the current crossing pivot.current_limit is a fault.
     switch_timeout: 4.0           # [s]
     confirm_timeout: 0.5          # target mode must be reported this soon after [s]
+    # Ignore end-stop samples in the first 0.2 s of a swing (10 % of it): the motor's
+    # inrush current at start can cross the limit, and the device still holds the
+    # previous end stop's flag for 0.1 s (mosts_sim plant: end_stop_hold).
+    end_stop_blanking: 0.2        # [s]
     feedback_timeout: 0.5         # scvt/state, pivot_switch/state stale after [s]
     command_rate: 20.0            # pivot_switch/command re-send rate [Hz]
     step_rate: 100.0              # state machine rate [Hz]

@@ -56,7 +56,8 @@ from .motor import MotorModel
 from .params import MostsParams
 
 __all__ = ['mode_wheel_inertia', 'SineProfile', 'PlanSegment', 'PlanSample', 'Plan',
-           'plan_mission',           'MotorSpeedPredictor', 'variator_reference', 'traction_acceleration_limit',
+           'plan_mission', 'MotorSpeedPredictor', 'variator_reference',
+           'traction_acceleration_limit',
            'wheel_power', 'StopRamp', 'PLAN_SEGMENT_TYPES', 'DEFAULT_DT', 'MissionRunner',
            'RunnerOutput']
 
@@ -88,6 +89,8 @@ class SineProfile:
 
     def evaluate(self, tau):
         """(s, v, a, j) at local time tau (scalar or array), clipped to [0, T]."""
+        if np.ndim(tau) == 0:
+            return self._evaluate_scalar(float(tau))
         tau = np.clip(np.asarray(tau, dtype=float), 0.0, self.duration)
         T, tr = self.duration, self.ramp_time
         V = self.peak_speed
@@ -104,10 +107,29 @@ class SineProfile:
         v = np.where(down, 0.5 * V * (1 - np.cos(w * td)), v)
         a = np.where(down, -0.5 * V * w * np.sin(w * td), a)
         j = np.where(down, 0.5 * V * w * w * np.cos(w * td), j)
-        out = (sgn * s, sgn * v, sgn * a, sgn * j)
-        if np.ndim(tau) == 0:
-            return tuple(float(x) for x in out)
-        return out
+        return (sgn * s, sgn * v, sgn * a, sgn * j)
+
+    def _evaluate_scalar(self, tau: float):
+        """The same as :meth:`evaluate` with math on one float (the 1 kHz loop)."""
+        T, tr = self.duration, self.ramp_time
+        tau = min(max(tau, 0.0), T)
+        V = self.peak_speed
+        sgn = 1.0 if self.displacement >= 0 else -1.0
+        w = math.pi / tr
+        if tau > T - tr:
+            td = T - tau
+            s = abs(self.displacement) - 0.5 * V * (td - math.sin(w * td) / w)
+            v = 0.5 * V * (1 - math.cos(w * td))
+            a = -0.5 * V * w * math.sin(w * td)
+            j = 0.5 * V * w * w * math.cos(w * td)
+        elif tau < tr:
+            s = 0.5 * V * (tau - math.sin(w * tau) / w)
+            v = 0.5 * V * (1 - math.cos(w * tau))
+            a = 0.5 * V * w * math.sin(w * tau)
+            j = 0.5 * V * w * w * math.cos(w * tau)
+        else:
+            s, v, a, j = 0.5 * V * tr + V * (tau - tr), V, 0.0, 0.0
+        return sgn * s, sgn * v, sgn * a, sgn * j
 
 
 @dataclass(frozen=True)
@@ -635,7 +657,7 @@ def _predict(plan: Plan, omega0: float | None):
 
 @dataclass
 class RunnerOutput:
-    phase: str                 # 'running' | 'switching' | 'stopping' | 'done' | 'aborted' | 'failed'
+    phase: str                 # running | switching | stopping | done | aborted | failed
     track: bool                # True: MODE_TRACK; False: MODE_REGULATE (theta_d = 0)
     theta_d: float
     theta_dot_d: float
@@ -661,7 +683,9 @@ class MissionRunner:
 
     - The plan clock follows ``now`` (node clock, so sim time works), except that at the
       end of a switch period it waits for the pivot switch to confirm (``switch_result``)
-      and fails after ``switch_wait_timeout`` beyond the planned period.
+      and fails after ``switch_wait_timeout`` beyond the planned period. The switch is
+      requested ``switch_settle`` into the period (at most half of it), once the
+      reference has been at neutral long enough for the wheels to have stopped.
     - theta_d is re-planned every step from the measured motor speed (first-order filter
       ``filter_time``): ratio = G omega_w / omega_m, its derivatives from the predictor's
       omega_m' and omega_m'' at that speed (:class:`MotorSpeedPredictor`).
@@ -672,7 +696,7 @@ class MissionRunner:
 
     def __init__(self, plan: Plan, motor_timeout: float = 0.2, filter_time: float = 0.02,
                  stop_accel: float | None = None, switch_wait_timeout: float = 3.0,
-                 predictor: MotorSpeedPredictor | None = None):
+                 predictor: MotorSpeedPredictor | None = None, switch_settle: float = 0.05):
         self.plan = plan
         self.p = plan.params
         self.pred = predictor or MotorSpeedPredictor(plan.params)
@@ -681,6 +705,7 @@ class MissionRunner:
         a = plan.mission.limits.max_acceleration if stop_accel is None else stop_accel
         self.stop_alpha = a / self.p.vehicle.wheel_radius        # wheel [rad/s^2]
         self.switch_wait_timeout = switch_wait_timeout
+        self.switch_settle = switch_settle
         self.t0: Optional[float] = None
         self.held = 0.0
         self.last_now: Optional[float] = None
@@ -795,7 +820,8 @@ class MissionRunner:
         seg = plan.segment_at(tau)
         request = None
         if seg.type in ('switch_to_pivot', 'switch_to_drive'):
-            if self._switch_seg != seg.index:
+            settle = min(self.switch_settle, 0.5 * seg.duration)
+            if self._switch_seg != seg.index and tau - seg.t_start >= settle:
                 self._switch_seg = seg.index
                 self._waiting_since = None
                 request = 'pivot' if seg.type == 'switch_to_pivot' else 'drive'

@@ -17,8 +17,10 @@ Sequence of one switch: (the planner brings the output to neutral;) wait until b
 output speeds stay below ``stopped_speed`` for ``stop_settle_time``; drive the switch
 motor towards the target (command re-sent by the node at 20 Hz) until its current
 crosses the preset limit (``end_stop`` flag of pivot_switch/state, or current >=
-``current_limit``) or ``switch_timeout``; switch the motor OFF; confirm that the switch
-reports the target mode within ``confirm_timeout``.
+``current_limit``; latched between steps, a single sample suffices) or
+``switch_timeout``; switch the motor OFF; confirm that the switch reports the target
+mode within ``confirm_timeout``. Reaching the target mode WITHOUT the current crossing
+the limit is not enough: that switch ends in FAULT at the timeout.
 
 Refusals (``request`` returns ``Decision(False, reason)``, nothing changes): busy with
 another switch; output speeds above ``refuse_speed``; no wheel speed or no switch
@@ -57,12 +59,16 @@ _SWITCH_MODE_OF = {SeqState.DRIVE: SWITCH_MODE_DRIVE, SeqState.PIVOT: SWITCH_MOD
 
 @dataclass(frozen=True)
 class SequencerConfig:
-    stopped_speed: float = 0.5       # |output speed| below which the wheels count as stopped [rad/s]
+    stopped_speed: float = 0.5       # |output speed| below which the wheels are stopped [rad/s]
     refuse_speed: float = 5.0        # |output speed| above which a request is refused [rad/s]
-    stop_settle_time: float = 0.1    # the wheels must stay stopped this long [s]
+    stop_settle_time: float = 0.05   # the wheels must stay stopped this long [s]
     stop_timeout: float = 3.0        # ... within this long after the request [s]
     switch_timeout: float = 4.0      # end stop must be reached within this long [s]
     confirm_timeout: float = 0.5     # switch must report the target mode this long after [s]
+    # End-stop samples in the first end_stop_blanking of a swing are ignored: the motor's
+    # inrush current at start can cross the limit, and the device may still hold the
+    # previous end stop's flag (the plant holds it 0.1 s).
+    end_stop_blanking: float = 0.2   # [s]
     feedback_timeout: float = 0.5    # wheel speed / switch state older than this: stale [s]
     current_limit: float = 1.5       # preset current limit of the switch motor [A]
 
@@ -118,6 +124,7 @@ class _Job:
     t_swing: Optional[float] = None
     t_end_stop: Optional[float] = None
     peak_current: float = 0.0
+    end_stop_fb: Optional[SwitchFeedback] = None   # latched: the end stop is an edge
 
 
 class PivotSequencer:
@@ -148,6 +155,15 @@ class PivotSequencer:
                            SWITCH_MODE_UNKNOWN):
             return f'unknown switch mode {fb.mode} ignored'
         self._switch = fb
+        job = self._job
+        if job is not None and job.t_swing is not None and fb.stamp >= job.t_swing:
+            # latch what happens between two steps: the peak current and the end stop
+            # (one sample of it may be followed at once by the motor-off samples)
+            job.peak_current = max(job.peak_current, abs(fb.motor_current))
+            blanked = fb.stamp - job.t_swing < self.config.end_stop_blanking
+            if job.end_stop_fb is None and not blanked and (fb.end_stop
+                                            or abs(fb.motor_current) >= self.config.current_limit):
+                job.end_stop_fb = fb
         return None
 
     @property
@@ -265,16 +281,15 @@ class PivotSequencer:
         if not self._switch_fresh(now):
             return self._fault(now, f'no pivot_switch/state for more than '
                                     f'{c.feedback_timeout:.2f} s during the switch')
-        if fb.stamp >= job.t_swing:
-            job.peak_current = max(job.peak_current, abs(fb.motor_current))
         target_mode = SWITCH_MODE_PIVOT if job.target == 'pivot' else SWITCH_MODE_DRIVE
         if job.t_end_stop is None:
-            hit = fb.stamp >= job.t_swing and (fb.end_stop or abs(fb.motor_current) >= c.current_limit)
-            if hit:
+            hit = job.end_stop_fb
+            if hit is not None:
                 job.t_end_stop = now
                 self.direction = DIRECTION_OFF
-                self.detail = (f'end stop: current {abs(fb.motor_current):.2f} A >= limit '
-                               f'{c.current_limit:.2f} A after {now - job.t_swing:.2f} s; '
+                how = 'end-stop flag' if hit.end_stop else 'current'
+                self.detail = (f'end stop ({how}, {abs(hit.motor_current):.2f} A, limit '
+                               f'{c.current_limit:.2f} A) after {now - job.t_swing:.2f} s; '
                                'switch OFF, confirming mode')
                 self._changed = True
             elif now - job.t_swing > c.switch_timeout:

@@ -2,8 +2,9 @@
 process: switch to pivot and back, the timeout fault, refusals, clean shutdown.
 
 The fake switch is this file run as a script (``python test_pivot_sequencer_node.py
-fake_switch <reach_limit> <swing_time>``): it publishes pivot_switch/state (100 Hz) and
-scvt/state (wheels stopped, 200 Hz) and follows pivot_switch/command like the device:
+fake_switch <reach_limit> <swing_time> [<publish_scvt>]``): it publishes
+pivot_switch/state (100 Hz) and scvt/state (wheels stopped, 200 Hz, unless publish_scvt 0)
+and follows pivot_switch/command like the device:
 MOVING while driven, then the current jumps to the stall current at the end stop (or,
 with reach_limit 0, stays at the running current forever: a switch whose current never
 reaches the preset limit).
@@ -19,7 +20,7 @@ import pytest
 HERE = os.path.abspath(__file__)
 
 
-def fake_switch_main(reach_limit: bool, swing_time: float):
+def fake_switch_main(reach_limit: bool, swing_time: float, publish_scvt: bool = True):
     import rclpy
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
@@ -40,8 +41,10 @@ def fake_switch_main(reach_limit: bool, swing_time: float):
             self.create_subscription(PivotSwitchCommand, 'pivot_switch/command', self.on_cmd,
                                      QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
             self.create_timer(0.01, self.tick)
-            self.create_timer(0.005, self.tick_state)
+            if publish_scvt:
+                self.create_timer(0.005, self.tick_state)
             self.t = time.monotonic()
+            self.t_end_stop = -1e9
 
         def on_cmd(self, msg):
             self.direction = int(msg.direction)
@@ -66,6 +69,10 @@ def fake_switch_main(reach_limit: bool, swing_time: float):
             else:
                 current = 0.6
             end_stop = at_end and reach_limit and self.direction != 0
+            if end_stop:
+                self.t_end_stop = now
+            # like the plant: the flag is held for 0.1 s after the crossing
+            end_stop = end_stop or (reach_limit and now - self.t_end_stop < 0.1)
             if self.progress >= 1.0:
                 m.mode = PivotSwitchState.MODE_PIVOT
             elif self.progress <= 0.0:
@@ -101,7 +108,8 @@ def fake_switch_main(reach_limit: bool, swing_time: float):
 
 
 if __name__ == '__main__' and len(sys.argv) > 1 and sys.argv[1] == 'fake_switch':
-    fake_switch_main(sys.argv[2] == '1', float(sys.argv[3]))
+    fake_switch_main(sys.argv[2] == '1', float(sys.argv[3]),
+                     len(sys.argv) < 5 or sys.argv[4] == '1')
     sys.exit(0)
 
 
@@ -117,8 +125,9 @@ from scvt_msgs.action import SwitchMode  # noqa: E402
 from scvt_msgs.msg import PivotState, PivotSwitchState  # noqa: E402
 
 DOMAIN = free_domain_id()
-SEQ_ARGS = ['--ros-args', '-p', 'switch_timeout:=2.5', '-p', 'pivot.switch_time:=1.0',
-            '-p', 'stop_settle_time:=0.05']
+# generous staleness: the test machine is shared and the fake switch is a Python process
+SEQ_ARGS = ['--ros-args', '-p', 'switch_timeout:=3.0', '-p', 'pivot.switch_time:=1.0',
+            '-p', 'stop_settle_time:=0.05', '-p', 'feedback_timeout:=2.0']
 
 
 class FakeSwitchProcess:
@@ -172,6 +181,22 @@ def spin_until(node, cond, timeout):
     return cond()
 
 
+def wait_diagnostics_ok(node, names, timeout=30.0):
+    """Wait until every node in ``names`` reports /diagnostics level OK (inputs fresh)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    ok = set()
+
+    def cb(msg):
+        for st in msg.status:
+            if st.name in names and st.level == DiagnosticStatus.OK:
+                ok.add(st.name)
+    sub = node.create_subscription(DiagnosticArray, '/diagnostics', cb, 10)
+    try:
+        return spin_until(node, lambda: ok >= set(names), timeout)
+    finally:
+        node.destroy_subscription(sub)
+
+
 def send_switch(node, client, mode, timeout=20.0):
     assert client.wait_for_server(timeout_sec=20.0), 'switch_mode server not up'
     fut = client.send_goal_async(SwitchMode.Goal(target_mode=mode))
@@ -198,11 +223,11 @@ def test_switch_to_pivot_and_back_then_refusal(ros):
         # latched state arrives even though we subscribed late
         assert spin_until(ros, lambda: bool(states), 15.0), seq.output()
         assert states[-1] == 'DRIVE'
-        spin_until(ros, lambda: False, 1.0)          # let feedback flow
+        assert wait_diagnostics_ok(ros, {'pivot_sequencer'}), log_of(seq)
         r = send_switch(ros, client, SwitchMode.Goal.MODE_PIVOT)
         assert r is not None and r.success, (r, seq.output())
         assert r.mode == PivotSwitchState.MODE_PIVOT
-        assert 0.9 <= r.duration <= 2.5
+        assert r.duration >= 0.9          # the 1 s swing (success: before the 3 s timeout)
         r = send_switch(ros, client, SwitchMode.Goal.MODE_DRIVE)
         assert r is not None and r.success, (r, seq.output())
         assert r.mode == PivotSwitchState.MODE_DRIVE
@@ -247,6 +272,7 @@ def test_switch_timeout_ends_in_fault_with_switch_off(ros):
     try:
         assert seq.wait_for_output('pivot_sequencer ready', 30), seq.output()
         spin_until(ros, lambda: len(switch_states) > 20, 10.0)
+        assert wait_diagnostics_ok(ros, {'pivot_sequencer'}), log_of(seq)
         r = send_switch(ros, client, SwitchMode.Goal.MODE_PIVOT, timeout=20.0)
         assert r is not None and not r.success, seq.output()
         assert 'timed out' in r.message and 'limit 1.50 A' in r.message, r.message

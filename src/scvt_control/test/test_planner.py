@@ -9,7 +9,8 @@ import pytest
 from scvt_control import model, vehicle
 from scvt_control.mission import MissionError, default_missions_dir, load_mission
 from scvt_control.params import load_parameters
-from scvt_control.planner import (MotorSpeedPredictor, mode_wheel_inertia, SineProfile, StopRamp, plan_mission,
+from scvt_control.planner import (MotorSpeedPredictor, SineProfile, StopRamp, mode_wheel_inertia,
+                                  plan_mission,
                                   traction_acceleration_limit, variator_reference)
 
 PARAMS = load_parameters()
@@ -225,7 +226,7 @@ segments:
     # an unreachable speed for the motor and the ratio range
     ('name: t\nlimits: {max_speed: 30, max_acceleration: 1000, traction_fraction: 1}\n'
      'segments:\n  - {type: straight, distance: 300, max_speed: 28}\n',
-     'segments[0]', ''),
+     'segments[0]', 'the motor cannot deliver the power'),
     # duration constraint not met
     ('name: t\nduration: 10\nsegments:\n  - {type: straight, distance: 2, time: 4}\n',
      'mission', 'mission duration'),
@@ -243,14 +244,18 @@ def test_unreachable_missions_refused(text, entry, words):
     assert words in msg, msg
 
 
-def test_unreachable_speed_names_motor_or_variator():
-    # 12 m/s at the rim: 150 rad/s wheel, 600 rad/s output: the variator must exceed
-    # the usable range or the motor collapses -> refused with the reason
-    text = ('name: t\nlimits: {max_speed: 30, max_acceleration: 1000, traction_fraction: 1}\n'
-            'segments:\n  - {type: straight, distance: 300, max_speed: 12}\n')
+def test_unreachable_speed_for_the_ratio_range():
+    # a light, nearly unloaded robot: the motor has the power, but 25 m/s at the rim is
+    # 312 rad/s at the wheel, 1250 rad/s at the output: tan(theta) = 1.7 > tan(0.9 * 65 deg)
+    light = PARAMS.replace(vehicle={'mass': 1.0, 'load_torque': 0.05})
+    text = ('name: t\nlimits: {max_speed: 30, max_acceleration: 20, traction_fraction: 1}\n'
+            'segments:\n  - {type: straight, distance: 300, max_speed: 25}\n')
     with pytest.raises(MissionError) as exc:
-        plan_mission(load_mission(text), PARAMS.replace(vehicle={'mass': 1.0}))
-    assert 'variator angle' in str(exc.value) or 'motor' in str(exc.value)
+        plan_mission(load_mission(text), light)
+    msg = str(exc.value)
+    assert msg.startswith('segments[0]') and 'variator angle' in msg and 'usable range' in msg
+    # the same robot at 10 m/s is fine
+    plan_mission(load_mission(text.replace('max_speed: 25', 'max_speed: 10')), light)
 
 
 def test_plan_from_text_and_without_prediction():
@@ -325,6 +330,8 @@ def test_runner_holds_plan_clock_until_switch_confirmed(plan):
     pending = []
     o = rig.tick(8000, on_switch=lambda r, o: pending.append(o.segment_index))
     assert pending == [1]                       # asked once, not confirmed
+    asked = next(x for x in rig.outs if x.switch_request)
+    assert asked.plan_time == pytest.approx(4.1 + 0.05, abs=2e-3)  # after the settle time
     assert o.phase == 'switching' and o.plan_time == pytest.approx(6.1, abs=1e-3)
     assert o.wheel_speed == 0.0 and o.theta_d == 0.0
     rig.r.switch_result(1, True)
@@ -384,3 +391,24 @@ def test_runner_rejects_bad_motor_speed(plan):
     assert r.observe_motor_speed(0.0, -5.0) is not None
     with pytest.raises(RuntimeError):
         r.start(0.0)
+
+
+def test_plot_plan_writes_pngs(tmp_path):
+    from scvt_control.plots.plan import main
+    assert main([PAPER, '--out', str(tmp_path), '--dt', '0.005']) == 0
+    files = sorted(p.name for p in tmp_path.iterdir())
+    assert files == ['paper_motor_speed.png', 'paper_path.png', 'paper_variator_angle.png',
+                     'paper_wheel_speed.png']
+    for p in tmp_path.iterdir():
+        assert p.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and p.stat().st_size > 5000
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('name: x\nsegments: []\n')
+    assert main([str(bad), '--out', str(tmp_path)]) == 1
+
+
+def test_sine_profile_scalar_and_array_paths_agree():
+    for p in (SineProfile(3.0, 2.0, 0.5), SineProfile(-1.0, 1.0, 0.5), SineProfile(2.0, 4.0, 2.0)):
+        t = np.linspace(-0.1, p.duration + 0.1, 997)
+        arr = np.array(p.evaluate(t))
+        sca = np.array([p.evaluate(float(x)) for x in t]).T
+        assert np.allclose(arr, sca, rtol=1e-12, atol=1e-12)

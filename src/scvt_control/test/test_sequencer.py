@@ -188,7 +188,7 @@ def test_switch_timeout_current_never_reaches_limit_faults_safe():
     assert not ev.success and 'timed out' in ev.message and 'peak current 0.60 A' in ev.message
     assert r.seq.state == SeqState.FAULT
     assert r.tick().direction == DIRECTION_OFF
-    assert 4.0 <= ev.duration - 0.1 <= 4.2
+    assert 4.0 <= ev.duration - SequencerConfig().stop_settle_time <= 4.2
 
 
 def test_jammed_switch_times_out():
@@ -279,7 +279,7 @@ def test_failed_retry_returns_to_fault():
 
 def test_idle_state_follows_reported_mode():
     r = Rig(switch=FakeSwitch(mode=SWITCH_MODE_PIVOT))
-    out = r.tick()
+    r.tick()
     assert r.seq.state == SeqState.PIVOT and 'switch reports PIVOT' in r.seq.detail
     assert any(o.changed for o in r.outputs)
 
@@ -299,3 +299,91 @@ def test_config_validation():
         SequencerConfig(stopped_speed=math.nan)
     with pytest.raises(ValueError):
         SequencerConfig(stopped_speed=3.0, refuse_speed=1.0)
+
+
+def test_end_stop_pulse_between_steps_is_latched():
+    """One end-stop sample followed at once by motor-off samples (a burst of messages
+    between two steps) must not be missed."""
+    s = PivotSequencer(SequencerConfig())
+    now = 0.0
+    fb = lambda t, **kw: SwitchFeedback(t, kw.get('mode', SWITCH_MODE_DRIVE), kw.get('on', False),
+                                        kw.get('dir', 0), kw.get('i', 0.0), kw.get('end', False))
+    s.observe_wheels(now, 0.0, 0.0)
+    s.observe_switch(fb(now))
+    assert s.request('pivot', now).accepted
+    for _ in range(40):                       # past the stop settle and the blanking
+        now += 0.01
+        s.observe_wheels(now, 0.0, 0.0)
+        s.observe_switch(fb(now, mode=SWITCH_MODE_MOVING, on=s.direction != 0, dir=s.direction,
+                            i=0.6))
+        s.step(now)
+    assert s.state == SeqState.SWITCHING_TO_PIVOT
+    now += 0.01
+    s.observe_wheels(now, 0.0, 0.0)
+    s.observe_switch(fb(now, mode=SWITCH_MODE_PIVOT, on=True, dir=1, i=2.9, end=True))
+    now += 0.001
+    s.observe_switch(fb(now, mode=SWITCH_MODE_PIVOT))          # motor already off
+    out = s.step(now)
+    assert out.direction == DIRECTION_OFF and 'end stop (end-stop flag, 2.90 A' in s.detail
+    now += 0.01
+    s.observe_wheels(now, 0.0, 0.0)
+    s.observe_switch(fb(now, mode=SWITCH_MODE_PIVOT))
+    ev = s.step(now).event
+    assert ev is not None and ev.success and 'peak current 2.90 A' in ev.message
+    assert s.state == SeqState.PIVOT
+
+
+def test_target_mode_without_current_limit_is_not_enough():
+    """The switch reports the target mode with its motor off, but the current never
+    crossed the limit: not confirmed, FAULT at the timeout (switch OFF)."""
+    s = PivotSequencer(SequencerConfig())
+    now = 0.0
+    s.observe_wheels(now, 0.0, 0.0)
+    s.observe_switch(SwitchFeedback(now, SWITCH_MODE_DRIVE, False, 0, 0.0, False))
+    assert s.request('pivot', now).accepted
+    ev = None
+    while ev is None and now < 10.0:
+        now += 0.01
+        s.observe_wheels(now, 0.0, 0.0)
+        s.observe_switch(SwitchFeedback(now, SWITCH_MODE_PIVOT, False, 0, 0.4, False))
+        ev = s.step(now).event
+    assert ev is not None and not ev.success and 'timed out' in ev.message
+    assert s.state == SeqState.FAULT and s.direction == DIRECTION_OFF
+
+
+def test_end_stop_blanking_ignores_inrush_and_stale_flag():
+    """An end stop (inrush current or the previous end stop's held flag) in the first
+    end_stop_blanking of the swing is ignored; a real one later ends the swing."""
+    cfg = SequencerConfig()
+    s = PivotSequencer(cfg)
+    now = 0.0
+    s.observe_wheels(now, 0.0, 0.0)
+    s.observe_switch(SwitchFeedback(now, SWITCH_MODE_DRIVE, False, 0, 0.0, False))
+    assert s.request('pivot', now).accepted
+    while s.state != SeqState.SWITCHING_TO_PIVOT:
+        now += 0.01
+        s.observe_wheels(now, 0.0, 0.0)
+        s.observe_switch(SwitchFeedback(now, SWITCH_MODE_DRIVE, False, 0, 0.0, False))
+        s.step(now)
+    t_swing = now
+    while now - t_swing < cfg.end_stop_blanking - 0.02:
+        now += 0.01
+        s.observe_wheels(now, 0.0, 0.0)
+        s.observe_switch(SwitchFeedback(now, SWITCH_MODE_MOVING, True, 1, 2.5, True))
+        s.step(now)
+        assert s.direction == DIRECTION_TO_PIVOT, 'blanked end stop was taken'
+    for _ in range(60):
+        now += 0.01
+        s.observe_wheels(now, 0.0, 0.0)
+        s.observe_switch(SwitchFeedback(now, SWITCH_MODE_MOVING, True, 1, 0.6, False))
+        s.step(now)
+    assert s.direction == DIRECTION_TO_PIVOT
+    now += 0.01
+    s.observe_switch(SwitchFeedback(now, SWITCH_MODE_PIVOT, True, 1, 3.0, True))
+    s.step(now)
+    assert s.direction == DIRECTION_OFF
+    now += 0.01
+    s.observe_wheels(now, 0.0, 0.0)
+    s.observe_switch(SwitchFeedback(now, SWITCH_MODE_PIVOT, False, 0, 0.0, False))
+    ev = s.step(now).event
+    assert ev is not None and ev.success and s.state == SeqState.PIVOT

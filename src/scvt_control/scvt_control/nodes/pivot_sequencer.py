@@ -18,7 +18,9 @@ switch_mode back on this node.
 """
 from __future__ import annotations
 
+import faulthandler
 import math
+import signal
 import threading
 import time
 
@@ -57,12 +59,15 @@ NODE_PARAMETERS = {
                       (0.0, 100.0)),
     'refuse_speed': (5.0, 'switch requests are refused while an output turns faster [rad/s]',
                      (0.0, 1000.0)),
-    'stop_settle_time': (0.1, 'the wheels must stay stopped this long before the swing [s]',
+    'stop_settle_time': (0.05, 'the wheels must stay stopped this long before the swing [s]',
                          (0.0, 10.0)),
     'stop_timeout': (3.0, 'give up when the wheels have not stopped within this long [s]',
                      (0.01, 60.0)),
     'switch_timeout': (4.0, 'FAULT when the switch current has not crossed the limit '
                             'within this long (2 x pivot.switch_time) [s]', (0.01, 60.0)),
+    'end_stop_blanking': (0.2, 'end-stop samples in the first part of a swing are ignored '
+                               '(motor inrush current, the previous end stop\'s flag) [s]',
+                          (0.0, 10.0)),
     'confirm_timeout': (0.5, 'FAULT when the switch does not report the target mode this '
                              'long after the end stop [s]', (0.01, 10.0)),
     'feedback_timeout': (0.5, 'scvt/state and pivot_switch/state older than this are stale '
@@ -209,6 +214,7 @@ class PivotSequencerNode(Node):
                 stop_timeout=float(v['stop_timeout']),
                 switch_timeout=float(v['switch_timeout']),
                 confirm_timeout=float(v['confirm_timeout']),
+                end_stop_blanking=max(1e-6, float(v['end_stop_blanking'])),
                 feedback_timeout=float(v['feedback_timeout']),
                 current_limit=phys.pivot.current_limit)
         except ValueError as exc:
@@ -297,8 +303,12 @@ class PivotSequencerNode(Node):
             if out.event is not None:
                 self._events.append(out.event)
                 self._event_cv.notify_all()
-                lvl = self.get_logger().info if out.event.success else self.get_logger().error
-                lvl(f'switch to {out.event.target.upper()}: {out.event.message}')
+                text = f'switch to {out.event.target.upper()}: {out.event.message}'
+                # (one call site per severity: rclpy refuses a severity change per site)
+                if out.event.success:
+                    self.get_logger().info(text)
+                else:
+                    self.get_logger().error(text)
             changed = out.changed
         if out.direction != old_dir:
             self._send_command()
@@ -520,20 +530,29 @@ class PivotSequencerNode(Node):
 
 
 def main(args=None):
+    # `kill -USR1 <pid>` dumps every thread's stack to stderr (diagnosing a stuck node)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     rc = 0
     try:
-        node = PivotSequencerNode()
         executor = MultiThreadedExecutor(num_threads=4)
+        node = PivotSequencerNode()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger('pivot_sequencer').fatal(str(exc))
-        rc = 1
+        if rclpy.ok():
+            rclpy.logging.get_logger('pivot_sequencer').fatal(str(exc))
+            rc = 1
+    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
+        if rclpy.ok():
+            raise
     finally:
+        if executor is not None:
+            # let running callbacks (action goals see rclpy.ok() turn False) finish first
+            executor.shutdown(timeout_sec=3.0)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

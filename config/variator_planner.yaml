@@ -1,0 +1,45 @@
+# variator_planner node parameters (physical parameters come from config/mosts.yaml:
+#   variator_planner --ros-args --params-file config/mosts.yaml \
+#                    --params-file config/variator_planner.yaml)
+# The planner follows the node clock: with use_sim_time it runs on the plant's /clock.
+variator_planner:
+  ros__parameters:
+    # scvt/shift_reference rate while a mission runs (the shift controller's loop rate)
+    rate: 1000.0                  # [Hz]
+    # MODE_REGULATE theta = 0 re-send rate when idle (REGULATE never goes stale)
+    idle_rate: 20.0               # [Hz]
+    state_rate: 10.0              # mission/state re-publish rate [Hz]
+    feedback_rate: 10.0           # follow_mission feedback rate [Hz]
+    # theta_d is re-planned from the MEASURED motor speed each tick; without a motor
+    # speed for motor_timeout the mission stops (ramp to neutral) and fails.
+    motor_timeout: 0.2            # [s]
+    # First-order filter of the measured motor speed (encoder noise would otherwise go
+    # straight into theta_d); 20 ms is well below the motor's 4.4 s mechanical time
+    # constant J R_a / (K_t K_b).
+    motor_speed_filter_time: 0.02 # [s]
+    # Cancel / fault ramp to a stop: sine-shaped deceleration peaking at 1.5 m/s^2 at the
+    # rim (about half the traction-limited 2.9 m/s^2 of the plan, so a stop never slips).
+    stop_accel: 1.5               # [m/s^2]
+    # Fail the mission when the pivot switch has not confirmed this long after the
+    # planned switch period (the sequencer's own switch_timeout is 4 s).
+    switch_wait_timeout: 3.0      # [s]
+    # switch_mode is requested this long into each switch period (the reference is at
+    # neutral from its start; the wheels need a moment to stop): part of the 2 s period.
+    # Kept short: the plant's swing alone takes pivot.switch_time (2 s), so every
+    # overhead here (and the sequencer's stop_settle_time) makes the plan clock wait.
+    switch_settle: 0.05           # [s]
+    server_timeout: 5.0           # wait for switch_mode (pivot_sequencer) [s]
+    speed_source: motor           # motor (motor/state speed) | scvt (scvt/state input_speed)
+    load_model: paper             # paper (2.5215 Nm) | rolling
+    # The paper's simulation has no motor friction; the hardware has ~0.066 Nm
+    # (motor.friction_torque). The prediction is re-started from the measured speed
+    # every tick, so this only shapes theta_dot_d / theta_ddot_d.
+    predictor_friction: false
+    # Refuse to start unless pivot_sequencer/state is DRIVE (a robot left in pivot mode,
+    # e.g. after a cancel during a switch period, would turn instead of driving).
+    require_drive_mode: true
+    missions_dir: ""              # relative mission_file names (default config/missions)
+    # Energy E = integral |e_a i_a| dt over motor/state stamps (scvt_control.energy):
+    # gaps longer than this (50 telemetry periods at 1 kHz) are not bridged, and counted.
+    energy_max_gap: 0.05          # [s]
+    diagnostics_period: 1.0       # [s]
