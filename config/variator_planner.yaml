@@ -5,7 +5,9 @@
 variator_planner:
   ros__parameters:
     # scvt/shift_reference rate while a mission runs (the shift controller's loop rate)
-    rate: 1000.0                  # [Hz]
+    # 250 Hz: the shift controller advances a TRACK reference by its age with its
+    # derivatives, so a faster stream only costs CPU (the graph shares 2 cores).
+    rate: 250.0                   # [Hz]
     # MODE_REGULATE theta = 0 re-send rate when idle (REGULATE never goes stale)
     idle_rate: 20.0               # [Hz]
     state_rate: 10.0              # mission/state re-publish rate [Hz]
@@ -29,6 +31,21 @@ variator_planner:
     # overhead here (and the sequencer's stop_settle_time) makes the plan clock wait.
     switch_settle: 0.05           # [s]
     server_timeout: 5.0           # wait for switch_mode (pivot_sequencer) [s]
+    # The plan is a feed-forward; the rotation the wheels really made in the current run
+    # or turn (output shafts, scvt/state) is fed back: reference wheel speed = plan +
+    # position_gain * (planned - measured rotation), at most max_correction of the run's
+    # peak speed. 4 1/s (time constant 0.25 s) is well below the shift loop's
+    # omega_n = 10 rad/s. Without it, the graph's delays leave each run ~4 % short and
+    # each pivot ~25 % under-turned.
+    position_gain: 4.0            # [1/s]
+    max_correction: 0.25          # [-]
+    # A pivot switch is requested only below this output-shaft speed; the sequencer
+    # refuses above its own (higher) threshold, 5 rad/s.
+    switch_speed: 2.0             # [rad/s]
+    # ...and only once the run or turn before it is within this wheel rotation of the
+    # plan (the residual is still corrected in the switch period): 0.05 rad of wheel =
+    # 4 mm at the rim, 0.6 deg of a pivot.
+    position_tolerance: 0.05      # [rad]
     speed_source: motor           # motor (motor/state speed) | scvt (scvt/state input_speed)
     load_model: paper             # paper (2.5215 Nm) | rolling
     # The paper's simulation has no motor friction; the hardware has ~0.066 Nm

@@ -57,7 +57,9 @@ def main(argv=None) -> int:
     out = os.path.abspath(args.out or os.path.join(ROOT, 'out', time.strftime('demo-%Y%m%d-%H%M%S')))
     os.makedirs(out, exist_ok=True)
     bag = os.path.join(out, 'bag')
-    use_sim_time = args.hardware == 'sim' and args.rtf != 1.0
+    # simulation: every node follows the plant's /clock, so a plant that falls behind
+    # real time on a loaded machine slows the whole graph instead of desynchronising it
+    use_sim_time = args.hardware == 'sim'
     opts = GraphOptions(hardware=args.hardware, port=args.port, real_time_factor=args.rtf,
                         use_sim_time=use_sim_time, record=True, bag=bag,
                         log_dir=os.path.join(out, 'logs'))

@@ -689,6 +689,15 @@ class MissionRunner:
     - theta_d is re-planned every step from the measured motor speed (first-order filter
       ``filter_time``): ratio = G omega_w / omega_m, its derivatives from the predictor's
       omega_m' and omega_m'' at that speed (:class:`MotorSpeedPredictor`).
+    - Position feedback (``position_gain`` [1/s]): the plan is a feed-forward; the wheel
+      rotation actually made within the current straight run or turn (measured output
+      shafts, :meth:`observe_wheels`) is compared with the plan's, and the wheel-speed
+      reference becomes ω_plan + k (φ_plan − φ_meas), the correction limited to
+      ``max_correction`` of the segment's peak speed. Delays and tracking lag of the
+      graph (not of the plan) would otherwise leave every run short and every pivot
+      under-turned. Switch periods carry no correction (the wheels must stand still).
+    - A switch is requested only once the measured output shafts turn slower than
+      ``switch_speed`` [rad/s] (the plan clock waits at the end of the period for it).
     - ``cancel`` (or a stale motor speed, ``motor_timeout``) ramps the wheel speed to zero
       with a sine-shaped deceleration (``stop_accel`` [m/s^2] at the rim), then regulates
       theta = 0: it never leaves the variator mid-ratio.
@@ -696,7 +705,9 @@ class MissionRunner:
 
     def __init__(self, plan: Plan, motor_timeout: float = 0.2, filter_time: float = 0.02,
                  stop_accel: float | None = None, switch_wait_timeout: float = 3.0,
-                 predictor: MotorSpeedPredictor | None = None, switch_settle: float = 0.05):
+                 predictor: MotorSpeedPredictor | None = None, switch_settle: float = 0.05,
+                 position_gain: float = 0.0, max_correction: float = 0.25,
+                 switch_speed: float = math.inf, position_tolerance: float = 0.05):
         self.plan = plan
         self.p = plan.params
         self.pred = predictor or MotorSpeedPredictor(plan.params)
@@ -713,11 +724,25 @@ class MissionRunner:
         self.omega_stamp: Optional[float] = None
         self.phase = 'idle'
         self._switch_seg: Optional[int] = None   # segment whose switch was requested
+        self._cur_seg: Optional[int] = None      # segment of the last plan step
         self._switch_ok: dict = {}              # segment index -> True/False
         self._switch_msg = ''
         self._waiting_since: Optional[float] = None
         self._stop: Optional[tuple] = None      # (t_start, StopRamp, mode, dist0, seg, reason, ok)
         self._last: Optional[RunnerOutput] = None
+        # position feedback
+        self.position_gain = float(position_gain)
+        self.max_correction = float(max_correction)
+        self.switch_speed = float(switch_speed)
+        self.position_tolerance = float(position_tolerance)
+        self._pos_seg: Optional[int] = None     # segment the integrals below belong to
+        self._angle_plan = 0.0                  # planned reference-wheel rotation [rad]
+        self._angle_meas = 0.0                  # measured reference-wheel rotation [rad]
+        self._wheel_stamp: Optional[float] = None
+        self._wheel_meas = 0.0                  # last measured reference-wheel speed
+        self._plan_ws = 0.0                     # last planned reference-wheel speed
+        self._out_speed = 0.0                   # largest |output-shaft speed| measured (none yet: 0)
+        self.position_error = 0.0               # last phi_plan - phi_meas [rad]
 
     # inputs --------------------------------------------------------------------------
     def observe_motor_speed(self, now: float, speed: float) -> Optional[str]:
@@ -731,6 +756,26 @@ class MissionRunner:
             self.omega += k * (float(speed) - self.omega)
         self.omega_stamp = now
         return None
+
+    def observe_wheels(self, stamp: float, left_output_speed: float,
+                       right_output_speed: float) -> None:
+        """Measured output-shaft speeds [rad/s] at their own stamp [s]."""
+        if not (math.isfinite(left_output_speed) and math.isfinite(right_output_speed)
+                and math.isfinite(stamp)):
+            return
+        G = self.p.vehicle.wheel_gear_ratio
+        last = self._last
+        mode = last.mode if last is not None else 'drive'
+        # the reference wheel: both wheels in drive, the right one (forward for CCW) in pivot
+        w = (0.5 * (left_output_speed + right_output_speed) if mode == 'drive'
+             else 0.5 * (right_output_speed - left_output_speed)) / G
+        if self._wheel_stamp is not None:
+            dt = stamp - self._wheel_stamp
+            if 0.0 < dt < 0.1:
+                self._angle_meas += 0.5 * (w + self._wheel_meas) * dt
+        self._wheel_stamp = stamp
+        self._wheel_meas = w
+        self._out_speed = max(abs(left_output_speed), abs(right_output_speed))
 
     def motor_fresh(self, now: float) -> bool:
         return self.omega_stamp is not None and now - self.omega_stamp <= self.motor_timeout
@@ -797,9 +842,16 @@ class MissionRunner:
     def _step_plan(self, now: float, dt: float) -> RunnerOutput:
         plan = self.plan
         tau = self.plan_time(now)
-        # a switch period not yet confirmed holds the plan clock at its end
-        if self._switch_seg is not None:
+        # a switch period not yet confirmed (or not yet requested: the wheels may still be
+        # settling) holds the plan clock at its end
+        cur = self._cur_seg
+        if cur is not None and plan.segments[cur].type in ('switch_to_pivot', 'switch_to_drive'):
+            sseg = plan.segments[cur]
+        elif self._switch_seg is not None:
             sseg = plan.segments[self._switch_seg]
+        else:
+            sseg = None
+        if sseg is not None:
             ok = self._switch_ok.get(sseg.index)
             if ok is False:
                 self.phase = 'failed'
@@ -818,10 +870,14 @@ class MissionRunner:
                                                  f'{self.switch_wait_timeout:.1f} s after the '
                                                  'planned period')
         seg = plan.segment_at(tau)
+        self._cur_seg = seg.index
         request = None
         if seg.type in ('switch_to_pivot', 'switch_to_drive'):
             settle = min(self.switch_settle, 0.5 * seg.duration)
-            if self._switch_seg != seg.index and tau - seg.t_start >= settle:
+            settled = (self._out_speed < self.switch_speed and
+                       (self.position_gain <= 0.0 or self._pos_seg is None
+                        or abs(self._angle_plan - self._angle_meas) < self.position_tolerance))
+            if self._switch_seg != seg.index and tau - seg.t_start >= settle and settled:
                 self._switch_seg = seg.index
                 self._waiting_since = None
                 request = 'pivot' if seg.type == 'switch_to_pivot' else 'drive'
@@ -834,11 +890,45 @@ class MissionRunner:
             return self._neutral(now, None, 'done', finished=True, seg=plan.segments[-1],
                                  success=True, message='mission complete', smp=last)
         smp = plan.sample(tau, prediction=False)
-        (th, thd, thdd), wm = self._reference(now, dt, smp.wheel_speed, smp.wheel_accel,
+        ws = self._position_feedback(seg, smp, dt)
+        (th, thd, thdd), wm = self._reference(now, dt, ws, smp.wheel_accel,
                                               smp.wheel_jerk, smp.mode)
         return RunnerOutput(self.phase, True, th, thd, thdd, seg.index, seg.type, seg.label,
                             smp.progress, smp.distance, now - self.t0, tau, smp.mode,
-                            smp.wheel_speed, wm, request)
+                            ws, wm, request)
+
+    def _position_feedback(self, seg, smp, dt: float) -> float:
+        """Planned wheel speed plus the correction for the rotation not yet made.
+
+        In a switch period the residual of the run or turn before it is still corrected
+        (the plan speed is 0 there) until the switch is requested; after the request
+        the wheels are held at neutral."""
+        if seg.type not in ('straight', 'pivot'):
+            if (self._pos_seg is None or self.position_gain <= 0.0
+                    or self._switch_seg == seg.index):
+                self._pos_seg = None
+                self.position_error = 0.0
+                return smp.wheel_speed
+            err = self._angle_plan - self._angle_meas
+            self.position_error = err
+            prev = self.plan.segments[self._pos_seg]
+            lim = self.max_correction * max(abs(prev.peak_wheel_speed), 1e-6)
+            return max(-lim, min(lim, self.position_gain * err))
+        if self._pos_seg != seg.index:          # a new run or turn: start both integrals
+            self._pos_seg = seg.index
+            self._angle_plan = 0.0
+            self._angle_meas = 0.0
+        else:
+            self._angle_plan += 0.5 * (smp.wheel_speed + self._plan_ws) * dt
+        self._plan_ws = smp.wheel_speed
+        err = self._angle_plan - self._angle_meas
+        self.position_error = err
+        if self.position_gain <= 0.0:
+            return smp.wheel_speed
+        peak = max(abs(getattr(seg, 'peak_wheel_speed', 0.0)), 1e-6)
+        lim = self.max_correction * peak
+        corr = max(-lim, min(lim, self.position_gain * err))
+        return smp.wheel_speed + corr
 
     def _step_stop(self, now: float, dt: float) -> RunnerOutput:
         t_s, ramp, mode, dist0, seg_i, reason, ok = self._stop

@@ -45,6 +45,7 @@ from std_srvs.srv import SetBool, Trigger
 from scvt_control import params as mosts_params
 from scvt_control import spin_loss as _spin_loss
 from scvt_control import vehicle as _vehicle
+from scvt_control.nodes.drain import Drain
 from scvt_msgs.msg import MotorState, PivotSwitchCommand, PivotSwitchState, ScvtState, ShiftCommand
 from scvt_msgs.srv import SetPlantState
 
@@ -153,7 +154,11 @@ class PlantNode(Node):
         self._pub_odom = self.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
         self._pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._pub_clock = self.create_publisher(ClockMsg, '/clock', 10)
-        self.create_subscription(ShiftCommand, 'scvt/shift_command', self._on_shift, RELIABLE)
+        # the 1 kHz command stream is taken in a batch at every integration tick (the
+        # executor would apply it only between ticks anyway); see scvt_control drain.py
+        self._rx = Drain(self)
+        self._rx.subscribe(ShiftCommand, 'scvt/shift_command', self._on_shift,
+                           QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self.create_subscription(PivotSwitchCommand, 'pivot_switch/command', self._on_pivot,
                                  RELIABLE)
         self.create_service(Trigger, 'plant/reset', self._srv_reset)
@@ -309,6 +314,7 @@ class PlantNode(Node):
 
     def _tick(self):
         try:
+            self._rx.drain()
             self._integrate()
         except Exception:  # noqa: BLE001 - a shutdown (SIGINT/SIGTERM) mid-batch is not an error
             if self.context.ok():

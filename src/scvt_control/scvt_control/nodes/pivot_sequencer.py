@@ -35,7 +35,7 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from scvt_msgs.action import FollowMission, Pivot, SwitchMode
 from scvt_msgs.msg import PivotState, PivotSwitchCommand, PivotSwitchState, ScvtState
@@ -43,6 +43,7 @@ from scvt_msgs.msg import PivotState, PivotSwitchCommand, PivotSwitchState, Scvt
 from .. import params as mosts_params
 from ..mission import MissionError, one_pivot_mission
 from ..sequencer import PivotSequencer, SeqState, SequencerConfig, SwitchFeedback
+from .drain import DRAINED_SENSOR_QOS, Drain
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -163,19 +164,18 @@ class PivotSequencerNode(Node):
         self._odom_time = None
         self._warned = {}
 
-        sensor_group = MutuallyExclusiveCallbackGroup()
         timer_group = MutuallyExclusiveCallbackGroup()
         action_group = ReentrantCallbackGroup()
         self._cmd_pub = self.create_publisher(PivotSwitchCommand, 'pivot_switch/command',
                                               RELIABLE)
         self._state_pub = self.create_publisher(PivotState, 'pivot_sequencer/state', LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(ScvtState, 'scvt/state', self._on_scvt,
-                                 qos_profile_sensor_data, callback_group=sensor_group)
-        self.create_subscription(PivotSwitchState, 'pivot_switch/state', self._on_switch,
-                                 qos_profile_sensor_data, callback_group=sensor_group)
-        self.create_subscription(Odometry, 'odom', self._on_odom, qos_profile_sensor_data,
-                                 callback_group=sensor_group)
+        # the 1 kHz state stream is taken in batches by the 100 Hz step (drain.py)
+        self._rx = Drain(self)
+        self._rx.subscribe(ScvtState, 'scvt/state', self._on_scvt, DRAINED_SENSOR_QOS)
+        self._rx.subscribe(PivotSwitchState, 'pivot_switch/state', self._on_switch,
+                           DRAINED_SENSOR_QOS)
+        self._rx.subscribe(Odometry, 'odom', self._on_odom, DRAINED_SENSOR_QOS)
         self._switch_server = ActionServer(
             self, SwitchMode, 'switch_mode', execute_callback=self._execute_switch,
             goal_callback=self._goal_switch, cancel_callback=lambda _: CancelResponse.ACCEPT,
@@ -297,6 +297,7 @@ class PivotSequencerNode(Node):
 
     # -- the machine -------------------------------------------------------------------
     def _step(self):
+        self._rx.drain()
         with self._lock:
             old_dir = self.seq.direction
             out = self.seq.step(self._now())

@@ -41,6 +41,7 @@ from .. import params as mosts_params
 from ..control import Gains, ShiftControlLaw, ShiftSupervisor, SupervisorState, \
     validate_gains
 from ..estimator import ForceEstimator
+from .drain import Drain
 
 FORCE_SOURCES = ('estimate', 'state')
 
@@ -130,12 +131,12 @@ class ShiftController(Node):
         self._status_pub = self.create_publisher(
             ShiftControllerStatus, 'shift_controller/status', qos_profile_sensor_data)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(ScvtState, 'scvt/state', self._on_state,
-                                 qos_profile_sensor_data)
-        self.create_subscription(MotorState, 'motor/state', self._on_motor,
-                                 qos_profile_sensor_data)
-        self.create_subscription(ShiftReference, 'scvt/shift_reference', self._on_reference,
-                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        # 1 kHz inputs are taken in batches at the start of each control tick (drain.py)
+        self._rx = Drain(self)
+        self._rx.subscribe(ScvtState, 'scvt/state', self._on_state, qos_profile_sensor_data)
+        self._rx.subscribe(MotorState, 'motor/state', self._on_motor, qos_profile_sensor_data)
+        self._rx.subscribe(ShiftReference, 'scvt/shift_reference', self._on_reference,
+                           QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
         self.create_service(SetBool, 'shift_controller/hold', self._on_hold)
 
         # loop bookkeeping
@@ -296,6 +297,7 @@ class ShiftController(Node):
 
     # -- loop -------------------------------------------------------------------------
     def _tick(self) -> None:
+        self._rx.drain()
         now = self._now()
         if self._last_tick is not None:
             self._period = now - self._last_tick

@@ -37,7 +37,6 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
 
 from scvt_msgs.action import FollowMission, SwitchMode
 from scvt_msgs.msg import MissionState, MotorState, PivotState, ScvtState, ShiftReference
@@ -46,6 +45,7 @@ from .. import params as mosts_params
 from ..energy import integrate_energy
 from ..mission import MissionError, default_missions_dir, load_mission
 from ..planner import MissionRunner, MotorSpeedPredictor, plan_mission
+from .drain import DRAINED_SENSOR_QOS, Drain
 from .pivot_sequencer import (LATCHED, RELIABLE, check_numbers, declare_node_parameters,
                               declare_physical)
 
@@ -68,6 +68,16 @@ NODE_PARAMETERS = {
     'switch_settle': (0.05, 'switch_mode is requested this long into a switch period, once '
                            'the wheels have stopped at neutral [s]', (0.0, 10.0)),
     'server_timeout': (5.0, 'wait for the switch_mode server [s]', (0.0, 60.0)),
+    'position_gain': (4.0, 'wheel-rotation feedback: reference wheel speed = plan + gain * '
+                           '(planned - measured rotation in the current run or turn) [1/s]; '
+                           '0 = pure feed-forward', (0.0, 50.0)),
+    'max_correction': (0.25, 'limit of that correction as a fraction of the segment\'s peak '
+                             'wheel speed [-]', (0.0, 1.0)),
+    'position_tolerance': (0.05, 'a pivot switch waits until the run or turn before it is '
+                                 'within this wheel rotation of the plan [rad]', (0.0, 10.0)),
+    'switch_speed': (2.0, 'request a pivot switch only when both output shafts turn slower '
+                          'than this [rad/s] (below the sequencer\'s refusal threshold)',
+                     (0.0, 100.0)),
     'speed_source': ('motor', "measured motor speed from 'motor' (motor/state speed) or "
                               "'scvt' (scvt/state input_speed)", None),
     'load_model': ('paper', "load model of the motor-speed predictor: 'paper' (2.5215 Nm) "
@@ -125,10 +135,10 @@ class VariatorPlanner(Node):
         self._ref_pub = self.create_publisher(ShiftReference, 'scvt/shift_reference', RELIABLE)
         self._state_pub = self.create_publisher(MissionState, 'mission/state', LATCHED)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(MotorState, 'motor/state', self._on_motor,
-                                 qos_profile_sensor_data, callback_group=sensor_group)
-        self.create_subscription(ScvtState, 'scvt/state', self._on_scvt,
-                                 qos_profile_sensor_data, callback_group=sensor_group)
+        # the 1 kHz streams are taken in batches at every tick (drain.py)
+        self._rx = Drain(self)
+        self._rx.subscribe(MotorState, 'motor/state', self._on_motor, DRAINED_SENSOR_QOS)
+        self._rx.subscribe(ScvtState, 'scvt/state', self._on_scvt, DRAINED_SENSOR_QOS)
         self._pivot_state = None
         self.create_subscription(PivotState, 'pivot_sequencer/state', self._on_pivot_state,
                                  LATCHED, callback_group=sensor_group)
@@ -178,6 +188,10 @@ class VariatorPlanner(Node):
         self._stop_accel = float(v['stop_accel'])
         self._switch_wait = float(v['switch_wait_timeout'])
         self._switch_settle = float(v['switch_settle'])
+        self._position_gain = float(v['position_gain'])
+        self._max_correction = float(v['max_correction'])
+        self._switch_speed = float(v['switch_speed'])
+        self._position_tolerance = float(v['position_tolerance'])
         self._server_timeout = float(v['server_timeout'])
         self._speed_source = v['speed_source']
         self._load_model = v['load_model']
@@ -238,6 +252,10 @@ class VariatorPlanner(Node):
 
     def _on_scvt(self, msg: ScvtState):
         self._speed(msg.input_speed, 'scvt')
+        with self._lock:
+            if self._runner is not None:
+                t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+                self._runner.observe_wheels(t, msg.left_output_speed, msg.right_output_speed)
 
     def _on_pivot_state(self, msg: PivotState):
         with self._lock:
@@ -261,6 +279,7 @@ class VariatorPlanner(Node):
 
     # -- the loop ----------------------------------------------------------------------
     def _tick(self):
+        self._rx.drain()
         now = self._now()
         st = self._stats
         t = time.monotonic()
@@ -270,7 +289,9 @@ class VariatorPlanner(Node):
         st['ticks'] += 1
         with self._lock:
             runner = self._runner
-            if runner is None or runner.t0 is None:
+            if runner is not None and runner.t0 is None:
+                runner.start(now)
+            if runner is None:
                 self._publish_reference(False, 0.0, 0.0, 0.0)
                 return
             try:
@@ -282,7 +303,9 @@ class VariatorPlanner(Node):
                 if out is None:
                     return
             self._last_out = out
-        track = out.track and out.segment_type in _TRACKED
+        # switch periods are tracked too while the runner still corrects the residual of
+        # the run or turn before them (a non-zero reference); otherwise neutral
+        track = out.track and (out.segment_type in _TRACKED or out.theta_d != 0.0)
         self._publish_reference(track, out.theta_d if track else 0.0,
                                 out.theta_dot_d if track else 0.0,
                                 out.theta_ddot_d if track else 0.0)
@@ -425,13 +448,26 @@ class VariatorPlanner(Node):
                 result.success, result.message = False, f'invalid mission: {exc}'
                 goal_handle.abort()
                 return result
+            # Planning holds the GIL for a while; give the tick (which drains motor/state)
+            # a moment to bring the measured speed up to date before judging it stale.
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline:
+                with self._lock:
+                    omega = self._omega
+                if omega is not None and self._now() - omega[0] <= 0.5 * self._motor_timeout:
+                    break
+                time.sleep(0.01)
             now = self._now()
             pred = MotorSpeedPredictor(self._phys, load_model=self._load_model,
                                        friction=self._friction)
             runner = MissionRunner(plan, motor_timeout=self._motor_timeout,
                                    filter_time=self._filter_time, stop_accel=self._stop_accel,
                                    switch_wait_timeout=self._switch_wait, predictor=pred,
-                                   switch_settle=self._switch_settle)
+                                   switch_settle=self._switch_settle,
+                                   position_gain=self._position_gain,
+                                   max_correction=self._max_correction,
+                                   switch_speed=self._switch_speed,
+                                   position_tolerance=self._position_tolerance)
             with self._lock:
                 ps = self._pivot_state
                 if self._require_drive and (ps is None or ps[0] != 'DRIVE'):
@@ -450,7 +486,9 @@ class VariatorPlanner(Node):
                     goal_handle.abort()
                     return result
                 runner.observe_motor_speed(omega[0], omega[1])
-                runner.start(now)
+                # the mission clock starts at the first loop tick, not here: this thread
+                # may hold the GIL a while longer, and a clock started now would make the
+                # first reference jump into the plan
                 self._plan, self._runner, self._last_out = plan, runner, None
                 self._timer.timer_period_ns = int(1e9 / self._rate)
                 self._timer.reset()
