@@ -26,6 +26,12 @@ shift_controller:
     delay_compensation: true
     angle_margin: 0.0             # keep the reference inside the variator range [rad]
     estimator:
+      # 'kinematic' (default): |F| from the measurements, direction from the measured
+      # variator angle -- while the contacts stick the forces obey eq. 2, F_o/F_i = cot(theta),
+      # so phi = theta. 'measured': F_i and F_o from independent signals; their small
+      # angle error, delayed across processes, is amplified ~12 N/rad by the linearizing
+      # term and made the hardware-in-the-loop run diverge.
+      method: kinematic
       accel_filter_tau: 0.005     # speed-derivative low-pass [s]
       motor_friction: true        # subtract motor.friction_torque (false: ideal plant)
       load_model: paper           # 'paper' (2.5215 Nm) or 'rolling'

@@ -34,14 +34,14 @@ variator_planner:
     # The plan is a feed-forward; the rotation the wheels really made in the current run
     # or turn (output shafts, scvt/state) is fed back: reference wheel speed = plan +
     # position_gain * (planned - measured rotation), at most max_correction of the run's
-    # peak speed. 4 1/s (time constant 0.25 s) is well below the shift loop's
+    # peak speed. 2 1/s (time constant 0.5 s) is well below the shift loop's
     # omega_n = 10 rad/s. Without it, the graph's delays leave each run ~4 % short and
     # each pivot ~25 % under-turned.
-    position_gain: 4.0            # [1/s]
+    position_gain: 2.0            # [1/s]
     max_correction: 0.25          # [-]
     # A pivot switch is requested only below this output-shaft speed; the sequencer
     # refuses above its own (higher) threshold, 5 rad/s.
-    switch_speed: 2.0             # [rad/s]
+    switch_speed: 0.5             # [rad/s]
     # ...and only once the run or turn before it is within this wheel rotation of the
     # plan (the residual is still corrected in the switch period): 0.05 rad of wheel =
     # 4 mm at the rim, 0.6 deg of a pivot.

@@ -95,6 +95,10 @@ class Graph:
                 for k, v in self._extra('mcu_emulator').items():
                     emu += [f'--{k.replace("_", "-")}', str(v)]
                 self._start('mcu_emulator', 'mosts_sim', 'mcu_emulator', emu)
+                # the emulator creates the pty (and its symlink) as it starts; the driver's
+                # configure transition checks the port once
+                if not wait_until(lambda: os.path.exists(port), 20.0):
+                    raise RuntimeError(f'MCU emulator did not create {port}')
             self._start('driver', 'mosts_driver', 'driver', ros_args(
                 phys, cfg('driver.yaml'), node='driver',
                 params={'port': port, 'autostart': True, **self._extra('driver')}))

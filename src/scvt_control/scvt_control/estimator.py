@@ -83,6 +83,9 @@ def _check(name: str, v: float) -> float:
     return float(v)
 
 
+METHODS = ('measured', 'kinematic')
+
+
 class ForceEstimator:
     """F_i, F_o from motor current and speed and output-shaft speeds.
 
@@ -94,7 +97,11 @@ class ForceEstimator:
     def __init__(self, params: MostsParams, input_inertia: Optional[float] = None,
                  wheel_inertia: Optional[float] = None, load_model: str = 'paper',
                  accel_filter_tau: float = 0.005, include_grade: bool = True,
-                 motor_friction: bool = True):
+                 motor_friction: bool = True, method: str = 'measured'):
+        if method not in METHODS:
+            raise ValueError(f'unknown estimator method {method!r} (one of {METHODS})')
+        self.method = method
+        self.theta: Optional[float] = None      # last measured variator angle [rad]
         self.p = params
         self._motor = MotorModel(params.motor)
         self.motor_friction = bool(motor_friction)
@@ -184,7 +191,12 @@ class ForceEstimator:
 
     @property
     def ready(self) -> bool:
-        return self.motor is not None and self.outputs is not None
+        return (self.motor is not None and self.outputs is not None and
+                (self.method != 'kinematic' or self.theta is not None))
+
+    def update_angle(self, theta: float) -> None:
+        """The measured variator angle (needed by the 'kinematic' method)."""
+        self.theta = _check('variator angle', theta)
 
     def estimate(self) -> ForceEstimate:
         if not self.ready:
@@ -196,5 +208,16 @@ class ForceEstimator:
         t_in = self.input_torque(cur, spd, am)
         t_out = self.output_torque(left, right, al, ar, self.pivot)
         fi, fo = t_in / sp.input_contact_radius, t_out / sp.output_contact_radius
+        if self.method == 'kinematic':
+            # While the contacts stick, the forces they carry obey eq. 2 (T_out/T_in =
+            # (r_o/r_i) cot θ, i.e. F_o/F_i = cot θ): the sphere load F_i cos θ − F_o sin θ
+            # vanishes and φ = θ. Only the magnitude comes from the measurements; the
+            # direction is the measured variator angle. The 'measured' method takes F_i
+            # and F_o from two independent, delayed and differentiated signals, whose
+            # small angle error the feedback-linearizing term amplifies by
+            # (a12/a22)·|F| (about 12 N per rad at the paper's load).
+            mag = math.hypot(fi, fo)
+            th = self.theta
+            fi, fo = mag * math.sin(th), mag * math.cos(th)
         return ForceEstimate(fi, fo, model.equilibrium_angle(fi, fo), t_in, t_out,
                              am, al, ar, self.pivot)

@@ -741,6 +741,8 @@ class MissionRunner:
         self._wheel_stamp: Optional[float] = None
         self._wheel_meas = 0.0                  # last measured reference-wheel speed
         self._plan_ws = 0.0                     # last planned reference-wheel speed
+        self._wheel_pos: Optional[tuple] = None  # measured wheel angles (left, right) [rad]
+        self._pos0: Optional[float] = None      # reference-wheel angle at segment start
         self._out_speed = 0.0                   # largest |output-shaft speed| measured (none yet: 0)
         self.position_error = 0.0               # last phi_plan - phi_meas [rad]
 
@@ -756,6 +758,19 @@ class MissionRunner:
             self.omega += k * (float(speed) - self.omega)
         self.omega_stamp = now
         return None
+
+    def observe_wheel_positions(self, left: float, right: float) -> None:
+        """Measured (unwrapped) wheel angles [rad]; preferred over integrating speeds,
+        since a dropped sample then loses nothing."""
+        if not (math.isfinite(left) and math.isfinite(right)):
+            return
+        self._wheel_pos = (float(left), float(right))
+
+    def _reference_wheel_angle(self, mode: str) -> Optional[float]:
+        if self._wheel_pos is None:
+            return None
+        l, r = self._wheel_pos
+        return 0.5 * (l + r) if mode == 'drive' else 0.5 * (r - l)
 
     def observe_wheels(self, stamp: float, left_output_speed: float,
                        right_output_speed: float) -> None:
@@ -897,6 +912,12 @@ class MissionRunner:
                             smp.progress, smp.distance, now - self.t0, tau, smp.mode,
                             ws, wm, request)
 
+    def _update_measured(self, mode: str) -> None:
+        """Measured rotation since the segment start from wheel positions, when known."""
+        a = self._reference_wheel_angle(mode)
+        if a is not None and self._pos0 is not None:
+            self._angle_meas = a - self._pos0
+
     def _position_feedback(self, seg, smp, dt: float) -> float:
         """Planned wheel speed plus the correction for the rotation not yet made.
 
@@ -909,6 +930,7 @@ class MissionRunner:
                 self._pos_seg = None
                 self.position_error = 0.0
                 return smp.wheel_speed
+            self._update_measured(self.plan.segments[self._pos_seg].mode)
             err = self._angle_plan - self._angle_meas
             self.position_error = err
             prev = self.plan.segments[self._pos_seg]
@@ -918,9 +940,11 @@ class MissionRunner:
             self._pos_seg = seg.index
             self._angle_plan = 0.0
             self._angle_meas = 0.0
+            self._pos0 = self._reference_wheel_angle(smp.mode)
         else:
             self._angle_plan += 0.5 * (smp.wheel_speed + self._plan_ws) * dt
         self._plan_ws = smp.wheel_speed
+        self._update_measured(smp.mode)
         err = self._angle_plan - self._angle_meas
         self.position_error = err
         if self.position_gain <= 0.0:

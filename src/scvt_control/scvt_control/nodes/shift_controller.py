@@ -40,7 +40,7 @@ from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand, ShiftControllerSt
 from .. import params as mosts_params
 from ..control import Gains, ShiftControlLaw, ShiftSupervisor, SupervisorState, \
     validate_gains
-from ..estimator import ForceEstimator
+from ..estimator import METHODS as ESTIMATOR_METHODS, ForceEstimator
 from .drain import Drain
 
 FORCE_SOURCES = ('estimate', 'state')
@@ -71,6 +71,10 @@ NODE_PARAMETERS = {
                                    (0.0, 1.0)),
     'estimator.motor_friction': (True, 'subtract motor.friction_torque in the input-force '
                                        'estimate (false for the ideal, lossless plant)', None),
+    'estimator.method': ('kinematic', "'kinematic': |F| from the measurements, direction "
+                                      "from the measured variator angle (phi = theta while "
+                                      "the contacts stick, eq. 2); 'measured': F_i and F_o "
+                                      "independently (sensitive to delay and noise)", None),
     'estimator.load_model': ('paper', "vehicle load model of the output-force estimate: "
                                       "'paper' (constant 2.5215 Nm) or 'rolling'", None),
     'diagnostics_period': (1.0, 'period of /diagnostics [s]', (0.1, 60.0)),
@@ -170,6 +174,9 @@ class ShiftController(Node):
                 return f'{name} must be a finite number, got {x!r}'
         if v['force_source'] not in FORCE_SOURCES:
             return f"force_source must be one of {FORCE_SOURCES}, got {v['force_source']!r}"
+        if v['estimator.method'] not in ESTIMATOR_METHODS:
+            return (f"estimator.method must be one of {ESTIMATOR_METHODS}, "
+                    f"got {v['estimator.method']!r}")
         rate = float(v['rate'])
         if not 10.0 <= rate <= 5000.0:
             return f'rate must be within [10, 5000] Hz, got {rate}'
@@ -183,7 +190,8 @@ class ShiftController(Node):
                                   force_timeout=float(v['force_timeout']))
             est = ForceEstimator(phys, accel_filter_tau=float(v['estimator.accel_filter_tau']),
                                  load_model=v['estimator.load_model'],
-                                 motor_friction=bool(v['estimator.motor_friction']))
+                                 motor_friction=bool(v['estimator.motor_friction']),
+                                 method=v['estimator.method'])
         except ValueError as exc:
             return str(exc)
         if not 0.1 <= float(v['diagnostics_period']) <= 60.0:
@@ -250,6 +258,7 @@ class ShiftController(Node):
         try:
             self._est.update_outputs(self._stamp(msg, now), msg.left_output_speed,
                                      msg.right_output_speed)
+            self._est.update_angle(msg.variator_angle)
         except ValueError as exc:
             self._warn(f'scvt/state output speeds rejected: {exc}')
         fi, fo = msg.input_force, msg.output_force

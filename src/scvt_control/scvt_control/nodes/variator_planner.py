@@ -40,6 +40,7 @@ from rclpy.node import Node
 
 from scvt_msgs.action import FollowMission, SwitchMode
 from scvt_msgs.msg import MissionState, MotorState, PivotState, ScvtState, ShiftReference
+from sensor_msgs.msg import JointState
 
 from .. import params as mosts_params
 from ..energy import integrate_energy
@@ -68,14 +69,14 @@ NODE_PARAMETERS = {
     'switch_settle': (0.05, 'switch_mode is requested this long into a switch period, once '
                            'the wheels have stopped at neutral [s]', (0.0, 10.0)),
     'server_timeout': (5.0, 'wait for the switch_mode server [s]', (0.0, 60.0)),
-    'position_gain': (4.0, 'wheel-rotation feedback: reference wheel speed = plan + gain * '
+    'position_gain': (2.0, 'wheel-rotation feedback: reference wheel speed = plan + gain * '
                            '(planned - measured rotation in the current run or turn) [1/s]; '
                            '0 = pure feed-forward', (0.0, 50.0)),
     'max_correction': (0.25, 'limit of that correction as a fraction of the segment\'s peak '
                              'wheel speed [-]', (0.0, 1.0)),
     'position_tolerance': (0.05, 'a pivot switch waits until the run or turn before it is '
                                  'within this wheel rotation of the plan [rad]', (0.0, 10.0)),
-    'switch_speed': (2.0, 'request a pivot switch only when both output shafts turn slower '
+    'switch_speed': (0.5, 'request a pivot switch only when both output shafts turn slower '
                           'than this [rad/s] (below the sequencer\'s refusal threshold)',
                      (0.0, 100.0)),
     'speed_source': ('motor', "measured motor speed from 'motor' (motor/state speed) or "
@@ -139,6 +140,7 @@ class VariatorPlanner(Node):
         self._rx = Drain(self)
         self._rx.subscribe(MotorState, 'motor/state', self._on_motor, DRAINED_SENSOR_QOS)
         self._rx.subscribe(ScvtState, 'scvt/state', self._on_scvt, DRAINED_SENSOR_QOS)
+        self._rx.subscribe(JointState, 'joint_states', self._on_joints, DRAINED_SENSOR_QOS)
         self._pivot_state = None
         self.create_subscription(PivotState, 'pivot_sequencer/state', self._on_pivot_state,
                                  LATCHED, callback_group=sensor_group)
@@ -256,6 +258,17 @@ class VariatorPlanner(Node):
             if self._runner is not None:
                 t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
                 self._runner.observe_wheels(t, msg.left_output_speed, msg.right_output_speed)
+
+    def _on_joints(self, msg: JointState):
+        """Wheel positions for the plan's rotation feedback (robust to dropped samples)."""
+        try:
+            left = msg.position[msg.name.index('left_wheel_joint')]
+            right = msg.position[msg.name.index('right_wheel_joint')]
+        except (ValueError, IndexError):
+            return
+        with self._lock:
+            if self._runner is not None:
+                self._runner.observe_wheel_positions(left, right)
 
     def _on_pivot_state(self, msg: PivotState):
         with self._lock:
