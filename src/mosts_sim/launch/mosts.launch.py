@@ -7,10 +7,11 @@
 Arguments: hardware, port, use_sim_time, params_file, mission, rate, real_time_factor,
 record, bag. The graph: hardware interface (mosts_sim/plant or mosts_driver/driver),
 scvt_control/shift_controller, variator_planner, pivot_sequencer and (record:=true)
-recorder. With mission:=<file> the planner starts that mission once the graph is up.
+recorder. With mission:=<file> the mission is sent to the planner's follow_mission action
+(`ros2 action send_goal ... --feedback`) once the graph has had 5 s to come up.
 """
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
+from launch.actions import DeclareLaunchArgument, ExecuteProcess, TimerAction
 from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import LifecycleNode, Node
@@ -74,9 +75,14 @@ def generate_launch_description():
              parameters=[params_file, cfg('scvt_control', 'pivot_sequencer.yaml'), sim_time_hw]),
         Node(package='scvt_control', executable='variator_planner', name='variator_planner',
              output='screen',
-             parameters=[params_file, cfg('scvt_control', 'variator_planner.yaml'), sim_time_hw,
-                         {'mission_file': mission}]),
+             parameters=[params_file, cfg('scvt_control', 'variator_planner.yaml'), sim_time_hw]),
         Node(package='scvt_control', executable='recorder', name='recorder', output='screen',
              condition=IfCondition(record),
              parameters=[cfg('scvt_control', 'recorder.yaml'), sim_time_hw, {'output': bag}]),
+        TimerAction(period=5.0, condition=IfCondition(PythonExpression(["'", mission, "' != ''"])),
+                    actions=[ExecuteProcess(
+                        cmd=['ros2', 'action', 'send_goal', '--feedback', '/follow_mission',
+                             'scvt_msgs/action/FollowMission',
+                             ['{mission_file: "', mission, '"}']],
+                        output='screen')]),
     ])
