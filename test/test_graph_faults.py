@@ -9,14 +9,11 @@ report it, and the bag up to that point stays readable.
   last command.
 """
 import os
-import signal
 import tempfile
 import threading
 import time
 
-import pytest
-
-from e2e_support import energy_report, ROOT  # noqa: F401
+import e2e_support  # noqa: F401  (puts tools/ on sys.path)
 from mosts_graph import Graph, GraphOptions
 
 

@@ -90,7 +90,9 @@ def test_bag_has_every_expected_topic(sim_run):
     for topic, rate in [('/scvt/state', 1000), ('/motor/state', 1000),
                         ('/scvt/shift_command', 1000), ('/shift_controller/status', 1000),
                         ('/odom', 100), ('/joint_states', 100), ('/pivot_switch/state', 100),
-                        ('/scvt/shift_reference', 250)]:
+                        # the planner's 250 Hz timer runs on /clock, which the
+                        # plant publishes every 5 ms tick: at most 200 Hz
+                        ('/scvt/shift_reference', 200)]:
         n = counts.get(topic, 0)
         # plausible: at least half the nominal rate over the mission (the 2-core machine
         # is shared by six processes), and not more than the nominal rate over the run

@@ -412,3 +412,43 @@ def test_sine_profile_scalar_and_array_paths_agree():
         arr = np.array(p.evaluate(t))
         sca = np.array([p.evaluate(float(x)) for x in t]).T
         assert np.allclose(arr, sca, rtol=1e-12, atol=1e-12)
+
+
+def _lagging_drive(rig, slip=0.9, tau=0.08, n=6000, dt=1e-3):
+    """A drive that realises only `slip` of the commanded wheel speed, with a first-order
+    lag `tau` (a stand-in for the graph's delays); feeds back wheel positions and speeds.
+    Returns the plant wheel angle at the first switch request and the requests seen."""
+    G = PARAMS.vehicle.wheel_gear_ratio
+    w = angle = 0.0
+    at_request = None
+    for _ in range(n):
+        o = rig.tick(1, dt)
+        w += dt / tau * (slip * o.wheel_speed - w)
+        angle += w * dt
+        rig.r.observe_wheel_positions(angle, angle)        # drive mode: both wheels
+        rig.r.observe_wheels(rig.now, w * G, w * G)
+        if o.switch_request:
+            at_request = (angle, abs(w))
+            break
+    return at_request
+
+
+def test_rotation_feedback_completes_the_run_before_the_switch(plan):
+    run1 = plan.segments[0]
+    planned = run1.wheel_angle
+    rig = RunnerRig(plan, position_gain=2.0, switch_speed=0.5, position_tolerance=0.05)
+    got = _lagging_drive(rig)
+    assert got is not None, 'switch never requested'
+    angle, speed = got
+    assert abs(angle - planned) < 0.05 + 1e-3          # run 1 completed within tolerance
+    assert speed * PARAMS.vehicle.wheel_gear_ratio < 0.5   # and the wheels stand still
+    # the plan clock waited for it: the request came after the planned switch settle time
+    assert rig.r.plan_time(rig.now) >= run1.t_end
+
+
+def test_without_feedback_the_lagging_drive_falls_short(plan):
+    run1 = plan.segments[0]
+    rig = RunnerRig(plan, position_gain=0.0)
+    got = _lagging_drive(rig)
+    assert got is not None
+    assert got[0] < 0.95 * run1.wheel_angle           # 10 % slip: ~10 % short

@@ -331,7 +331,10 @@ def test_paper_tracking_test_over_dds(ros):
 def test_estimated_forces_gains_and_hold_service(ros):
     ros.state = ros.status = None
     # (timeouts 0.5 s: see test_paper_tracking_test_over_dds; staleness is tested above)
-    ctrl = _controller(['-p', 'shift_controller:estimator.motor_friction:=false',
+    # this test plant gives F_i, F_o as forces (the paper's reading, a real saddle):
+    # the 'measured' estimate, not the contact-sticking 'kinematic' one (phi = theta)
+    ctrl = _controller(['-p', 'shift_controller:estimator.method:=measured',
+                        '-p', 'shift_controller:estimator.motor_friction:=false',
                         '-p', 'shift_controller:state_timeout:=0.5',
                         '-p', 'shift_controller:force_timeout:=0.5'], name='ctrl_estimate')
     # F_o from the reflected paper load, here at a crawl (wheel 2.5 mrad/s, inside the

@@ -193,7 +193,11 @@ def graph():
                            '-p', 'stop_accel:=1.0', '-p', 'motor_timeout:=1.0',
                            # the test machine is shared: bridge scheduling gaps, and give
                            # the (Python) fake drive time to catch up before a switch
-                           '-p', 'energy_max_gap:=1.0', '-p', 'switch_settle:=0.5'],
+                           '-p', 'energy_max_gap:=1.0', '-p', 'switch_settle:=0.5',
+                           # the fake drive is kinematic, not a plant: feed-forward only
+                           # (the rotation feedback is tested in test_planner.py and
+                           # end to end with the real plant in test/test_mission_e2e.py)
+                           '-p', 'position_gain:=0.0', '-p', 'switch_speed:=100.0'],
                           domain_id=DOMAIN)
     rclpy.init()
     node = Node('test_variator_planner_client')
@@ -375,7 +379,8 @@ def test_follows_the_node_clock_with_sim_time(graph):
     sim = NodeProcess('scvt_control', 'variator_planner',
                       ['--ros-args', '-r', '__ns:=/simtime', '-p', 'use_sim_time:=true',
                        '-p', 'rate:=100.0', '-p', 'require_drive_mode:=false',
-                       '-p', 'motor_timeout:=3.0', '-p', 'energy_max_gap:=1.0'],
+                       '-p', 'motor_timeout:=3.0', '-p', 'energy_max_gap:=1.0',
+                       '-p', 'position_gain:=0.0', '-p', 'switch_speed:=100.0'],
                       domain_id=DOMAIN, name='simtime_planner')
     clock_pub = node.create_publisher(Clock, '/clock', 10)
     motor_pub = node.create_publisher(MotorState, '/simtime/motor/state', qos_profile_sensor_data)

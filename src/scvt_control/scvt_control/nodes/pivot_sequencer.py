@@ -530,7 +530,10 @@ class PivotSequencerNode(Node):
         super().destroy_node()
 
 
-def main(args=None):
+def run_multithreaded(node_factory, name: str, args=None) -> int:
+    """main() of a node with nested actions: MultiThreadedExecutor, Ctrl-C/SIGTERM clean,
+    a refused start-up parameter is a one-line fatal error (exit 1), not a traceback.
+    Shared by pivot_sequencer and variator_planner."""
     # `kill -USR1 <pid>` dumps every thread's stack to stderr (diagnosing a stuck node)
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args)
@@ -538,14 +541,14 @@ def main(args=None):
     rc = 0
     try:
         executor = MultiThreadedExecutor(num_threads=4)
-        node = PivotSequencerNode()
+        node = node_factory()
         executor.add_node(node)
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (ValueError, ParameterException) as exc:
         if rclpy.ok():
-            rclpy.logging.get_logger('pivot_sequencer').fatal(str(exc))
+            rclpy.logging.get_logger(name).fatal(str(exc))
             rc = 1
     except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
         if rclpy.ok():
@@ -558,6 +561,10 @@ def main(args=None):
             node.destroy_node()
         rclpy.try_shutdown()
     return rc
+
+
+def main(args=None):
+    return run_multithreaded(PivotSequencerNode, 'pivot_sequencer', args)
 
 
 if __name__ == '__main__':

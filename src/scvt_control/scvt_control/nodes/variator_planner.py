@@ -20,9 +20,7 @@ Client      switch_mode (scvt_msgs/SwitchMode) of the pivot_sequencer, at each s
 """
 from __future__ import annotations
 
-import faulthandler
 import math
-import signal
 import os
 import threading
 import time
@@ -34,8 +32,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 
 from scvt_msgs.action import FollowMission, SwitchMode
@@ -48,7 +44,7 @@ from ..mission import MissionError, default_missions_dir, load_mission
 from ..planner import MissionRunner, MotorSpeedPredictor, plan_mission
 from .drain import DRAINED_SENSOR_QOS, Drain
 from .pivot_sequencer import (LATCHED, RELIABLE, check_numbers, declare_node_parameters,
-                              declare_physical)
+                              declare_physical, run_multithreaded)
 
 SPEED_SOURCES = ('motor', 'scvt')
 LOAD_MODELS = ('paper', 'rolling')
@@ -568,33 +564,7 @@ class VariatorPlanner(Node):
 
 
 def main(args=None):
-    # `kill -USR1 <pid>` dumps every thread's stack to stderr (diagnosing a stuck node)
-    faulthandler.register(signal.SIGUSR1, all_threads=True)
-    rclpy.init(args=args)
-    node = executor = None
-    rc = 0
-    try:
-        executor = MultiThreadedExecutor(num_threads=4)
-        node = VariatorPlanner()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as exc:
-        if rclpy.ok():
-            rclpy.logging.get_logger('variator_planner').fatal(str(exc))
-            rc = 1
-    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
-        if rclpy.ok():
-            raise
-    finally:
-        if executor is not None:
-            # let running callbacks (action goals see rclpy.ok() turn False) finish first
-            executor.shutdown(timeout_sec=3.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    return run_multithreaded(VariatorPlanner, 'variator_planner', args)
 
 
 if __name__ == '__main__':
