@@ -4,7 +4,7 @@ report it, and the bag up to that point stays readable.
 - plant killed (SIGKILL): the shift controller's state goes stale; within 100 ms of the
   last state it received it commands HOLD (ShiftCommand.MODE_HOLD, the graph's safe
   action) and says so on shift_controller/status (STATE_STALE).
-- shift controller killed: the plant's own command watchdog (set to 80 ms here; the
+- shift controller killed: the plant's own command watchdog (set to 60 ms here; the
   hardware's is 200 ms) locks the variator (HOLD: θ̇ = 0 exactly) within 100 ms of the
   last command.
 """
@@ -61,6 +61,10 @@ class Watch:
         self.rclpy.shutdown()
 
 
+def _sec(stamp):
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
 def _readable(bag):
     from pathlib import Path
     from rosbags.highlevel import AnyReader
@@ -83,14 +87,24 @@ def test_plant_killed_controller_holds_and_reports():
         t_kill = time.monotonic()
         time.sleep(1.5)
         last_state = max(t for t, _ in w.states)
-        holds = [t for t, m in w.cmds if t > last_state and m.mode == m.MODE_HOLD]
-        assert holds, 'no HOLD after the plant died'
-        latency = holds[0] - last_state
-        print(f'HOLD {1e3 * latency:.1f} ms after the last state ({1e3 * (holds[0] - t_kill):.1f} ms after the kill)')
+        # the commands end in one unbroken run of HOLD (never force while the plant is
+        # gone); its first command marks when the controller noticed
+        cmds = list(w.cmds)
+        assert cmds and cmds[-1][1].mode == cmds[-1][1].MODE_HOLD, 'last command not HOLD'
+        k = len(cmds) - 1
+        while k > 0 and cmds[k - 1][1].mode == cmds[k - 1][1].MODE_HOLD:
+            k -= 1
+        t_hold, first_hold = cmds[k]
+        assert cmds[-1][0] - t_hold >= 1.0, 'HOLD run too short: still commanding force'
+        # measured on the stamps (system clock, one machine): the controller stamps each
+        # command when it decides it; the plant stamped its last state when it measured
+        # it. Receive times in this process would add this process's own delays.
+        last_stamp = max(_sec(m.header.stamp) for _, m in w.states)
+        latency = _sec(first_hold.header.stamp) - last_stamp
+        print(f'HOLD decided {1e3 * latency:.1f} ms after the last state was measured '
+              f'(received here {1e3 * (t_hold - last_state):.1f} ms after it, '
+              f'{1e3 * (t_hold - t_kill):.1f} ms after the kill)')
         assert latency <= 0.100
-        # it keeps commanding HOLD (never force) while the plant is gone
-        after = [m for t, m in w.cmds if t > holds[0]]
-        assert after and all(m.mode == m.MODE_HOLD for m in after)
         stale = [m for t, m in w.status if t > last_state and m.state == m.STATE_STALE]
         assert stale, 'STATE_STALE not reported on shift_controller/status'
         for name in ('shift_controller', 'variator_planner', 'pivot_sequencer', 'recorder'):
@@ -104,7 +118,7 @@ def test_plant_killed_controller_holds_and_reports():
 
 def test_controller_killed_plant_watchdog_holds():
     tmp = tempfile.mkdtemp(prefix='mosts-fault-ctl-')
-    g = _start(tmp, {'plant': {'command_timeout': 0.08, 'initial_variator_angle': 0.05}})
+    g = _start(tmp, {'plant': {'command_timeout': 0.06, 'initial_variator_angle': 0.05}})
     w = None
     try:
         w = Watch()

@@ -446,6 +446,10 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:  # noqa: BLE001 - rclpy 7.1.6: a SIGINT/SIGTERM while the executor
+        # builds its wait set raises RCLError from an already shut-down context
+        if rclpy.ok():
+            raise
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

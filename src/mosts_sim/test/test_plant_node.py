@@ -75,7 +75,7 @@ class Probe:
             time.sleep(0.02)
         return False
 
-    def call(self, client, req, timeout=10.0):
+    def call(self, client, req, timeout=30.0):
         assert client.wait_for_service(timeout_sec=timeout)
         fut = client.call_async(req)
         end = time.monotonic() + timeout

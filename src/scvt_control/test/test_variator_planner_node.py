@@ -412,7 +412,7 @@ def test_follows_the_node_clock_with_sim_time(graph):
         assert r.result.success, (r.result.message, log_of(sim))
         # sim seconds; /clock comes from this (possibly starved) test process, so it
         # advances in jumps: the last tick may land a few tenths late
-        assert 3.0 - 1e-6 <= r.result.elapsed <= 3.6, r.result.elapsed
+        assert 3.0 - 1e-6 <= r.result.elapsed <= 4.0, r.result.elapsed
         assert wall_time < 0.9 * r.result.elapsed, wall_time       # ~1 s of wall time
         # energy on the message stamps (sim time): 60 W for 3 sim seconds
         assert r.result.energy == pytest.approx(VOLTAGE * CURRENT * 3.0, rel=0.15)

@@ -445,6 +445,10 @@ def main(args=None):
     except ValueError as exc:
         rclpy.logging.get_logger('plant').fatal(str(exc))
         rc = 1
+    except Exception:  # noqa: BLE001 - rclpy 7.1.6: a SIGINT/SIGTERM while the executor
+        # builds its wait set raises RCLError from an already shut-down context
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
