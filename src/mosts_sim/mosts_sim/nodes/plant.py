@@ -32,8 +32,7 @@ import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -46,6 +45,7 @@ from scvt_control import params as mosts_params
 from scvt_control import spin_loss as _spin_loss
 from scvt_control import vehicle as _vehicle
 from scvt_control.nodes.drain import Drain
+from scvt_control.nodes.parameters import descriptor as _descriptor
 from scvt_msgs.msg import MotorState, PivotSwitchCommand, PivotSwitchState, ScvtState, ShiftCommand
 from scvt_msgs.srv import SetPlantState
 
@@ -102,24 +102,6 @@ OPTION_KEYS = ('step', 'losses', 'spin_loss', 'bearing_friction', 'traction_limi
 JOINTS = ['input_shaft', 'left_wheel_joint', 'right_wheel_joint', 'variator_joint']
 
 
-def _descriptor(name, default, description, rng) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=name, description=description)
-    if isinstance(default, bool):
-        d.type = ParameterType.PARAMETER_BOOL
-    elif isinstance(default, float):
-        d.type = ParameterType.PARAMETER_DOUBLE
-        if rng is not None:
-            d.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
-                                                         to_value=float(rng[1]), step=0.0)]
-    elif isinstance(default, int):
-        d.type = ParameterType.PARAMETER_INTEGER
-        if rng is not None:
-            d.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]), step=1)]
-    else:
-        d.type = ParameterType.PARAMETER_STRING
-        if rng is not None:
-            d.additional_constraints = 'one of: ' + ', '.join(rng)
-    return d
 
 
 def _stamp(t: float) -> TimeMsg:

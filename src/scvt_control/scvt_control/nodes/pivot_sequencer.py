@@ -28,8 +28,7 @@ import rclpy
 from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
@@ -44,6 +43,7 @@ from .. import params as mosts_params
 from ..mission import MissionError, one_pivot_mission
 from ..sequencer import PivotSequencer, SeqState, SequencerConfig, SwitchFeedback
 from .drain import DRAINED_SENSOR_QOS, Drain
+from .parameters import descriptor
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -82,25 +82,6 @@ NODE_PARAMETERS = {
                        (0.1, 60.0)),
     'diagnostics_period': (1.0, 'period of /diagnostics [s]', (0.1, 60.0)),
 }
-
-
-def descriptor(name, default, description, rng=None) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=name, description=description)
-    if isinstance(default, bool):
-        d.type = ParameterType.PARAMETER_BOOL
-    elif isinstance(default, float):
-        d.type = ParameterType.PARAMETER_DOUBLE
-        if rng is not None:
-            d.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
-                                                         to_value=float(rng[1]), step=0.0)]
-    elif isinstance(default, int):
-        d.type = ParameterType.PARAMETER_INTEGER
-        if rng is not None:
-            d.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]),
-                                            step=1)]
-    else:
-        d.type = ParameterType.PARAMETER_STRING
-    return d
 
 
 def declare_physical(node: Node) -> list:

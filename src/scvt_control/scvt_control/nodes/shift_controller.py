@@ -24,8 +24,7 @@ import threading
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType, SetParametersResult)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -42,6 +41,7 @@ from ..control import Gains, ShiftControlLaw, ShiftSupervisor, SupervisorState, 
     validate_gains
 from ..estimator import METHODS as ESTIMATOR_METHODS, ForceEstimator
 from .drain import Drain
+from .parameters import descriptor as _descriptor
 
 FORCE_SOURCES = ('estimate', 'state')
 
@@ -87,23 +87,6 @@ _SIGNED = {'scvt.variator_angle_min': (-math.pi / 2, 0.0),
            'vehicle.road_grade': (-math.pi / 2, math.pi / 2)}
 
 
-def _descriptor(name, default, description, rng):
-    d = ParameterDescriptor(name=name, description=description)
-    if isinstance(default, bool):
-        d.type = ParameterType.PARAMETER_BOOL
-    elif isinstance(default, float):
-        d.type = ParameterType.PARAMETER_DOUBLE
-        if rng is not None:
-            d.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
-                                                         to_value=float(rng[1]), step=0.0)]
-    elif isinstance(default, int):
-        d.type = ParameterType.PARAMETER_INTEGER
-        if rng is not None:
-            d.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]),
-                                            step=1)]
-    else:
-        d.type = ParameterType.PARAMETER_STRING
-    return d
 
 
 class ShiftController(Node):
