@@ -113,6 +113,8 @@ from scvt_control.testing import NodeProcess, free_domain_id, ros_env  # noqa: E
 from scvt_msgs.action import FollowMission, Pivot  # noqa: E402
 from scvt_msgs.msg import MissionState, ShiftReference  # noqa: E402
 
+from ros_helpers import log_of, spin_until, wait_diagnostics_ok  # noqa: E402
+
 DOMAIN = free_domain_id()
 RATE = 50.0          # planner rate in the graph: light enough for the Python fakes
 
@@ -146,36 +148,6 @@ class Script:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(5)
         self.log.close()
-
-
-def log_of(proc):
-    with open(proc.log_path, 'rb') as fh:
-        return fh.read().decode('utf-8', 'replace')
-
-
-def spin_until(node, cond, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.02)
-        if cond():
-            return True
-    return cond()
-
-
-def wait_diagnostics_ok(node, names, timeout=30.0):
-    """Wait until every node in ``names`` reports /diagnostics level OK (inputs fresh)."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    ok = set()
-
-    def cb(msg):
-        for st in msg.status:
-            if st.name in names and st.level == DiagnosticStatus.OK:
-                ok.add(st.name)
-    sub = node.create_subscription(DiagnosticArray, '/diagnostics', cb, 10)
-    try:
-        return spin_until(node, lambda: ok >= set(names), timeout)
-    finally:
-        node.destroy_subscription(sub)
 
 
 @pytest.fixture(scope='module')

@@ -396,12 +396,7 @@ class PivotSequencerNode(Node):
             result.success, result.message = ev.success, ev.message
             result.mode = int(ev.mode)
             result.duration = float(ev.duration)
-            if ev.success:
-                goal_handle.succeed()
-            elif goal_handle.is_cancel_requested:
-                goal_handle.canceled()
-            else:
-                goal_handle.abort()
+            _finish(goal_handle, ev.success)
             return result
         finally:
             with self._lock:
@@ -490,12 +485,7 @@ class PivotSequencerNode(Node):
             result.success = bool(res.result.success) and res.status == GoalStatus.STATUS_SUCCEEDED
             result.message = res.result.message + (
                 '' if math.isfinite(achieved) else ' (no odom: achieved angle unknown)')
-            if result.success:
-                goal_handle.succeed()
-            elif goal_handle.is_cancel_requested:
-                goal_handle.canceled()
-            else:
-                goal_handle.abort()
+            _finish(goal_handle, result.success)
             return result
         finally:
             with self._lock:
@@ -509,6 +499,16 @@ class PivotSequencerNode(Node):
         except Exception:  # noqa: BLE001 - context may already be shut down
             pass
         super().destroy_node()
+
+
+def _finish(goal_handle, success: bool) -> None:
+    """End an action goal: succeeded, else canceled if a cancel was asked, else aborted."""
+    if success:
+        goal_handle.succeed()
+    elif goal_handle.is_cancel_requested:
+        goal_handle.canceled()
+    else:
+        goal_handle.abort()
 
 
 def run_multithreaded(node_factory, name: str, args=None) -> int:

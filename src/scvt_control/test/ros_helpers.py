@@ -1,0 +1,34 @@
+"""rclpy helpers shared by the node tests of this folder (spinning, diagnostics, logs)."""
+import time
+
+import rclpy
+
+
+def log_of(proc):
+    """Everything a NodeProcess wrote so far (also after it stopped)."""
+    return proc.output()
+
+
+def spin_until(node, cond, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.02)
+        if cond():
+            return True
+    return cond()
+
+
+def wait_diagnostics_ok(node, names, timeout=30.0):
+    """Wait until every node in ``names`` reports /diagnostics level OK (inputs fresh)."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    ok = set()
+
+    def cb(msg):
+        for st in msg.status:
+            if st.name in names and st.level == DiagnosticStatus.OK:
+                ok.add(st.name)
+    sub = node.create_subscription(DiagnosticArray, '/diagnostics', cb, 10)
+    try:
+        return spin_until(node, lambda: ok >= set(names), timeout)
+    finally:
+        node.destroy_subscription(sub)
