@@ -6,7 +6,7 @@ report it, and the bag up to that point stays readable.
   action) and says so on shift_controller/status (STATE_STALE).
 - shift controller killed: the plant's own command watchdog (set to 60 ms here; the
   hardware's is 200 ms) locks the variator (HOLD: θ̇ = 0 exactly) within 100 ms of the
-  last command.
+  last command, on the plant's clock (simulated time; the graph runs on /clock here).
 """
 import os
 import tempfile
@@ -17,8 +17,8 @@ import e2e_support  # noqa: F401  (puts tools/ on sys.path)
 from mosts_graph import Graph, GraphOptions
 
 
-def _start(tmp, extra=None):
-    g = Graph(GraphOptions(hardware='sim', use_sim_time=False, record=True,
+def _start(tmp, extra=None, use_sim_time=False):
+    g = Graph(GraphOptions(hardware='sim', use_sim_time=use_sim_time, record=True,
                            bag=os.path.join(tmp, 'bag'), log_dir=os.path.join(tmp, 'logs'),
                            extra_params=extra or {}))
     os.environ['ROS_DOMAIN_ID'] = str(g.domain_id)
@@ -32,11 +32,12 @@ class Watch:
     def __init__(self):
         import rclpy
         from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from diagnostic_msgs.msg import DiagnosticArray
         from scvt_msgs.msg import ScvtState, ShiftCommand, ShiftControllerStatus
         self.rclpy = rclpy
         rclpy.init()
         self.node = rclpy.create_node('fault_watch')
-        self.states, self.cmds, self.status = [], [], []
+        self.states, self.cmds, self.status, self.diag = [], [], [], []
         self.node.create_subscription(ScvtState, 'scvt/state',
                                       lambda m: self.states.append((time.monotonic(), m)),
                                       qos_profile_sensor_data)
@@ -46,6 +47,8 @@ class Watch:
         self.node.create_subscription(ShiftControllerStatus, 'shift_controller/status',
                                       lambda m: self.status.append((time.monotonic(), m)),
                                       qos_profile_sensor_data)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics',
+                                      lambda m: self.diag.append((time.monotonic(), m)), 100)
         self._stop = False
         self._t = threading.Thread(target=self._spin, daemon=True)
         self._t.start()
@@ -72,17 +75,43 @@ def _readable(bag):
         return sum(c.msgcount for c in r.connections)
 
 
+def _plant_diag(arr):
+    """The plant's simulation status as a dict, or None."""
+    for st in arr.status:
+        if st.name == 'plant: simulation':
+            return {kv.key: kv.value for kv in st.values}
+    return None
+
+
+def _wait_closed_loop(w, g, timeout=60.0):
+    """Until the loop is closed: the controller's last 200 commands are FORCE and the
+    plant reports (after them) that it applies FORCE with its watchdog clear. Counting
+    messages is not enough: on a loaded machine discovery can take seconds, and the
+    controller commands HOLD until it has fresh state."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        cmds = w.cmds[-200:]
+        if len(cmds) == 200 and all(m.mode == m.MODE_FORCE for _, m in cmds):
+            t0 = cmds[0][0]
+            for t, arr in reversed(w.diag):
+                if t < t0:
+                    break
+                d = _plant_diag(arr)
+                if d and d.get('watchdog_hold') == 'False' and d.get('shift_mode') == '0':
+                    return
+        time.sleep(0.05)
+    raise AssertionError('the loop never closed (FORCE commands applied by the plant)\n'
+                         + g.logs())
+
+
 def test_plant_killed_controller_holds_and_reports():
     tmp = tempfile.mkdtemp(prefix='mosts-fault-plant-')
-    g = _start(tmp)
+    g = _start(tmp, {'plant': {'diagnostics_period': 0.1}})
     w = None
     try:
         w = Watch()
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (len(w.states) < 500 or len(w.cmds) < 500):
-            time.sleep(0.05)
-        assert len(w.states) >= 500 and len(w.cmds) >= 500, g.logs()
-        time.sleep(1.0)
+        _wait_closed_loop(w, g)
+        time.sleep(0.5)
         g.procs['plant'].kill()
         t_kill = time.monotonic()
         time.sleep(1.5)
@@ -94,6 +123,7 @@ def test_plant_killed_controller_holds_and_reports():
         k = len(cmds) - 1
         while k > 0 and cmds[k - 1][1].mode == cmds[k - 1][1].MODE_HOLD:
             k -= 1
+        assert k > 0, 'no FORCE before the final HOLD run'
         t_hold, first_hold = cmds[k]
         assert cmds[-1][0] - t_hold >= 1.0, 'HOLD run too short: still commanding force'
         # measured on the stamps (system clock, one machine): the controller stamps each
@@ -104,7 +134,7 @@ def test_plant_killed_controller_holds_and_reports():
         print(f'HOLD decided {1e3 * latency:.1f} ms after the last state was measured '
               f'(received here {1e3 * (t_hold - last_state):.1f} ms after it, '
               f'{1e3 * (t_hold - t_kill):.1f} ms after the kill)')
-        assert latency <= 0.100
+        assert 0.0 < latency <= 0.100
         stale = [m for t, m in w.status if t > last_state and m.state == m.STATE_STALE]
         assert stale, 'STATE_STALE not reported on shift_controller/status'
         for name in ('shift_controller', 'variator_planner', 'pivot_sequencer', 'recorder'):
@@ -117,29 +147,58 @@ def test_plant_killed_controller_holds_and_reports():
 
 
 def test_controller_killed_plant_watchdog_holds():
+    # The plant stands in for the MCU, whose watchdog runs on its own clock: simulated time
+    # for the simulated plant. The graph runs on it here (use_sim_time, /clock from the
+    # plant), the plant's diagnostics say when (sim time) it took its last shift command,
+    # and its state stamps say when the variator locked. Wall-clock receive times in this
+    # process would measure the machine's load (the plant falls behind real time on a busy
+    # machine; its diagnostics say by how much) and are only printed.
     tmp = tempfile.mkdtemp(prefix='mosts-fault-ctl-')
-    g = _start(tmp, {'plant': {'command_timeout': 0.06, 'initial_variator_angle': 0.05}})
+    g = _start(tmp, {'plant': {'command_timeout': 0.06, 'initial_variator_angle': 0.05,
+                               'diagnostics_period': 0.1}},
+               use_sim_time=True)
     w = None
     try:
         w = Watch()
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline and (len(w.states) < 500 or len(w.cmds) < 500):
-            time.sleep(0.05)
-        assert len(w.cmds) >= 500, g.logs()
-        time.sleep(1.0)
+        _wait_closed_loop(w, g)
+        time.sleep(0.5)
         g.procs['shift_controller'].kill()
-        time.sleep(1.0)
-        last_cmd = max(t for t, _ in w.cmds)
-        # the plant's stamps are its own; use receive times here: first state after the
-        # last command whose variator velocity is exactly 0 (locked) and stays so
-        after = [(t, m) for t, m in w.states if t > last_cmd]
-        assert after, 'the plant stopped publishing'
-        locked = [t for t, m in after if m.variator_velocity == 0.0]
+        t_kill = time.monotonic()
+
+        def watchdog_report():
+            for t, arr in reversed(w.diag):
+                d = _plant_diag(arr)
+                if t > t_kill and d and d.get('watchdog_hold') == 'True':
+                    return d
+            return None
+
+        def seen_after(t_sim):
+            return any(_sec(m.header.stamp) > t_sim for _, m in w.states[-50:])
+
+        # the plant's report of the HOLD, then half a second (sim) of states after it
+        deadline = time.monotonic() + 10.0
+        while time.monotonic() < deadline:
+            d = watchdog_report()
+            if d and seen_after(float(d['last_shift_command_time']) + 0.5):
+                break
+            time.sleep(0.05)
+        d = watchdog_report()
+        assert d, ('the plant never reported the watchdog HOLD', g.logs())
+        t_cmd = float(d['last_shift_command_time'])
+        after = [(t, m) for t, m in w.states if _sec(m.header.stamp) > t_cmd]
+        assert after and _sec(after[-1][1].header.stamp) > t_cmd + 0.5, \
+            ('the plant stopped publishing', len(after), g.logs())
+        # first state whose variator velocity is exactly 0 (locked), and it stays locked
+        locked = [(t, m) for t, m in after if m.variator_velocity == 0.0]
         assert locked, 'variator never locked (HOLD) after the controller died'
-        latency = locked[0] - last_cmd
-        print(f'plant HOLD {1e3 * latency:.1f} ms after the last shift command')
-        assert latency <= 0.100
-        tail = [m for t, m in after if t > locked[0] + 0.05]
+        t_lock = _sec(locked[0][1].header.stamp)
+        latency = t_lock - t_cmd
+        last_cmd_rx = max(t for t, _ in w.cmds)
+        print(f'plant HOLD {1e3 * latency:.1f} ms (plant time) after its last shift command '
+              f'(here, wall: state received {1e3 * (locked[0][0] - last_cmd_rx):.1f} ms after '
+              f'the last command; achieved real-time factor {d["real_time_factor_achieved"]})')
+        assert 0.06 - 1e-9 <= latency <= 0.100, latency
+        tail = [m for t, m in after if _sec(m.header.stamp) > t_lock]
         assert tail and all(m.variator_velocity == 0.0 for m in tail)
         assert g.procs['plant'].alive()
     finally:

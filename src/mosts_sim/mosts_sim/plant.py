@@ -324,6 +324,12 @@ class Plant:
                          s.slip_loss, s.impact_loss, s.load_work, s.potential_energy)
 
     # ------------------------------------------------------------------ commands
+    @property
+    def last_shift_command_time(self) -> float:
+        """Simulated time [s] the last shift command was taken (-inf: none yet); the
+        watchdog holds once ``command_timeout`` has passed since."""
+        return self._t_shift_cmd
+
     def set_shift_command(self, mode: int, shifting_force: float = 0.0) -> None:
         """ShiftCommand: MODE_FORCE with F_s [N] (saturated to scvt.shifting_force_max) or
         MODE_HOLD. Bad input raises ValueError and puts the actuator in HOLD."""

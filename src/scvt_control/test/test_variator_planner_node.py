@@ -375,19 +375,26 @@ def test_follows_the_node_clock_with_sim_time(graph):
         assert sim.wait_for_output('variator_planner ready', 40), log_of(sim)
         assert client.wait_for_server(timeout_sec=20)
         spin_until(node, lambda: False, 0.5)
+        t_sent = t_sim[0]
         gh = send(node, client, 'name: sim\nsegments:\n  - {type: straight, distance: 1.0, '
                                 'time: 3.0}\n')
         assert gh.accepted
         w0 = time.monotonic()
         r = wait_result(node, gh, 30.0)
         wall_time = time.monotonic() - w0
+        sim_span = t_sim[0] - t_sent      # sim time this process saw from goal to result
         assert r.result.success, (r.result.message, log_of(sim))
         # sim seconds; /clock comes from this (possibly starved) test process, so it
         # advances in jumps: the last tick may land a few tenths late
         assert 3.0 - 1e-6 <= r.result.elapsed <= 4.0, r.result.elapsed
         assert wall_time < 0.9 * r.result.elapsed, wall_time       # ~1 s of wall time
-        # energy on the message stamps (sim time): 60 W for 3 sim seconds
-        assert r.result.energy == pytest.approx(VOLTAGE * CURRENT * 3.0, rel=0.15)
+        # energy on the message stamps (sim time): 60 W for at least the 3 s of the plan and
+        # at most the sim time that passed between sending the goal and the result (the
+        # integral starts at acceptance, and the clock's jumps can add a few tenths); on
+        # wall time it would be ~60 J
+        power = VOLTAGE * CURRENT
+        assert 0.95 * power * 3.0 <= r.result.energy <= 1.02 * power * sim_span, \
+            (r.result.energy, sim_span, r.result.elapsed)
     finally:
         node.destroy_timer(timer)
         client.destroy()

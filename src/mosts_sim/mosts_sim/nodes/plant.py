@@ -405,7 +405,9 @@ class PlantNode(Node):
         kv = [('sim_time', f'{s.t:.3f}'), ('real_time_factor_target', f'{target:g}'),
               ('real_time_factor_achieved', f'{self._rtf_achieved:.3f}'),
               ('lagged_steps', str(self._lag_steps)), ('shift_mode', str(s.shift_mode)),
-              ('watchdog_hold', str(s.watchdog)), ('slip', str(s.slip)),
+              ('watchdog_hold', str(s.watchdog)),
+              ('last_shift_command_time', f'{self.plant.last_shift_command_time:.6f}'),
+              ('slip', str(s.slip)),
               ('traction_margin', f'{s.traction_margin:.3f}'),
               ('pivot_mode', str(s.pivot_mode)), ('energy_abs_J', f'{s.absolute_energy:.2f}'),
               ('rejected_commands', str(self._rejected)), ('last_rejection', self._last_reject)]
