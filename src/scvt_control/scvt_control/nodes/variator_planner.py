@@ -458,12 +458,15 @@ class VariatorPlanner(Node):
                 goal_handle.abort()
                 return result
             # Planning holds the GIL for a while; give the tick (which drains motor/state)
-            # a moment to bring the measured speed up to date before judging it stale.
-            deadline = time.monotonic() + 1.0
+            # a moment to bring the measured speed up to date before judging it stale, and
+            # a just-started graph a moment to deliver the sequencer's latched state (on a
+            # loaded machine discovery takes a while).
+            deadline = time.monotonic() + 2.0
             while time.monotonic() < deadline:
                 with self._lock:
-                    omega = self._omega
-                if omega is not None and self._now() - omega[0] <= 0.5 * self._motor_timeout:
+                    omega, ps = self._omega, self._pivot_state
+                if (omega is not None and self._now() - omega[0] <= 0.5 * self._motor_timeout
+                        and (ps is not None or not self._require_drive)):
                     break
                 time.sleep(0.01)
             now = self._now()
