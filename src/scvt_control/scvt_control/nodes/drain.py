@@ -20,6 +20,11 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 # 1 kHz stream between two drains.
 DRAINED_SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                                 reliability=ReliabilityPolicy.BEST_EFFORT)
+# Only the newest sample (the middleware drops the older ones, no Python work for them):
+# for a node that judges the latest value at its own, lower rate (wheel speeds for the
+# sequencer's 100 Hz state machine and the planner's 250 Hz switch checks).
+LATEST_SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                               reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def _never_called(_msg):  # pragma: no cover - the companion node is never spun

@@ -42,7 +42,7 @@ from scvt_msgs.msg import PivotState, PivotSwitchCommand, PivotSwitchState, Scvt
 from .. import params as mosts_params
 from ..mission import MissionError, one_pivot_mission
 from ..sequencer import PivotSequencer, SeqState, SequencerConfig, SwitchFeedback
-from .drain import DRAINED_SENSOR_QOS, Drain
+from .drain import DRAINED_SENSOR_QOS, LATEST_SENSOR_QOS, Drain
 from .parameters import descriptor
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -153,7 +153,7 @@ class PivotSequencerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # the 1 kHz state stream is taken in batches by the 100 Hz step (drain.py)
         self._rx = Drain(self)
-        self._rx.subscribe(ScvtState, 'scvt/state', self._on_scvt, DRAINED_SENSOR_QOS)
+        self._rx.subscribe(ScvtState, 'scvt/state', self._on_scvt, LATEST_SENSOR_QOS)
         self._rx.subscribe(PivotSwitchState, 'pivot_switch/state', self._on_switch,
                            DRAINED_SENSOR_QOS)
         self._rx.subscribe(Odometry, 'odom', self._on_odom, DRAINED_SENSOR_QOS)

@@ -42,7 +42,7 @@ from .. import params as mosts_params
 from ..energy import integrate_energy
 from ..mission import MissionError, default_missions_dir, load_mission
 from ..planner import MissionRunner, MotorSpeedPredictor, plan_mission
-from .drain import DRAINED_SENSOR_QOS, Drain
+from .drain import DRAINED_SENSOR_QOS, LATEST_SENSOR_QOS, Drain
 from .pivot_sequencer import (LATCHED, RELIABLE, check_numbers, declare_node_parameters,
                               declare_physical, run_multithreaded)
 
@@ -135,7 +135,7 @@ class VariatorPlanner(Node):
         # the 1 kHz streams are taken in batches at every tick (drain.py)
         self._rx = Drain(self)
         self._rx.subscribe(MotorState, 'motor/state', self._on_motor, DRAINED_SENSOR_QOS)
-        self._rx.subscribe(ScvtState, 'scvt/state', self._on_scvt, DRAINED_SENSOR_QOS)
+        self._rx.subscribe(ScvtState, 'scvt/state', self._on_scvt, LATEST_SENSOR_QOS)
         self._rx.subscribe(JointState, 'joint_states', self._on_joints, DRAINED_SENSOR_QOS)
         self._pivot_state = None
         self.create_subscription(PivotState, 'pivot_sequencer/state', self._on_pivot_state,
