@@ -9,6 +9,7 @@ from __future__ import annotations
 import errno
 import os
 import select
+import time
 
 import serial
 
@@ -73,6 +74,7 @@ class SerialTransport:
             raise open_error_reason(self.path, exc) from None
         self._ser = ser
         try:
+            os.set_blocking(ser.fileno(), False)   # write() relies on it (pyserial does so)
             ser.reset_input_buffer()       # bytes queued before we opened are old
         except (serial.SerialException, OSError, ValueError) as exc:
             self.close()
@@ -107,16 +109,39 @@ class SerialTransport:
         return data
 
     def write(self, data: bytes) -> None:
+        """Write all of ``data``; TransportError if it cannot within ``write_timeout``.
+
+        Not pyserial's write(): with a write timeout, pyserial 3.5 raises
+        SerialTimeoutException after a *complete* os.write when the thread was merely
+        descheduled (or waited for the GIL) past the timeout, which on a loaded host made
+        the driver drop a healthy link. Here only bytes still unwritten at the deadline
+        count as a timeout. The descriptor is non-blocking (pyserial opens it so)."""
         if self._ser is None:
             raise TransportError('closed', f'{self.path} is not open')
-        try:
-            n = self._ser.write(data)
-        except serial.SerialTimeoutException:
-            raise TransportError('io', f'{self.path}: write timed out') from None
-        except (serial.SerialException, OSError, ValueError, TypeError) as exc:
-            raise TransportError('io', f'{self.path}: write failed: {exc}') from None
-        if n is not None and n != len(data):
-            raise TransportError('io', f'{self.path}: short write ({n} of {len(data)})')
+        fd = self._ser.fileno()
+        view = memoryview(data)
+        deadline = time.monotonic() + self.write_timeout
+        while view:
+            try:
+                n = os.write(fd, view)
+            except (BlockingIOError, InterruptedError):
+                n = 0
+            except OSError as exc:
+                raise TransportError('io', f'{self.path}: write failed: '
+                                           f'{exc.strerror or exc} (device unplugged?)') from None
+            view = view[n:]
+            if not view:
+                return
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise TransportError('io', f'{self.path}: write timed out ({len(view)} of '
+                                           f'{len(data)} bytes not written)')
+            try:
+                select.select([], [fd], [], left)
+            except InterruptedError:
+                pass
+            except (OSError, ValueError) as exc:
+                raise TransportError('io', f'{self.path}: select failed: {exc}') from None
 
     def close(self) -> None:
         ser, self._ser = self._ser, None

@@ -1,11 +1,18 @@
 """Process level: mosts_driver/driver (lifecycle node) against mcu_emulator over a pty.
 
 Generous timing margins only (shared machine); exact bounds are tested in the pure cores.
+The last test runs the driver node in this process (its own executor) against the
+emulator process and checks that a 50 Hz timer on that executor keeps firing while the
+emulator stalls or is unplugged (issue 6); the p99 jitter is printed, not asserted (the
+figure comes from src/mosts_driver/bench/bench_timer_jitter.py).
 """
 import math
 import os
 import signal
+import statistics
+import sys
 import tempfile
+import threading
 import time
 
 import pytest
@@ -26,7 +33,10 @@ from rcl_interfaces.srv import SetParameters  # noqa: E402
 from scvt_msgs.msg import MotorState, PivotSwitchCommand, ScvtState, ShiftCommand  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 
+from mosts_driver.driver_node import MostsDriver  # noqa: E402
 from mosts_sim.mcu_emulator import control_request  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter as RosParameter  # noqa: E402
 
 
 @pytest.fixture(scope='module')
@@ -252,3 +262,154 @@ def test_configure_fails_with_reasons(ros, tmp):
         drv.stop()
         if emu:
             emu.stop()
+
+
+# ---- a 50 Hz timer in the driver's process while the MCU stalls / is unplugged ----------
+
+TIMER_PERIOD = 0.02
+# An executor that waited for the port would miss the timer for the whole 1 s stall and
+# for each reconnect backoff step (50 .. 400 ms); the scheduler of a loaded 2-core
+# machine alone gives gaps of up to ~110 ms (seen with a CPU hog running).
+BLOCKED_GAP = 0.25
+
+
+def _jitter_figures(stamps):
+    """(ticks, periods [s], jitter |period - 20 ms| [ms]) of one phase's timer stamps."""
+    periods = [b - a for a, b in zip(stamps, stamps[1:])]
+    return periods, sorted(abs(p - TIMER_PERIOD) * 1e3 for p in periods)
+
+
+def _pct(sorted_values, q):
+    return sorted_values[min(len(sorted_values) - 1, int(q * len(sorted_values)))]
+
+
+def test_timer_in_driver_executor_keeps_firing_while_emulator_stalls_or_unplugs(ros, tmp):
+    """Driver node in-process, its executor spun in a thread, plus a 50 Hz timer on it:
+    normal -> emulator stalled (stale, ERROR) -> unplugged (reconnect with backoff) ->
+    normal again. The timer never waits for the port (max gap << 1 s stall), fires about
+    50 times a second throughout, and the driver reports stale / disconnected and
+    recovers (fresh telemetry, reconnects + 1)."""
+    emu, port, ctl = _emulator(tmp)
+    old_switch = sys.getswitchinterval()
+    sys.setswitchinterval(0.001)            # as driver_node.main() sets it for its process
+    node = MostsDriver(parameter_overrides=[
+        RosParameter('port', RosParameter.Type.STRING, port),
+        RosParameter('min_stale_timeout', RosParameter.Type.DOUBLE, 0.1)])
+    ex = SingleThreadedExecutor()
+    stop = threading.Event()
+    spinner = None
+    phase = ['startup']
+    stamps = {}                               # phase -> timer call times
+    diag = []                                 # (receive time, level, values)
+
+    def on_timer():
+        stamps.setdefault(phase[0], []).append(time.monotonic())
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name == 'mosts_driver: link':
+                diag.append((time.monotonic(), st.level, {kv.key: kv.value for kv in st.values}))
+
+    def spin():
+        while not stop.is_set():
+            ex.spin_once(timeout_sec=0.05)
+
+    def wait(cond, timeout):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if cond():
+                return True
+            time.sleep(0.01)
+        return cond()
+
+    def diag_since(t0, level, **values):
+        return [d for d in list(diag) if d[0] >= t0 and d[1] == level
+                and all(d[2].get(k) == v for k, v in values.items())]
+
+    def begin(name):
+        phase[0] = name
+        return time.monotonic()
+
+    timer = node.create_timer(TIMER_PERIOD, on_timer)
+    sub = node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
+    durations = {}
+    try:
+        assert node.trigger_configure().name == 'SUCCESS'
+        assert node.trigger_activate().name == 'SUCCESS'
+        worker = node._worker
+        ex.add_node(node)
+        spinner = threading.Thread(target=spin, name='driver_executor', daemon=True)
+        spinner.start()
+        assert wait(lambda: worker.snapshot()['frames_ok'] > 50, 5.0)
+        assert worker.snapshot()['link_state'] == 'ok'
+
+        # normal, ~1 s
+        t0 = begin('normal')
+        time.sleep(1.0)
+        snap = worker.snapshot()
+        assert snap['link_state'] == 'ok' and snap['reconnects'] == 0
+
+        # stalled for 1 s: stale within the stale timeout (generous bound), diagnostics
+        # ERROR at once, no frames while stalled, fresh again afterwards
+        t1 = begin('stall')
+        durations['normal'] = t1 - t0
+        control_request(ctl, {'cmd': 'stall', 'seconds': 1.0})
+        assert wait(lambda: worker.snapshot()['link_state'] == 'stale', 0.5)
+        assert wait(lambda: diag_since(t1, DiagnosticStatus.ERROR, link_state='stale'), 0.5)
+        frames_stalled = worker.snapshot()['frames_ok']
+        time.sleep(max(0.0, t1 + 0.8 - time.monotonic()))
+        assert worker.snapshot()['frames_ok'] == frames_stalled     # nothing arrives
+        assert worker.snapshot()['link_state'] == 'stale'
+        assert wait(lambda: worker.snapshot()['link_state'] == 'ok', 5.0)
+        time.sleep(max(0.0, t1 + 1.2 - time.monotonic()))
+
+        # unplugged for 0.5 s: disconnected + ERROR, reopened with backoff (50, 100,
+        # 200, 400 ms ...) and a fresh hello; the unplug phase lasts until telemetry flows
+        t2 = begin('unplug')
+        durations['stall'] = t2 - t1
+        control_request(ctl, {'cmd': 'unplug', 'seconds': 0.5})
+        assert wait(lambda: diag_since(t2, DiagnosticStatus.ERROR,
+                                       link_state='disconnected'), 1.0)
+        assert wait(lambda: worker.snapshot()['reconnects'] == 1
+                    and worker.snapshot()['link_state'] == 'ok', 5.0)
+        time.sleep(max(0.0, t2 + 1.0 - time.monotonic()))
+
+        # normal again, ~1 s: telemetry fresh (250 Hz), diagnostics OK with reconnects 1
+        t3 = begin('recovered')
+        durations['unplug'] = t3 - t2
+        frames = worker.snapshot()['frames_ok']
+        time.sleep(1.0)
+        assert worker.snapshot()['frames_ok'] - frames > 0.5 * 250
+        assert wait(lambda: diag_since(t3, DiagnosticStatus.OK, link_state='ok',
+                                       reconnects='1'), 3.0)
+        durations['recovered'] = time.monotonic() - t3
+        phase[0] = 'end'
+        snap = worker.snapshot()
+        assert snap['link_state'] == 'ok'
+        assert snap['reconnects'] == 1 and snap['disconnects'] == 1
+        assert snap['callback_errors'] == 0, snap['last_callback_error']
+    finally:
+        stop.set()
+        if spinner is not None:
+            spinner.join(5.0)
+        ex.shutdown(timeout_sec=1.0)
+        node.destroy_timer(timer)
+        node.destroy_subscription(sub)
+        node.destroy_node()
+        sys.setswitchinterval(old_switch)
+        emu.stop()
+    assert spinner is not None and not spinner.is_alive()
+
+    print('\n50 Hz timer in the driver executor (250 Hz telemetry); target p99 < 5 ms:')
+    for name in ('normal', 'stall', 'unplug', 'recovered'):
+        periods, jit = _jitter_figures(stamps.get(name, []))
+        print(f'  {name:9s} {durations[name]:5.2f} s  ticks {len(periods) + 1:3d}  jitter '
+              f'p50 {statistics.median(jit):6.3f} ms  p99 {_pct(jit, 0.99):6.3f} ms  '
+              f'max {jit[-1]:6.3f} ms  (p99 < 5 ms: {_pct(jit, 0.99) < 5.0})')
+    for name in ('normal', 'stall', 'unplug', 'recovered'):
+        periods, _ = _jitter_figures(stamps.get(name, []))
+        expected = durations[name] / TIMER_PERIOD
+        # fired about as often as expected: rcl skips missed periods (no catch-up
+        # burst), so a late tick costs a tick or a few, never more
+        assert 0.7 * expected <= len(periods) + 1 <= 1.1 * expected + 2, (name, expected)
+        assert max(periods) < BLOCKED_GAP, (name, max(periods))

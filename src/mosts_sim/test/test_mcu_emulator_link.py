@@ -5,6 +5,7 @@ wrong port, deactivate ack, stall, unplug/replug and the int32 encoder wrap.
 """
 import math
 import os
+import sys
 import tempfile
 import threading
 import time
@@ -215,6 +216,49 @@ def test_hundred_unplug_cycles_at_the_transport_level(tmpdir_path):
     assert len(os.listdir('/proc/self/fd')) == before
 
 
+def test_a_slow_but_complete_write_is_not_a_timeout(tmpdir_path):
+    """A write that went out whole is no error, however long the writing thread waited
+    for the CPU or the GIL (pyserial's own write timeout raised then and the driver
+    dropped a healthy link on a loaded machine); bytes that cannot leave within the
+    write timeout are an 'io' error."""
+    path = os.path.join(tmpdir_path, 'tty')
+    port = PtyPort(path)
+    port.open()
+    t = SerialTransport(path, write_timeout=0.05)
+    t.open()
+    old = sys.getswitchinterval()
+    stop = threading.Event()
+
+    def hog():                      # keeps the GIL for up to a switch interval
+        while not stop.is_set():
+            sum(range(1000))
+    th = threading.Thread(target=hog, daemon=True)
+    sys.setswitchinterval(0.1)
+    th.start()
+    try:
+        for _ in range(20):
+            t.write(b'\x00abc\x00')
+    finally:
+        stop.set()
+        th.join()
+        sys.setswitchinterval(old)
+    got = b''
+    deadline = time.monotonic() + 2.0
+    while len(got) < 100 and time.monotonic() < deadline:
+        got += port.read()
+        time.sleep(0.005)
+    assert got == b'\x00abc\x00' * 20
+    # nobody reads the other end: the pty buffer fills and the rest times out
+    t0 = time.monotonic()
+    with pytest.raises(TransportError) as exc:
+        for _ in range(1000):
+            t.write(bytes(4096))
+    assert exc.value.kind == 'io' and 'write timed out' in str(exc.value)
+    assert time.monotonic() - t0 < 5.0
+    t.close()
+    port.close()
+
+
 def test_encoder_crossing_int32_max_has_no_discontinuity(rig_factory):
     # 4000 counts/rev at 50 rad/s = 31831 counts/s: the input encoder crosses
     # 2^31-1 about 30 ms after boot
@@ -230,10 +274,16 @@ def test_encoder_crossing_int32_max_has_no_discontinuity(rig_factory):
     assert all(abs(s.input_speed - 50.0) < 1.0 for s, _ in rig.samples[5:])
 
 
-def test_timer_keeps_firing_while_emulator_stalls_or_unplugs(rig_factory):
+def test_other_threads_keep_running_while_the_io_thread_sees_a_stall_or_unplug(rig_factory):
+    """Transport level: the I/O thread never holds the GIL while the port is silent or
+    gone (select with a timeout, no busy loop, no blocking read), so a 50 Hz thread in
+    the same process keeps its period. The driver node's own executor timer is tested in
+    test_mcu_emulator_driver_node.py."""
     rig = rig_factory()
     assert rig.worker.connect().ok
+    assert rig.wait(lambda: len(rig.samples) > 10)
     ticks = []
+    states = []
     stop = threading.Event()
 
     def timer():
@@ -242,17 +292,27 @@ def test_timer_keeps_firing_while_emulator_stalls_or_unplugs(rig_factory):
             nxt += 0.02
             time.sleep(max(0.0, nxt - time.monotonic()))
             ticks.append(time.monotonic())
+            states.append(rig.worker.monitor.state)
     th = threading.Thread(target=timer)
+    t0 = time.monotonic()
     th.start()
     try:
         rig.emu.stall(0.5)
-        time.sleep(0.6)
+        assert rig.wait(lambda: rig.worker.monitor.state == LinkState.STALE, 1.0)
+        assert rig.wait(lambda: rig.worker.monitor.state == LinkState.OK, 2.0)
         rig.runner.unplug(0.5)
-        time.sleep(0.7)
+        assert rig.wait(lambda: rig.worker.monitor.state == LinkState.DISCONNECTED, 1.0)
+        assert rig.wait(lambda: rig.worker.monitor.state == LinkState.OK, 5.0)
+        time.sleep(0.1)
     finally:
         stop.set()
         th.join()
-    assert len(ticks) >= 40          # ~65 expected at 50 Hz over 1.3 s
+    elapsed = time.monotonic() - t0
+    gaps = [b - a for a, b in zip(ticks, ticks[1:])]
+    assert LinkState.STALE in states and LinkState.DISCONNECTED in states
+    assert rig.worker.snapshot()['reconnects'] == 1
+    assert max(gaps) < 0.25                     # a GIL-holding wait would give ~0.5 s
+    assert len(ticks) >= 0.8 * elapsed / 0.02   # the loop catches up late ticks
 
 
 def test_mcu_reset_with_late_hello_recovers_and_continues(rig_factory):
