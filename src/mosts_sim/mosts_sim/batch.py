@@ -107,54 +107,60 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     pred = _planner.MotorSpeedPredictor(params, friction=options.losses and options.bearing_friction)
     law = ShiftControlLaw(params.scvt, case=case)
     n = int(math.ceil(plan.duration / dt - 1e-9))
-    T = np.empty(n + 1)
-    V = np.empty(n + 1)
-    I = np.empty(n + 1)
-    W = np.empty(n + 1)
-    TH = np.empty(n + 1)
     s = plant.state
-    T[0], V[0], I[0], W[0], TH[0] = s.t, s.armature_voltage, s.armature_current, s.motor_speed, s.variator_angle
+    # traces as lists (a list append costs less than a numpy item store), arrays at the end
+    T, V, I, W, TH = [s.t], [s.armature_voltage], [s.armature_current], [s.motor_speed], [s.variator_angle]
     max_err = 0.0
     slip_steps = 0
     dist = 0.0
-    x0, y0 = s.x, s.y
     segs = plan.segments
+    # per segment, once: (switch threshold, pivot command, tracking, mode)
+    pivot_cmd = {'switch_to_pivot': DIRECTION_TO_PIVOT, 'switch_to_drive': DIRECTION_TO_DRIVE}
+    seg_info = [(sg.t_end - 1e-12, pivot_cmd.get(sg.type, DIRECTION_OFF), sg.profile is not None,
+                 sg.mode) for sg in segs]
+    last_seg = len(segs) - 1
     seg_i = 0
+    t_next, direction, tracking, mode = seg_info[seg_i]
     wall0 = _time.perf_counter()
     grid = np.arange(n + 1) * dt
     WS, WA, WJ = (a.tolist() for a in plan.wheel_arrays(grid))
+    # bound once: the loop runs ~22000 times per mission
+    predict, reference, compute = pred.predict, _planner.variator_reference, law.compute
+    set_pivot, set_shift, step = plant.set_pivot_command, plant.set_shift_command, plant.step
+    hypot = math.hypot
+    t_app, v_app, i_app, w_app, th_app = T.append, V.append, I.append, W.append, TH.append
     for k in range(n):
         t = s.t
-        while seg_i < len(segs) - 1 and t >= segs[seg_i].t_end - 1e-12:
+        while seg_i < last_seg and t >= t_next:
             seg_i += 1
-        seg = segs[seg_i]
-        if seg.type == 'switch_to_pivot':
-            plant.set_pivot_command(DIRECTION_TO_PIVOT)
-        elif seg.type == 'switch_to_drive':
-            plant.set_pivot_command(DIRECTION_TO_DRIVE)
-        else:
-            plant.set_pivot_command(DIRECTION_OFF)
-        tracking = seg.profile is not None
+            t_next, direction, tracking, mode = seg_info[seg_i]
+        set_pivot(direction)
+        th = s.variator_angle
         if tracking:
             ws, wa, wj = WS[k], WA[k], WJ[k]
             wm = s.motor_speed
-            _, dwm, ddwm = pred.predict(wm, (ws, wa, wj), seg.mode)
-            th_d, thd_d, thdd_d = _planner.variator_reference(ws, wa, wm, dwm, params,
-                                                              wheel_jerk=wj, motor_jerk=ddwm)
+            _, dwm, ddwm = predict(wm, (ws, wa, wj), mode)
+            th_d, thd_d, thdd_d = reference(ws, wa, wm, dwm, params, wj, ddwm)  # jerks
         else:
             th_d, thd_d, thdd_d = 0.0, 0.0, 0.0
-        out = law.compute(s.variator_angle, s.variator_velocity, s.input_force, s.output_force,
-                          th_d, thd_d, thdd_d)
-        plant.set_shift_command(MODE_FORCE, out.shifting_force)
+        out = compute(th, s.variator_velocity, s.input_force, s.output_force,
+                      th_d, thd_d, thdd_d)
+        set_shift(MODE_FORCE, out[0])              # out.shifting_force
         if tracking:
-            max_err = max(max_err, abs(s.variator_angle - th_d))
+            err = abs(th - th_d)
+            if err > max_err:
+                max_err = err
         xa, ya = s.x, s.y
-        plant.step()
-        dist += math.hypot(s.x - xa, s.y - ya)
+        step()
+        dist += hypot(s.x - xa, s.y - ya)
         slip_steps += s.slip
-        j = k + 1
-        T[j], V[j], I[j], W[j], TH[j] = s.t, s.armature_voltage, s.armature_current, s.motor_speed, s.variator_angle
+        t_app(s.t)
+        v_app(s.armature_voltage)
+        i_app(s.armature_current)
+        w_app(s.motor_speed)
+        th_app(s.variator_angle)
     wall = _time.perf_counter() - wall0
+    T, V, I, W, TH = (np.array(a, dtype=float) for a in (T, V, I, W, TH))
     energy = integrate_energy(T, V, I, max_gap=1.5 * dt).energy
     # differential drive on the same wheel-speed plan
     tt = T

@@ -71,6 +71,11 @@ PIVOT_DRIVE, PIVOT_PIVOT, PIVOT_MOVING = 0, 1, 2
 DIRECTION_OFF, DIRECTION_TO_PIVOT, DIRECTION_TO_DRIVE = 0, 1, -1
 FORCE_MODELS = ('paper', 'contact')
 _SLIP_NONE, _SLIP_OUTPUT, _SLIP_INPUT = 0, 1, 2
+# the shared equations the RK4 calls (bound once: module attribute lookups per stage add up)
+_shift_accelerations = model.shift_accelerations
+_wheel_speeds_to_twist = vehicle.wheel_speeds_to_twist
+_integrate_pose = vehicle.integrate_pose
+_tanh, _cos, _sin = math.tanh, math.cos, math.sin
 
 
 def wrap_int32(n: int) -> int:
@@ -247,10 +252,25 @@ class Plant:
         self._Tmax_out = 2.0 * model.traction_limit(sp, sp.output_contact_radius)  # two discs
         self._rng = random.Random(o.seed)
         self._sp = sp
+        self._vp = vp
         self._r_i, self._r_o = sp.input_contact_radius, sp.output_contact_radius
         self._spin_form = o.spin_form
         self._paper_forces = o.force_model == 'paper'
         self._angle_q = 2.0 * math.pi / (2 ** o.variator_angle_bits)
+        # constants of the RK4 stages, unpacked at once by _derivs (the hot path)
+        m = self.motor
+        self._consts = (m.K_t, m.J, m.R_a, m.K_b, m.L_a, self._k, self._G, self._TLmag,
+                        self._w_eps_load, self._r_i, self._r_o, self._friction, self._spin,
+                        self._paper_forces)
+        self._shift_c = model.shift_coefficients(sp)
+        self._theta_min, self._theta_max = sp.variator_angle_min, sp.variator_angle_max
+        self._rate_max = sp.variator_rate_max
+        self._fs_max = sp.shifting_force_max
+        self._h = o.step
+        self._pp = p.pivot
+        self._pivot_timeout = o.pivot_command_timeout + 1e-12
+        self._shift_timeout = o.command_timeout + 1e-12
+        self._pivot_gain = min(1.0, o.step / o.pivot_current_tau)
 
     def set_voltage(self, voltage: float) -> None:
         """Armature voltage [V] (held by the supply)."""
@@ -337,13 +357,17 @@ class Plant:
             self._cmd_mode = MODE_HOLD
             raise ValueError(f'shift command: unknown mode {mode!r} (HOLD applied)')
         if mode == MODE_FORCE:
-            if (isinstance(shifting_force, bool) or not isinstance(shifting_force, (int, float))
-                    or not math.isfinite(shifting_force)):
+            if not ((type(shifting_force) is float          # fast path of the same test
+                     or (not isinstance(shifting_force, bool)
+                         and isinstance(shifting_force, (int, float))))
+                    and math.isfinite(shifting_force)):
                 self._cmd_mode = MODE_HOLD
                 raise ValueError(f'shift command: shifting_force must be finite, got '
                                  f'{shifting_force!r} (HOLD applied)')
-            fmax = self.params.scvt.shifting_force_max
-            self._cmd_force = min(max(float(shifting_force), -fmax), fmax)
+            fmax = self._fs_max
+            f = float(shifting_force)
+            # = min(max(f, -fmax), fmax), without the builtin calls
+            self._cmd_force = -fmax if -fmax > f else (fmax if fmax < f else f)
         else:
             self._cmd_force = 0.0
         self._cmd_mode = mode
@@ -368,27 +392,33 @@ class Plant:
         return self._k * math.tan(th) / self._G
 
     def _effective_shift(self):
-        s = self.state
-        if s.t - self._t_shift_cmd > self.options.command_timeout + 1e-12:
+        if self.state.t - self._t_shift_cmd > self._shift_timeout:
             return MODE_HOLD, 0.0, True
         return self._cmd_mode, self._cmd_force, False
 
     def _derivs(self, i, w, th, thd, ww, want_outputs=False):
-        """Derivatives (di, dw, dth, dthd, dww) and stage powers for the RK4."""
-        m = self.motor
-        Tm = m.K_t * i
-        Tf = self._friction * math.tanh(w) if self._friction else 0.0
-        Ts = spin_loss.input_loss_torque(th, w, self._sp, self._spin_form) if self._spin else 0.0
+        """Derivatives and stage powers for the RK4, as one flat tuple (the hot path):
+
+            (di, dw, dth, dthd, dww, P_el, |P_el|, P_copper, P_friction, P_spin, P_slip,
+             P_load, P_grade)
+
+        and with ``want_outputs`` also (T_m, T_c, T_out, F_i, F_o); dthd is then not
+        evaluated (0.0): it depends on F_s, and step() evaluates it with the next
+        step's command when it reuses these derivatives as its first stage."""
+        Kt, J, Ra, Kb, La, k, G, TLmag, w_eps, r_i, r_o, fric, spin, paper_forces = self._consts
+        Tm = Kt * i
+        Tf = fric * _tanh(w) if fric else 0.0
+        Ts = spin_loss.input_loss_torque(th, w, self._sp, self._spin_form) if spin else 0.0
         Tnet = Tm - Tf - Ts
-        J = m.J
         engaged = self._mode_engaged
-        Iw = self._Iw_pivot if self._frame_pivot else self._Iw_drive
-        TLc = -self._TLmag * math.tanh(ww / self._w_eps_load)
-        TLg = 0.0 if self._frame_pivot else self._Tgrade
+        if self._frame_pivot:
+            Iw, TLg = self._Iw_pivot, 0.0
+        else:
+            Iw, TLg = self._Iw_drive, self._Tgrade
+        TLc = -TLmag * _tanh(ww / w_eps)
         TL = TLc + TLg
-        ct = math.cos(th)
-        kap = self._k * math.sin(th) / ct
-        G = self._G
+        ct = _cos(th)
+        kap = k * _sin(th) / ct
         n = kap / G
         slip_kind = self._slip_kind
         P_slip = 0.0
@@ -397,7 +427,7 @@ class Plant:
             dw = Tnet / J
             dww = TL / Iw
         elif slip_kind == _SLIP_NONE:
-            dn = self._k / (ct * ct * G)
+            dn = k / (ct * ct * G)
             a = J + n * n * Iw
             kin = J * Iw * dn * thd * w
             Tc = (n * n * Iw * Tnet + n * kin - n * J * TL) / a
@@ -407,96 +437,106 @@ class Plant:
         else:
             sp = self._sp
             if slip_kind == _SLIP_OUTPUT:
-                dv = self._r_o * (kap * w - G * ww)
+                dv = r_o * (kap * w - G * ww)
                 F = 2.0 * sp.normal_force * (sp.mu_kinetic + (sp.mu_static - sp.mu_kinetic)
                                              * math.exp(-(dv / sp.stribeck_velocity) ** 2))
                 F = math.copysign(F, dv if dv != 0.0 else self._slip_sign)
-                Tout = self._r_o * F
+                Tout = r_o * F
                 Tc = kap * Tout
             else:
-                dv = self._r_i * (w - (G * ww / kap if kap != 0.0 else 0.0))
+                dv = r_i * (w - (G * ww / kap if kap != 0.0 else 0.0))
                 F = sp.normal_force * (sp.mu_kinetic + (sp.mu_static - sp.mu_kinetic)
                                        * math.exp(-(dv / sp.stribeck_velocity) ** 2))
                 F = math.copysign(F, dv if dv != 0.0 else self._slip_sign)
-                Tc = self._r_i * F
+                Tc = r_i * F
                 Tout = Tc / kap if kap != 0.0 else 0.0
             P_slip = F * dv
             dw = (Tnet - Tc) / J
             dww = (G * Tout + TL) / Iw
         V = self._V
-        di = (V - m.R_a * i - m.K_b * w) / m.L_a
+        di = (V - Ra * i - Kb * w) / La
         # forces of eq. 3
-        if self._paper_forces:
-            Fi = Tnet / self._r_i
-            Fo = (-TL / (G * self._r_o)) if engaged else 0.0
+        if paper_forces:
+            Fi = Tnet / r_i
+            Fo = (-TL / (G * r_o)) if engaged else 0.0
         else:
-            Fi = Tc / self._r_i
-            Fo = Tout / self._r_o
+            Fi = Tc / r_i
+            Fo = Tout / r_o
         if self._hold:
             thdd = thd = 0.0
+        elif want_outputs:
+            thdd = 0.0
         else:
-            thdd = model.shift_dynamics(th, thd, self._Fs, Fi, Fo, self._sp)[0]
+            thdd = _shift_accelerations(th, self._Fs, Fi, Fo, self._shift_c)[0]
         vi = V * i
-        P = (vi, abs(vi), m.R_a * i * i, Tf * w, Ts * w, P_slip, -TLc * ww, -TLg * ww)
         if want_outputs:
-            return (di, dw, thd, thdd, dww), P, (Tm, Tc, Tout, Fi, Fo)
-        return (di, dw, thd, thdd, dww), P
+            return (di, dw, thd, thdd, dww, vi, abs(vi), Ra * i * i, Tf * w, Ts * w, P_slip,
+                    -TLc * ww, -TLg * ww, Tm, Tc, Tout, Fi, Fo)
+        return (di, dw, thd, thdd, dww, vi, abs(vi), Ra * i * i, Tf * w, Ts * w, P_slip,
+                -TLc * ww, -TLg * ww)
 
     # ------------------------------------------------------------------ integration
     def step(self, dt: float | None = None) -> PlantState:
         """One RK4 step (default options.step). Returns the state."""
-        h = self.options.step if dt is None else float(dt)
-        if not (math.isfinite(h) and 0 < h <= 0.01):
-            raise ValueError(f'step: dt must be in (0, 0.01] s, got {dt!r}')
+        if dt is None:
+            h = self._h                  # options.step, checked by PlantOptions
+        else:
+            h = float(dt)
+            if not (math.isfinite(h) and 0 < h <= 0.01):
+                raise ValueError(f'step: dt must be in (0, 0.01] s, got {dt!r}')
         s = self.state
         mode, Fs, wd = self._effective_shift()
-        self._hold = mode == MODE_HOLD
+        hold = self._hold = mode == MODE_HOLD
         self._Fs = Fs
-        s.shift_mode, s.shifting_force, s.watchdog = mode, (0.0 if self._hold else Fs), wd
+        s.shift_mode, s.shifting_force, s.watchdog = mode, (0.0 if hold else Fs), wd
         self._pivot_step(h)
-        self._mode_engaged = self._engaged()
+        engaged = self._mode_engaged = s.pivot_mode != PIVOT_MOVING     # = self._engaged()
         i, w, th, thd, ww = s.armature_current, s.motor_speed, s.variator_angle, s.variator_velocity, self._ww
-        if self._hold:
+        w0 = w
+        if hold:
             thd = 0.0
         f = self._derivs
         slip0 = self._slip_kind
         dv0 = self._slip_velocity(w, th, ww) if slip0 else 0.0
         h2 = 0.5 * h
-        key = (i, w, th, thd, ww, self._mode_engaged, self._frame_pivot, self._slip_kind, self._V)
+        key = (i, w, th, thd, ww, engaged, self._frame_pivot, slip0, self._V)
         c = self._cache
         if c is not None and c[0] == key:
             # first stage = the end of the last step (only theta_ddot depends on F_s / HOLD)
-            (di1, dw1, _, _, dww1), p1, (_, _, _, Fi1, Fo1) = c[1]
-            thdd1 = 0.0 if self._hold else model.shift_dynamics(th, thd, Fs, Fi1, Fo1, self._sp)[0]
-            k1 = (di1, dw1, thd, thdd1, dww1)
+            (di1, dw1, _, _, dww1, a0, a1, a2, a3, a4, a5, a6, a7,
+             _, _, _, Fi1, Fo1) = c[1]
+            dth1 = thd
+            dthd1 = 0.0 if hold else _shift_accelerations(th, Fs, Fi1, Fo1, self._shift_c)[0]
         else:
-            k1, p1 = f(i, w, th, thd, ww)
-        k2, p2 = f(i + h2 * k1[0], w + h2 * k1[1], th + h2 * k1[2], thd + h2 * k1[3], ww + h2 * k1[4])
-        k3, p3 = f(i + h2 * k2[0], w + h2 * k2[1], th + h2 * k2[2], thd + h2 * k2[3], ww + h2 * k2[4])
-        k4, p4 = f(i + h * k3[0], w + h * k3[1], th + h * k3[2], thd + h * k3[3], ww + h * k3[4])
+            di1, dw1, dth1, dthd1, dww1, a0, a1, a2, a3, a4, a5, a6, a7 = f(i, w, th, thd, ww)
+        (di2, dw2, dth2, dthd2, dww2, b0, b1, b2, b3, b4, b5, b6, b7) = f(
+            i + h2 * di1, w + h2 * dw1, th + h2 * dth1, thd + h2 * dthd1, ww + h2 * dww1)
+        (di3, dw3, dth3, dthd3, dww3, c0, c1, c2, c3, c4, c5, c6, c7) = f(
+            i + h2 * di2, w + h2 * dw2, th + h2 * dth2, thd + h2 * dthd2, ww + h2 * dww2)
+        (di4, dw4, dth4, dthd4, dww4, d0, d1, d2, d3, d4, d5, d6, d7) = f(
+            i + h * di3, w + h * dw3, th + h * dth3, thd + h * dthd3, ww + h * dww3)
         h6 = h / 6.0
-        i += h6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
-        w += h6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
-        th += h6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
-        thd += h6 * (k1[3] + 2 * k2[3] + 2 * k3[3] + k4[3])
-        dq_w = h6 * (ww + 2 * (ww + h2 * k1[4]) + 2 * (ww + h2 * k2[4]) + (ww + h * k3[4]))
-        ww += h6 * (k1[4] + 2 * k2[4] + 2 * k3[4] + k4[4])
-        dq_in = h6 * (s.motor_speed + 2 * (s.motor_speed + h2 * k1[1])
-                      + 2 * (s.motor_speed + h2 * k2[1]) + (s.motor_speed + h * k3[1]))
-        E = [h6 * (a + 2 * b + 2 * c + d) for a, b, c, d in zip(p1, p2, p3, p4)]
+        i += h6 * (di1 + 2.0 * di2 + 2.0 * di3 + di4)
+        w += h6 * (dw1 + 2.0 * dw2 + 2.0 * dw3 + dw4)
+        th += h6 * (dth1 + 2.0 * dth2 + 2.0 * dth3 + dth4)
+        thd += h6 * (dthd1 + 2.0 * dthd2 + 2.0 * dthd3 + dthd4)
+        dq_w = h6 * (ww + 2.0 * (ww + h2 * dww1) + 2.0 * (ww + h2 * dww2) + (ww + h * dww3))
+        ww += h6 * (dww1 + 2.0 * dww2 + 2.0 * dww3 + dww4)
+        dq_in = h6 * (w0 + 2.0 * (w0 + h2 * dw1) + 2.0 * (w0 + h2 * dw2) + (w0 + h * dw3))
+        E = None     # (the stage powers are integrated into the energy accounts below)
         # actuator hard stops: mechanical range and rate limit (inelastic)
-        sp = self.params.scvt
-        s.at_angle_limit = False
-        if self._hold:
+        at_limit = False
+        if hold:
             thd = 0.0
-        if th > sp.variator_angle_max:
-            th, thd, s.at_angle_limit = sp.variator_angle_max, min(thd, 0.0), True
-        elif th < sp.variator_angle_min:
-            th, thd, s.at_angle_limit = sp.variator_angle_min, max(thd, 0.0), True
-        if abs(thd) > sp.variator_rate_max:
-            thd = math.copysign(sp.variator_rate_max, thd)
+        if th > self._theta_max:
+            th, thd, at_limit = self._theta_max, min(thd, 0.0), True
+        elif th < self._theta_min:
+            th, thd, at_limit = self._theta_min, max(thd, 0.0), True
+        s.at_angle_limit = at_limit
+        if abs(thd) > self._rate_max:
+            thd = math.copysign(self._rate_max, thd)
         # contact mode bookkeeping (between steps; the RK4 stages keep the mode fixed)
-        if self._mode_engaged:
+        if engaged:
             if self._slip_kind == _SLIP_NONE:
                 n = self._n(th)
                 ww_c = n * w
@@ -517,23 +557,28 @@ class Plant:
         sign_l = -1.0 if self._frame_pivot else 1.0
         s.wheel_angle_right += dq_w
         s.wheel_angle_left += sign_l * dq_w
-        vp = self.params.vehicle
-        v_mean, r_mean = vehicle.wheel_speeds_to_twist(sign_l * dq_w / h, dq_w / h, vp)
-        s.x, s.y, s.yaw = vehicle.integrate_pose(s.x, s.y, s.yaw, v_mean, r_mean, h)
-        s.electrical_energy += E[0]
-        s.absolute_energy += E[1]
-        s.copper_loss += E[2]
-        s.friction_loss += E[3]
-        s.spin_loss += E[4]
-        s.slip_loss += E[5]
-        s.load_work += E[6]
-        s.potential_energy += E[7]
-        out = self._derivs(i, w, th, thd, ww, True)
+        v_mean, r_mean = _wheel_speeds_to_twist(sign_l * dq_w / h, dq_w / h, self._vp)
+        s.x, s.y, s.yaw = _integrate_pose(s.x, s.y, s.yaw, v_mean, r_mean, h)
+        s.electrical_energy += h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
+        s.absolute_energy += h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        s.copper_loss += h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        # (an account whose stage powers are all exactly 0.0 in this configuration or step
+        # -- no friction, no spin loss, no slip, no grade -- would only add 0.0)
+        if self._friction:
+            s.friction_loss += h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+        if self._spin:
+            s.spin_loss += h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
+        if slip0:
+            s.slip_loss += h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
+        s.load_work += h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
+        if self._Tgrade:
+            s.potential_energy += h6 * (a7 + 2.0 * b7 + 2.0 * c7 + d7)
+        out = f(i, w, th, thd, ww, True)
         self._update_outputs(out)
-        self._cache = ((i, w, th, thd, ww, self._mode_engaged, self._frame_pivot,
-                        self._slip_kind, self._V), out)
+        self._cache = ((i, w, th, thd, ww, engaged, self._frame_pivot, self._slip_kind,
+                        self._V), out)
         # slip onset (decided on the state at the end of the step, applied next step)
-        if self._mode_engaged and self._slip_kind == _SLIP_NONE and self._slip_enabled:
+        if engaged and self._slip_kind == _SLIP_NONE and self._slip_enabled:
             Tc, Tout = abs(s.input_torque), abs(s.output_torque)
             if Tc > self._Tmax_in or Tout > self._Tmax_out:
                 self._slip_kind = (_SLIP_INPUT if Tc / self._Tmax_in > Tout / self._Tmax_out
@@ -543,9 +588,9 @@ class Plant:
                 self._slip_sign = math.copysign(1.0, s.input_torque if self._slip_kind == _SLIP_INPUT
                                                 else s.output_torque)
                 # report what the slipping contact really carries (friction, not the demand)
-                out = self._derivs(i, w, th, thd, ww, True)
+                out = f(i, w, th, thd, ww, True)
                 self._update_outputs(out)
-                self._cache = ((i, w, th, thd, ww, self._mode_engaged, self._frame_pivot,
+                self._cache = ((i, w, th, thd, ww, engaged, self._frame_pivot,
                                 self._slip_kind, self._V), out)
         return s
 
@@ -581,76 +626,83 @@ class Plant:
         self.state.impact_loss += 0.5 * Iw * (ww * ww - (n * w) ** 2)
 
     def _update_outputs(self, out):
-        (di, dw, thd, thdd, dww), P, (Tm, Tc, Tout, Fi, Fo) = out
+        Tm, Tc, Tout, Fi, Fo = out[13:]
         s = self.state
         s.armature_voltage = self._V
         s.motor_torque = Tm
         s.input_torque, s.output_torque = Tc, Tout
         s.input_force, s.output_force = Fi, Fo
         sign_l = -1.0 if self._frame_pivot else 1.0
-        s.wheel_speed_right = self._ww
-        s.wheel_speed_left = sign_l * self._ww
-        s.output_speed_right = self._G * s.wheel_speed_right
-        s.output_speed_left = self._G * s.wheel_speed_left
-        s.v, s.yaw_rate = vehicle.wheel_speeds_to_twist(s.wheel_speed_left, s.wheel_speed_right,
-                                                        self.params.vehicle)
-        s.slip = self._slip_kind != _SLIP_NONE
-        if self._engaged():
+        ww = self._ww
+        G = self._G
+        s.wheel_speed_right = ww
+        s.wheel_speed_left = wl = sign_l * ww
+        s.output_speed_right = G * ww
+        s.output_speed_left = G * wl
+        s.v, s.yaw_rate = _wheel_speeds_to_twist(wl, ww, self._vp)
+        s.slip = slip = self._slip_kind != _SLIP_NONE
+        if s.pivot_mode != PIVOT_MOVING:     # = self._engaged()
             # 1 - |T|/T_max of the most loaded contact (model.traction_check's margin;
             # the two output discs share T_out, limits from model.traction_limit)
             margin = 1.0 - max(abs(Tc) / self._Tmax_in, abs(Tout) / self._Tmax_out)
             # slipping: the contact carries only kinetic friction; report the margin < 0
-            s.traction_margin = -abs(margin) if s.slip else margin
+            s.traction_margin = -abs(margin) if slip else margin
         else:
             s.traction_margin = 1.0
-        J = self.motor.J
-        s.kinetic_energy = 0.5 * J * s.motor_speed ** 2 + 0.5 * self._iw() * self._ww ** 2
-        s.magnetic_energy = self.motor.magnetic_energy(s.armature_current)
+        m = self.motor
+        Iw = self._Iw_pivot if self._frame_pivot else self._Iw_drive    # = self._iw()
+        s.kinetic_energy = 0.5 * m.J * s.motor_speed ** 2 + 0.5 * Iw * ww ** 2
+        s.magnetic_energy = m.magnetic_energy(s.armature_current)
 
     # ------------------------------------------------------------------ pivot device
     def _pivot_step(self, h):
-        s, pp = self.state, self.params.pivot
-        if s.t - self._t_pivot_cmd > self.options.pivot_command_timeout + 1e-12:
+        s, pp = self.state, self._pp
+        t = s.t
+        if t - self._t_pivot_cmd > self._pivot_timeout:
             self._pivot_cmd = DIRECTION_OFF
         d = self._pivot_cmd
-        if d != self._pivot_latched:
-            self._pivot_latched = 0 if d != 0 else self._pivot_latched
-        on = d != 0 and self._pivot_latched != d
+        latched = self._pivot_latched
+        if d != latched:
+            latched = self._pivot_latched = 0 if d != 0 else latched
+        on = d != 0 and latched != d
         target = 0.0
+        pos = s.pivot_position
         if on:
-            at_stop = (d > 0 and s.pivot_position >= 1.0) or (d < 0 and s.pivot_position <= 0.0)
+            at_stop = (d > 0 and pos >= 1.0) or (d < 0 and pos <= 0.0)
             if at_stop:
                 target = pp.stall_current
             else:
                 target = pp.running_current
-                pos = s.pivot_position + d * h / pp.switch_time
+                pos = pos + d * h / pp.switch_time
                 if pos > 1.0 - 1e-9:
                     pos = 1.0
                 elif pos < 1e-9:
                     pos = 0.0
                 s.pivot_position = pos
                 s.end_stop = False
-        a = h / self.options.pivot_current_tau
-        s.pivot_current += (target - s.pivot_current) * min(1.0, a)
-        if on and s.pivot_current >= pp.current_limit and target == pp.stall_current:
+        # first-order current: gain min(1, h / tau), computed once for the default step
+        a = self._pivot_gain if h == self._h else min(1.0, h / self.options.pivot_current_tau)
+        pc = s.pivot_current
+        s.pivot_current = pc = pc + (target - pc) * a
+        if on and pc >= pp.current_limit and target == pp.stall_current:
             s.end_stop = True
-            self._t_end_stop = s.t
+            self._t_end_stop = t
             self._pivot_latched = d      # the device cuts its motor at the current limit
             on = False
-        elif s.end_stop and s.t - self._t_end_stop > self.options.end_stop_hold:
+        elif s.end_stop and t - self._t_end_stop > self.options.end_stop_hold:
             # the flag reports the crossing for end_stop_hold, then clears: a stale
             # flag must not be mistaken for the end stop of the next swing
             s.end_stop = False
         s.pivot_motor_direction = d if on else 0
         old_engaged = s.pivot_mode != PIVOT_MOVING
-        if s.pivot_position <= 0.0:
-            s.pivot_mode = PIVOT_DRIVE
-        elif s.pivot_position >= 1.0:
-            s.pivot_mode = PIVOT_PIVOT
+        if pos <= 0.0:
+            s.pivot_mode = pm = PIVOT_DRIVE
+        elif pos >= 1.0:
+            s.pivot_mode = pm = PIVOT_PIVOT
         else:
-            s.pivot_mode = PIVOT_MOVING
-        if s.pivot_mode != PIVOT_MOVING:
-            new_frame = s.pivot_mode == PIVOT_PIVOT
+            s.pivot_mode = pm = PIVOT_MOVING
+        if pm != PIVOT_MOVING:
+            new_frame = pm == PIVOT_PIVOT
             if new_frame != self._frame_pivot:
                 # the wheel coordinate changes meaning: whatever motion is left is lost
                 s.impact_loss += 0.5 * self._iw() * self._ww ** 2

@@ -130,6 +130,9 @@ class ControlOutput(NamedTuple):
     limits: tuple = ()             # which limits acted: 'force', 'angle', 'rate'
 
 
+_new_tuple = tuple.__new__
+
+
 class ShiftControlLaw:
     """Feedback-linearizing tracker/regulator of the variator angle.
 
@@ -198,7 +201,11 @@ class ShiftControlLaw:
             theta_d = theta_d + theta_dot_d * h + 0.5 * theta_ddot_d * h * h
             theta_dot_d = theta_dot_d + theta_ddot_d * h
         limits = []
-        td = min(max(theta_d, self.angle_min), self.angle_max)
+        # = min(max(theta_d, angle_min), angle_max), without the builtin calls
+        lo, hi = self.angle_min, self.angle_max
+        td = lo if lo > theta_d else theta_d
+        if hi < td:
+            td = hi
         tdd, tddd = theta_dot_d, theta_ddot_d
         if td != theta_d:
             limits.append('angle')
@@ -210,30 +217,34 @@ class ShiftControlLaw:
             limits.append('rate')
         e = theta - td
         ed = theta_dot - tdd
-        k1, k2 = self.gains.k1, self.gains.k2
+        gains = self.gains
+        k1, k2 = gains.k1, gains.k2
         nu = tddd - k1 * e - k2 * ed
-        if theta_dot > self.rate_max:
-            cap = -k2 * (theta_dot - self.rate_max)
+        rate_max = self.rate_max
+        if theta_dot > rate_max:
+            cap = -k2 * (theta_dot - rate_max)
             if nu > cap:
                 nu = cap
                 limits.append('rate')
-        elif theta_dot < -self.rate_max:
-            cap = -k2 * (theta_dot + self.rate_max)
+        elif theta_dot < -rate_max:
+            cap = -k2 * (theta_dot + rate_max)
             if nu < cap:
                 nu = cap
                 limits.append('rate')
         self._last_nu = nu
         demand = self.feedforward(theta, input_force, output_force, nu)
         fs = demand
-        if fs > self.force_max:
-            fs = self.force_max
+        force_max = self.force_max
+        if fs > force_max:
+            fs = force_max
             limits.append('force')
-        elif fs < -self.force_max:
-            fs = -self.force_max
+        elif fs < -force_max:
+            fs = -force_max
             limits.append('force')
-        return ControlOutput(fs, demand, bool(limits), e, ed,
-                             model.equilibrium_angle(input_force, output_force),
-                             nu, td, tuple(dict.fromkeys(limits)))
+        # tuple.__new__ = ControlOutput(...) without the NamedTuple's Python-level __new__
+        return _new_tuple(ControlOutput, (
+            fs, demand, bool(limits), e, ed, model.equilibrium_angle(input_force, output_force),
+            nu, td, tuple(dict.fromkeys(limits)) if limits else ()))
 
 
 # --------------------------------------------------------------------------------------

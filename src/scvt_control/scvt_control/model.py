@@ -33,13 +33,15 @@ __all__ = [
     'clip_variator_angle', 'traction_limit', 'slip_check', 'TractionCheck',
     'traction_check', 'ShiftCoefficients', 'shift_coefficients', 'shift_matrix',
     'shift_determinant', 'shift_determinant_closed_form', 'sphere_load', 'shift_dynamics',
+    'shift_accelerations',
     'shift_state_derivative', 'phase_angle', 'equilibrium_angle', 'force_magnitude',
     'jacobian', 'jacobian_eigenvalues', 'state_jacobian',
 ]
 
 
 def _is_scalar(x) -> bool:
-    return np.ndim(x) == 0
+    # float/int first: np.ndim costs ~1 us, this runs at 1 kHz in the planner
+    return isinstance(x, (float, int)) or np.ndim(x) == 0
 
 
 # --------------------------------------------------------------------------------------
@@ -232,11 +234,20 @@ def shift_dynamics(theta: float, theta_dot: float, shifting_force: float,
     ``theta_dot`` does not enter (no velocity terms in eq. 3); it is kept in the
     signature so the call reads like a state equation.
     """
-    c = shift_coefficients(p)
+    return shift_accelerations(theta, shifting_force, input_force, output_force,
+                               shift_coefficients(p))
+
+
+def shift_accelerations(theta: float, shifting_force: float, input_force: float,
+                        output_force: float, c: ShiftCoefficients) -> tuple[float, float]:
+    """:func:`shift_dynamics` with the coefficients ``c`` = :func:`shift_coefficients`
+    given: the plant's RK4 stages hold them, and looking them up by the (hashed)
+    parameter set costs more than the equation."""
+    a11, a12, a21, a22, det = c      # one unpack: cheaper than five field lookups
     b2 = input_force * math.cos(theta) - output_force * math.sin(theta)
-    inv_d = 1.0 / c.det
-    return ((c.a22 * shifting_force - c.a12 * b2) * inv_d,
-            (c.a11 * b2 - c.a21 * shifting_force) * inv_d)
+    inv_d = 1.0 / det
+    return ((a22 * shifting_force - a12 * b2) * inv_d,
+            (a11 * b2 - a21 * shifting_force) * inv_d)
 
 
 def shift_state_derivative(x1: float, x2: float, shifting_force: float,

@@ -65,6 +65,7 @@ PLAN_SEGMENT_TYPES = ('straight', 'switch_to_pivot', 'pivot', 'switch_to_drive',
 DEFAULT_DT = 1e-3            # offline prediction step [s] (the plant's RK4 step)
 _DURATION_TOL = 1e-3         # mission duration constraint tolerance [s]
 _MIN_MOTOR_SPEED = 1.0       # [rad/s] guard of the power-balance division
+_FLOAT_TYPE = {float}
 
 
 # --------------------------------------------------------------------------------------
@@ -224,10 +225,12 @@ class MotorSpeedPredictor:
 
     def _accel(self, motor_speed, wheel_speed, wheel_accel, jw):
         m = self.motor
-        w = max(motor_speed, _MIN_MOTOR_SPEED)
+        # = max(motor_speed, _MIN_MOTOR_SPEED) (NaN kept), without the builtin call
+        w = _MIN_MOTOR_SPEED if _MIN_MOTOR_SPEED > motor_speed else motor_speed
         i = m.steady_state_current(self.voltage, motor_speed)
         p = wheel_power(wheel_speed, wheel_accel, self.params, jw, self.load_model)
-        return (m.torque(i) - m.friction_torque(motor_speed, self.friction) - p / w) / m.J
+        tf = m.friction_torque(motor_speed) if self.friction else 0.0   # (0.0 without)
+        return (m.torque(i) - tf - p / w) / m.J
 
     def motor_current(self, motor_speed: float) -> float:
         return self.motor.steady_state_current(self.voltage, motor_speed)
@@ -238,9 +241,10 @@ class MotorSpeedPredictor:
         ``motor_speed``. ``wheel`` = (speed, accel, jerk) now; the second derivative is
         d/dt f(omega_m, wheel(t)) = df/domega f + df/dwheel wheel' (central differences)."""
         ws, wa, wj = wheel
-        f0 = self.motor_accel(motor_speed, ws, wa, mode)
-        fp = self.motor_accel(motor_speed + f0 * h, ws + wa * h, wa + wj * h, mode)
-        fm = self.motor_accel(motor_speed - f0 * h, ws - wa * h, wa - wj * h, mode)
+        jw, f = self.inertia[mode], self._accel       # = motor_accel(..., mode), 3 times
+        f0 = f(motor_speed, ws, wa, jw)
+        fp = f(motor_speed + f0 * h, ws + wa * h, wa + wj * h, jw)
+        fm = f(motor_speed - f0 * h, ws - wa * h, wa - wj * h, jw)
         return motor_speed, f0, (fp - fm) / (2.0 * h)
 
     def simulate(self, t: np.ndarray, wheel_speed: np.ndarray, wheel_accel: np.ndarray,
@@ -281,18 +285,22 @@ def variator_reference(wheel_speed: float, wheel_accel: float, motor_speed: floa
     derivatives). ``motor_jerk`` is d^2 omega_m/dt^2. Raises ValueError on a non-finite
     input or a motor speed <= 0 (the ratio is undefined)."""
     vals = (wheel_speed, wheel_accel, motor_speed, motor_accel, wheel_jerk, motor_jerk)
-    if not all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals):
-        raise ValueError(f'variator_reference: non-finite input {vals}')
+    # fast path (all plain finite floats, tested in C: this runs at 1 kHz), else the full test
+    if not ({*map(type, vals)} == _FLOAT_TYPE and all(map(math.isfinite, vals))):
+        for v in vals:
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f'variator_reference: non-finite input {vals}')
     if motor_speed <= 0:
         raise ValueError(f'variator_reference: motor speed must be > 0, got {motor_speed}')
     G = params.vehicle.wheel_gear_ratio
     sp = params.scvt
     k = sp.output_contact_radius / sp.input_contact_radius
     wm, dwm, ddwm = motor_speed, motor_accel, motor_jerk
+    wm2 = wm ** 2
     rho = G * wheel_speed / wm
-    rho_d = G * (wheel_accel / wm - wheel_speed * dwm / wm ** 2)
-    rho_dd = G * (wheel_jerk / wm - 2.0 * wheel_accel * dwm / wm ** 2
-                  - wheel_speed * ddwm / wm ** 2 + 2.0 * wheel_speed * dwm ** 2 / wm ** 3)
+    rho_d = G * (wheel_accel / wm - wheel_speed * dwm / wm2)
+    rho_dd = G * (wheel_jerk / wm - 2.0 * wheel_accel * dwm / wm2
+                  - wheel_speed * ddwm / wm2 + 2.0 * wheel_speed * dwm ** 2 / wm ** 3)
     theta = model.variator_angle_for_ratio(rho, sp)
     q = 1.0 + (k * rho) ** 2
     theta_d = k * rho_d / q

@@ -89,11 +89,14 @@ def wheel_speeds_from_output(omega_output, pivot: bool, vp: VehicleParams):
     return (-w, w) if pivot else (w, w)
 
 
+_LOAD_SMOOTHING_SPEED = 0.05
+
+
 def load_smoothing_speed() -> float:
     """Wheel speed [rad/s] below which the Coulomb load is blended to zero (tanh).
     0.05 rad/s at the wheel = 4 mm/s at 80 mm: keeps RK4 free of a discontinuity
     at rest without changing the mission's energy (< 0.1 %)."""
-    return 0.05
+    return _LOAD_SMOOTHING_SPEED
 
 
 def load_torque(wheel_speed, vp: VehicleParams, model: str = 'paper'):
@@ -111,7 +114,7 @@ def load_torque(wheel_speed, vp: VehicleParams, model: str = 'paper'):
         mag = rolling_torque(vp)
     else:
         raise ValueError(f'unknown load model {model!r}; expected one of {LOAD_MODELS}')
-    return -mag * math.tanh(wheel_speed / load_smoothing_speed())
+    return -mag * math.tanh(wheel_speed / _LOAD_SMOOTHING_SPEED)
 
 
 def rolling_torque(vp: VehicleParams):
