@@ -29,12 +29,15 @@ import numpy as np  # noqa: E402
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--json', action='store_true')
+    ap.add_argument('--control-nice', type=int, default=None,
+                    help='nice value of the control path (default: GraphOptions, -10)')
     args = ap.parse_args(argv)
     from e2e_support import run_mission
     d = tempfile.mkdtemp(prefix='mosts-bench-graph-')
     t0 = time.monotonic()
     # wall clock (no /clock) so receive times and loop periods are real time
-    r = run_mission(d, hardware='sim', use_sim_time=False, timeout=150.0)
+    r = run_mission(d, hardware='sim', use_sim_time=False, timeout=150.0,
+                    control_nice=args.control_nice)
     wall = time.monotonic() - t0
     from pathlib import Path
     from rosbags.highlevel import AnyReader

@@ -50,6 +50,10 @@ class GraphOptions:
     real_time_factor: float = 1.0
     use_sim_time: bool = False
     control_rate: float = 1000.0
+    # nice value of the control path (plant, or MCU emulator + driver, and the shift
+    # controller): on a loaded machine they get the CPU first, as a robot would run them
+    # (nice/chrt). Negative values need CAP_SYS_NICE; without it they run at 0. 0 = off.
+    control_nice: int = -10
     record: bool = True
     bag: str = ''
     log_dir: str = ''
@@ -74,9 +78,12 @@ class Graph:
     def _extra(self, name):
         return dict(self.opts.extra_params.get(name, {}))
 
+    CONTROL_PATH = ('plant', 'mcu_emulator', 'driver', 'shift_controller')
+
     def _start(self, name, package, executable, args):
+        nice = self.opts.control_nice if name in self.CONTROL_PATH else 0
         self.procs[name] = NodeProcess(package, executable, args, domain_id=self.domain_id,
-                                       log_dir=self.log_dir, name=name)
+                                       log_dir=self.log_dir, name=name, nice=nice)
         return self.procs[name]
 
     def start_hardware_interface(self):

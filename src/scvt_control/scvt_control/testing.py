@@ -82,6 +82,14 @@ def ros_env(domain_id: int, extra: dict | None = None) -> dict:
     return env
 
 
+def _renice(nice: int) -> None:
+    """In the child before exec: change the nice value, or say why not (stderr = log)."""
+    try:
+        os.nice(nice)
+    except OSError as exc:
+        os.write(2, f'note: nice {nice} refused ({exc.strerror}); normal priority\n'.encode())
+
+
 class NodeProcess:
     """A node executable run as its own process; output goes to a log file.
 
@@ -92,7 +100,9 @@ class NodeProcess:
 
     def __init__(self, package: str, executable: str, args: Sequence[str] = (),
                  domain_id: int | None = None, env: dict | None = None,
-                 log_dir: str | None = None, name: str | None = None):
+                 log_dir: str | None = None, name: str | None = None, nice: int = 0):
+        """``nice`` != 0 runs the process at that nice value (every thread inherits it; a
+        negative value needs CAP_SYS_NICE and falls back to 0, with a note in the log)."""
         self.package, self.executable = package, executable
         self.name = name or executable
         self.log_dir = log_dir or tempfile.mkdtemp(prefix='mosts-test-')
@@ -101,7 +111,8 @@ class NodeProcess:
         cmd = [executable_path(package, executable), *args]
         full_env = ros_env(domain_id if domain_id is not None else 0, env)
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
-                                     env=full_env, start_new_session=True)
+                                     env=full_env, start_new_session=True,
+                                     preexec_fn=(lambda: _renice(nice)) if nice else None)
 
     @property
     def pid(self) -> int:
