@@ -52,8 +52,12 @@ def main(argv=None) -> int:
             print(proc.stderr[-2000:], file=sys.stderr)
             continue
         text = proc.stdout.strip()
+        # a script may print its human-readable lines first: the JSON (one line or
+        # indented) starts at the last line that begins with '{' and runs to the end
+        i = text.rfind('\n{')
+        start = i + 1 if i >= 0 else (0 if text.startswith('{') else -1)
         try:
-            data = json.loads(text[text.index('{'):]) if '{' in text else {'output': text}
+            data = json.loads(text[start:]) if start >= 0 else {'output': text}
         except ValueError:
             data = {'output': text}
         results[name] = data
