@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scvt_control import planner as _planner
-from scvt_control.control import ShiftControlLaw
+from scvt_control.control import ShiftControlLaw, advance_reference
 from scvt_control.diffdrive import DiffDriveBaseline
 from scvt_control.energy import integrate_energy
 from scvt_control.mission import MissionError, default_missions_dir
@@ -38,6 +38,8 @@ from .plant import (DIRECTION_OFF, DIRECTION_TO_DRIVE, DIRECTION_TO_PIVOT, MODE_
 __all__ = ['BatchResult', 'run_mission', 'main', 'PAPER_FIGURES']
 
 RPM = 60.0 / (2.0 * math.pi)
+# the variator_planner node's rate (config/variator_planner.yaml `rate`)
+REFERENCE_RATE = 250.0
 # Table 3 of the paper [J]
 PAPER_FIGURES = {'mosts_sim': 727.86, 'mosts_experiment': 1294.92, 'diffdrive_sim': 1389.61}
 
@@ -88,8 +90,14 @@ def _default_mission() -> str:
 
 def run_mission(mission=None, params: MostsParams | None = None, losses: bool = False,
                 options: PlantOptions | None = None, keep_traces: bool = False,
-                case: str = 'A', diffdrive_vehicle_inertia: bool = False) -> BatchResult:
+                case: str = 'A', diffdrive_vehicle_inertia: bool = False,
+                reference_rate: float | None = REFERENCE_RATE) -> BatchResult:
     """Run a mission (path, YAML text or Mission) through plan + control + plant.
+
+    The variator reference is re-planned at ``reference_rate`` [Hz] (the variator_planner
+    node's rate, 250 Hz; None: every plant step) and moved along its derivatives in
+    between (:func:`scvt_control.control.advance_reference`), as the shift controller
+    does with the planner's messages.
 
     The differential drive is evaluated twice: as the paper models it (its load is the
     2.5215 Nm load torque and the motor inertia; ``diffdrive_vehicle_inertia=False``,
@@ -121,6 +129,9 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     last_seg = len(segs) - 1
     seg_i = 0
     t_next, direction, tracking, mode = seg_info[seg_i]
+    every = 1 if not reference_rate else max(1, int(round(1.0 / (reference_rate * dt))))
+    ref_k, ref = -every, (0.0, 0.0, 0.0)
+    advance = advance_reference
     wall0 = _time.perf_counter()
     grid = np.arange(n + 1) * dt
     WS, WA, WJ = (a.tolist() for a in plan.wheel_arrays(grid))
@@ -134,13 +145,21 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
         while seg_i < last_seg and t >= t_next:
             seg_i += 1
             t_next, direction, tracking, mode = seg_info[seg_i]
-        set_pivot(direction)
+            ref_k = -every          # a new segment re-plans at once
+        set_pivot(direction)        # every step: the plant's pivot watchdog wants it
         th = s.variator_angle
         if tracking:
-            ws, wa, wj = WS[k], WA[k], WJ[k]
-            wm = s.motor_speed
-            _, dwm, ddwm = predict(wm, (ws, wa, wj), mode)
-            th_d, thd_d, thdd_d = reference(ws, wa, wm, dwm, params, wj, ddwm)  # jerks
+            if k - ref_k >= every:
+                ws, wa, wj = WS[k], WA[k], WJ[k]
+                wm = s.motor_speed
+                _, dwm, ddwm = predict(wm, (ws, wa, wj), mode)
+                ref = reference(ws, wa, wm, dwm, params, wj, ddwm)  # with the jerks
+                ref_k = k
+            if k == ref_k:
+                th_d, thd_d, thdd_d = ref
+            else:
+                thdd_d = ref[2]
+                th_d, thd_d = advance(ref[0], ref[1], thdd_d, (k - ref_k) * dt)
         else:
             th_d, thd_d, thdd_d = 0.0, 0.0, 0.0
         out = compute(th, s.variator_velocity, s.input_force, s.output_force,

@@ -49,3 +49,12 @@ def test_cli_json_and_errors(capsys, tmp_path):
     bad.write_text('name: bad\nsegments:\n  - type: straight\n    distance: -1\n')
     assert batch.main(['--mission', str(bad)]) == 2
     assert 'batch_mission' in capsys.readouterr().err
+
+
+def test_batch_reference_at_the_planner_rate_matches_every_step():
+    """The batch mode re-plans the reference at the planner node's 250 Hz and moves it
+    along its derivatives in between; the mission comes out as with a 1 kHz re-plan."""
+    a, b = batch.run_mission(reference_rate=None), batch.run_mission(reference_rate=250.0)
+    assert b.energy == pytest.approx(a.energy, rel=1e-3)
+    assert math.hypot(b.final_pose[0] - a.final_pose[0], b.final_pose[1] - a.final_pose[1]) < 0.05
+    assert b.max_tracking_error < 2e-3

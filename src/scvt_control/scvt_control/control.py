@@ -41,7 +41,7 @@ from .params import ScvtParams
 
 __all__ = [
     'Gains', 'CASE_A', 'CASE_B', 'CASES', 'gains_from_natural_frequency', 'validate_gains',
-    'ControlOutput', 'ShiftControlLaw', 'SupervisorState', 'Decision', 'ShiftSupervisor',
+    'advance_reference', 'ControlOutput', 'ShiftControlLaw', 'SupervisorState', 'Decision', 'ShiftSupervisor',
     'paper_reference', 'PAPER_INITIAL_ANGLE', 'SimulationResult', 'simulate_shift',
     'settling_time',
 ]
@@ -117,6 +117,16 @@ def validate_gains(gains: Gains, loop_period: float | None = None,
 # --------------------------------------------------------------------------------------
 # Control law (eqs. 23, 26)
 # --------------------------------------------------------------------------------------
+
+def advance_reference(theta_d: float, theta_dot_d: float, theta_ddot_d: float,
+                      age: float) -> tuple[float, float]:
+    """A tracking reference (θ_d, θ̇_d, θ̈_d) that was computed ``age`` [s] ago, moved
+    along its derivatives to now: (θ_d + (θ̇_d + ½ θ̈_d age) age, θ̇_d + θ̈_d age). The
+    planner runs slower than the control loop (250 Hz vs 1 kHz); the shift controller
+    and the batch mode both bridge the gap with this."""
+    return (theta_d + (theta_dot_d + 0.5 * theta_ddot_d * age) * age,
+            theta_dot_d + theta_ddot_d * age)
+
 
 class ControlOutput(NamedTuple):
     shifting_force: float          # F_s to send [N], after saturation

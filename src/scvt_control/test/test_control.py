@@ -276,3 +276,13 @@ def test_plot_script_writes_figures(tmp_path, capsys):
     assert 'case A' in out and 'overshoot False' in out
     with pytest.raises(SystemExit):
         shift_tracking.main([str(tmp_path), '--t-end', '-1'])
+
+
+def test_advance_reference_is_exact_for_constant_acceleration():
+    from scvt_control.control import advance_reference
+    # theta_d(t) = 0.1 + 0.2 t + 0.5 (-0.4) t^2 sampled at t = 0, advanced by 4 ms
+    th, thd = advance_reference(0.1, 0.2, -0.4, 0.004)
+    assert th == pytest.approx(0.1 + 0.2 * 0.004 - 0.2 * 0.004 ** 2, abs=1e-15)
+    assert thd == pytest.approx(0.2 - 0.4 * 0.004, abs=1e-15)
+    assert advance_reference(0.3, -1.0, 2.0, 0.0) == (0.3, -1.0)
+

@@ -38,7 +38,7 @@ from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand, ShiftControllerSt
 
 from .. import params as mosts_params
 from ..control import Gains, ShiftControlLaw, ShiftSupervisor, SupervisorState, \
-    validate_gains
+    advance_reference, validate_gains
 from ..estimator import METHODS as ESTIMATOR_METHODS, ForceEstimator
 from .drain import Drain
 from .parameters import descriptor as _descriptor
@@ -336,7 +336,7 @@ class ShiftController(Node):
             track, td, tdd, tddd = sup.reference
             if track:   # the reference arrived `age` ago: move it along its derivatives
                 age = min(max(now - sup.reference_time, 0.0), sup.reference_timeout)
-                td, tdd = td + (tdd + 0.5 * tddd * age) * age, tdd + tddd * age
+                td, tdd = advance_reference(td, tdd, tddd, age)
             out = self._law.compute(th, thd, fi, fo, td, tdd, tddd)
             if not math.isfinite(out.shifting_force):   # cannot happen with valid inputs
                 cmd.mode = ShiftCommand.MODE_HOLD
