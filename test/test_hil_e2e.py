@@ -2,10 +2,14 @@
 by the plant model) over a pseudo-terminal, compared with the pure-sim run: same final
 pose within 2 % of the path length, same energy within 5 % (issue 8).
 
-KNOWN FAILURE, so opt-in (MOSTS_HIL_TEST=1): on this 2-core machine the variator loop
-through the serial link oscillates (about +-20 deg at 1-2 Hz) and the first run
-overshoots (7.8 m for 6.6 m), so the first pivot switch is never requested. See the
-README ("Known limits") and issue 8's note. The assertions are the issue's targets.
+KNOWN FAILURE, so opt-in (MOSTS_HIL_TEST=1): on this 2-core machine the mission
+completes in about half of the runs, and a completed run ends ~0.5 m (2.5 % of 20 m) from
+the sim pose at ~+6 % energy. With eight Python processes on two cores the state reaches
+the controller ~17 ms (p90) / ~48 ms (p99) late on a quiet machine and up to 170 ms (p99)
+late under load, against 0.6 / 5.9 ms through the driver and emulator alone; the loop then
+overshoots, the contacts slip and the variator runs to its stop, or a pivot's residual
+rotation does not settle within the planner's switch_wait_timeout. See the README
+("Known limits") and issue 8's note. The assertions are the issue's targets.
 """
 import math
 import os
@@ -17,8 +21,9 @@ from e2e_support import PAPER_MISSION, expected_pose, run_mission
 from test_mission_e2e import _bag_summary
 
 pytestmark = pytest.mark.skipif(os.environ.get('MOSTS_HIL_TEST') != '1',
-                                reason='known failure (variator loop oscillates over the '
-                                       'serial link); run with MOSTS_HIL_TEST=1')
+                                reason='known failure (the variator loop through driver + '
+                                       'emulator is not robust to the delays of 8 processes '
+                                       'on 2 cores); run with MOSTS_HIL_TEST=1')
 
 
 def _pose(bag):
