@@ -101,6 +101,7 @@ class Runner:
         self.node = MissionClient()
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
+        self._io = threading.Lock()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._stop = False
         self._thread.start()
@@ -108,9 +109,13 @@ class Runner:
         self._result_future = None
 
     def _spin(self):
+        # rclpy's send_goal_async / get_result_async / cancel_goal_async register the
+        # response's future only after sending: the executor must not run in between
+        # (an immediate response would be dropped), hence self._io around both
         while not self._stop and rclpy.ok():
             try:
-                self.executor.spin_once(timeout_sec=0.05)
+                with self._io:
+                    self.executor.spin_once(timeout_sec=0.01)
             except Exception:  # noqa: BLE001 - shutting down
                 if self._stop:
                     return
@@ -134,7 +139,8 @@ class Runner:
 
     def send(self, mission_file: str = '', mission_yaml: str = '', timeout: float = 10.0) -> bool:
         goal = FollowMission.Goal(mission_file=mission_file, mission_yaml=mission_yaml)
-        fut = self.node._client.send_goal_async(goal, feedback_callback=self.node._feedback)
+        with self._io:
+            fut = self.node._client.send_goal_async(goal, feedback_callback=self.node._feedback)
         deadline = time.monotonic() + timeout
         while not fut.done() and time.monotonic() < deadline:
             time.sleep(0.02)
@@ -144,7 +150,8 @@ class Runner:
         self.node._goal_handle = gh
         self.outcome.accepted = bool(gh.accepted)
         if gh.accepted:
-            self._result_future = gh.get_result_async()
+            with self._io:
+                self._result_future = gh.get_result_async()
         return self.outcome.accepted
 
     def done(self) -> bool:
@@ -162,7 +169,8 @@ class Runner:
         return self.outcome
 
     def cancel(self, timeout: float = 10.0) -> bool:
-        fut = self.node.cancel()
+        with self._io:
+            fut = self.node.cancel()
         if fut is None:
             return False
         deadline = time.monotonic() + timeout

@@ -43,6 +43,7 @@ from .. import params as mosts_params
 from ..mission import MissionError, one_pivot_mission
 from ..sequencer import PivotSequencer, SeqState, SequencerConfig, SwitchFeedback
 from .drain import DRAINED_SENSOR_QOS, LATEST_SENSOR_QOS, Drain
+from .goal_sender import GoalSender
 from .parameters import descriptor
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -165,8 +166,12 @@ class PivotSequencerNode(Node):
             self, Pivot, 'pivot', execute_callback=self._execute_pivot,
             goal_callback=self._goal_pivot, cancel_callback=lambda _: CancelResponse.ACCEPT,
             callback_group=action_group)
+        mission_group = MutuallyExclusiveCallbackGroup()
         self._mission_client = ActionClient(self, FollowMission, 'follow_mission',
-                                            callback_group=action_group)
+                                            callback_group=mission_group)
+        # goals go out through a GoalSender (goal_sender.py: rclpy's send_goal_async is
+        # not safe from the execute callback's thread)
+        self._mission_sender = GoalSender(self, self._mission_client, mission_group)
         self._step_timer = self.create_timer(1.0 / self._step_rate, self._step,
                                              callback_group=timer_group)
         self._cmd_timer = self.create_timer(1.0 / self._command_rate, self._send_command,
@@ -451,8 +456,9 @@ class PivotSequencerNode(Node):
                 goal_handle.publish_feedback(f)
 
             fm_goal = FollowMission.Goal(mission_file='', mission_yaml=text)
-            send = self._mission_client.send_goal_async(fm_goal, feedback_callback=on_feedback)
-            send.add_done_callback(lambda fut: (box.__setitem__('gh', fut.result()), done.set()))
+            self._mission_sender.send(
+                fm_goal, lambda fut: (box.__setitem__('gh', fut.result()), done.set()),
+                feedback_callback=on_feedback)
             if not done.wait(self._server_timeout):
                 result.success, result.message, result.angle = False, \
                     'follow_mission did not answer', math.nan

@@ -43,6 +43,7 @@ from ..energy import integrate_energy
 from ..mission import MissionError, default_missions_dir, load_mission
 from ..planner import MissionRunner, MotorSpeedPredictor, plan_mission
 from .drain import DRAINED_SENSOR_QOS, LATEST_SENSOR_QOS, Drain
+from .goal_sender import GoalSender
 from .pivot_sequencer import (LATCHED, RELIABLE, check_numbers, declare_node_parameters,
                               declare_physical, run_multithreaded)
 
@@ -144,8 +145,12 @@ class VariatorPlanner(Node):
                                     execute_callback=self._execute, goal_callback=self._goal,
                                     cancel_callback=lambda _: CancelResponse.ACCEPT,
                                     callback_group=action_group)
+        # goals go out through a GoalSender (goal_sender.py: rclpy's send_goal_async is
+        # not safe from the worker thread that waits for the server)
+        switch_group = MutuallyExclusiveCallbackGroup()
         self._switch_client = ActionClient(self, SwitchMode, 'switch_mode',
-                                           callback_group=action_group)
+                                           callback_group=switch_group)
+        self._switch_sender = GoalSender(self, self._switch_client, switch_group)
         # the loop runs at `rate` while a mission runs and at `idle_rate` otherwise
         self._timer = self.create_timer(1.0 / self._idle_rate, self._tick,
                                         callback_group=timer_group)
@@ -348,7 +353,6 @@ class VariatorPlanner(Node):
                 return fail('switch_mode server (pivot_sequencer) not available')
             goal = SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_PIVOT if target == 'pivot'
                                    else SwitchMode.Goal.MODE_DRIVE)
-            fut = self._switch_client.send_goal_async(goal)
 
             def on_goal(f):
                 gh = f.result()
@@ -365,7 +369,7 @@ class VariatorPlanner(Node):
                     else:
                         fail(r.result.message or f'status {r.status}')
                 gh.get_result_async().add_done_callback(on_result)
-            fut.add_done_callback(on_goal)
+            self._switch_sender.send(goal, on_goal)
 
         threading.Thread(target=worker, daemon=True).start()
 
