@@ -2,7 +2,7 @@
 report it, and the bag up to that point stays readable.
 
 - plant killed (SIGKILL): the shift controller's state goes stale; within 100 ms of the
-  last state it received it commands HOLD (ShiftCommand.MODE_HOLD, the graph's safe
+  kill it commands HOLD (ShiftCommand.MODE_HOLD, the graph's safe
   action) and says so on shift_controller/status (STATE_STALE).
 - shift controller killed: the plant's own command watchdog (set to 60 ms here; the
   hardware's is 200 ms) locks the variator (HOLD: θ̇ = 0 exactly) within 100 ms of the
@@ -112,6 +112,7 @@ def test_plant_killed_controller_holds_and_reports():
         w = Watch()
         _wait_closed_loop(w, g)
         time.sleep(0.5)
+        t_kill_wall = time.time()            # before the kill: an upper bound on latency
         g.procs['plant'].kill()
         t_kill = time.monotonic()
         time.sleep(1.5)
@@ -126,14 +127,16 @@ def test_plant_killed_controller_holds_and_reports():
         assert k > 0, 'no FORCE before the final HOLD run'
         t_hold, first_hold = cmds[k]
         assert cmds[-1][0] - t_hold >= 1.0, 'HOLD run too short: still commanding force'
-        # measured on the stamps (system clock, one machine): the controller stamps each
-        # command when it decides it; the plant stamped its last state when it measured
-        # it. Receive times in this process would add this process's own delays.
+        # measured on the system clock (one machine): the controller stamps each command
+        # when it decides it; the kill's time was taken just before the kill. Receive
+        # times in this process would add this process's own delays. Printed too: the
+        # time from the plant's last measured state (includes that state's delivery).
+        hold_stamp = _sec(first_hold.header.stamp)
+        latency = hold_stamp - t_kill_wall
         last_stamp = max(_sec(m.header.stamp) for _, m in w.states)
-        latency = _sec(first_hold.header.stamp) - last_stamp
-        print(f'HOLD decided {1e3 * latency:.1f} ms after the last state was measured '
-              f'(received here {1e3 * (t_hold - last_state):.1f} ms after it, '
-              f'{1e3 * (t_hold - t_kill):.1f} ms after the kill)')
+        print(f'HOLD decided {1e3 * latency:.1f} ms after the kill '
+              f'({1e3 * (hold_stamp - last_stamp):.1f} ms after the last state was measured; '
+              f'received here {1e3 * (t_hold - last_state):.1f} ms after it)')
         assert 0.0 < latency <= 0.100
         stale = [m for t, m in w.status if t > last_state and m.state == m.STATE_STALE]
         assert stale, 'STATE_STALE not reported on shift_controller/status'
