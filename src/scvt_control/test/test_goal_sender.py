@@ -27,8 +27,8 @@ def ctx():
 
 
 def test_goals_from_worker_threads_all_get_their_response(ctx):
-    from rclpy.action import ActionClient, ActionServer
-    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+    from rclpy.action import ActionServer
+    from rclpy.callback_groups import ReentrantCallbackGroup
     from rclpy.executors import MultiThreadedExecutor
     from scvt_control.nodes.goal_sender import GoalSender
     from scvt_msgs.action import SwitchMode
@@ -43,9 +43,8 @@ def test_goals_from_worker_threads_all_get_their_response(ctx):
         return r
     server = ActionServer(server_node, SwitchMode, 'switch_mode', execute_callback=execute,
                           callback_group=ReentrantCallbackGroup())
-    group = MutuallyExclusiveCallbackGroup()
-    client = ActionClient(client_node, SwitchMode, 'switch_mode', callback_group=group)
-    sender = GoalSender(client_node, client, group)
+    sender = GoalSender(client_node, SwitchMode, 'switch_mode')
+    client = sender.client
     ex = MultiThreadedExecutor(num_threads=3)
     ex.add_node(server_node)
     ex.add_node(client_node)

@@ -5,22 +5,25 @@ for its response. Called from a thread other than the one the executor runs the
 client's callbacks on, an immediate goal response can be taken in between and dropped
 ("Ignoring unexpected goal response. There may be more than one action server ..."):
 the goal runs, but its handle, feedback and result never reach the caller. A
-:class:`GoalSender` sends from a guard-condition callback in the client's own mutually
-exclusive callback group, which the client's response handling cannot overtake.
+:class:`GoalSender` owns its ActionClient in a mutually exclusive callback group and
+sends from a guard-condition callback in that group, which the client's response
+handling cannot overtake.
 """
 from __future__ import annotations
 
 import threading
 
+from rclpy.action import ActionClient
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+
 
 class GoalSender:
-    """``send(goal, on_goal_handle_future, feedback_callback=None)`` from any thread.
+    """An ActionClient (``.client``: wait_for_server, destroy) whose goals are sent with
+    ``send(goal, on_goal_handle_future, feedback_callback=None)`` from any thread."""
 
-    ``client`` must have been created with ``callback_group=group`` (mutually exclusive).
-    """
-
-    def __init__(self, node, client, group):
-        self._client = client
+    def __init__(self, node, action_type, action_name: str):
+        group = MutuallyExclusiveCallbackGroup()
+        self.client = ActionClient(node, action_type, action_name, callback_group=group)
         self._lock = threading.Lock()
         self._queue: list = []
         self._gc = node.create_guard_condition(self._send_queued, callback_group=group)
@@ -34,5 +37,5 @@ class GoalSender:
         with self._lock:
             queue, self._queue = self._queue, []
         for goal, done, feedback in queue:
-            fut = self._client.send_goal_async(goal, feedback_callback=feedback)
+            fut = self.client.send_goal_async(goal, feedback_callback=feedback)
             fut.add_done_callback(done)

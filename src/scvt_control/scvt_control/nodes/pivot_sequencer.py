@@ -29,7 +29,7 @@ from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -166,12 +166,10 @@ class PivotSequencerNode(Node):
             self, Pivot, 'pivot', execute_callback=self._execute_pivot,
             goal_callback=self._goal_pivot, cancel_callback=lambda _: CancelResponse.ACCEPT,
             callback_group=action_group)
-        mission_group = MutuallyExclusiveCallbackGroup()
-        self._mission_client = ActionClient(self, FollowMission, 'follow_mission',
-                                            callback_group=mission_group)
         # goals go out through a GoalSender (goal_sender.py: rclpy's send_goal_async is
         # not safe from the execute callback's thread)
-        self._mission_sender = GoalSender(self, self._mission_client, mission_group)
+        self._mission_sender = GoalSender(self, FollowMission, 'follow_mission')
+        self._mission_client = self._mission_sender.client
         self._step_timer = self.create_timer(1.0 / self._step_rate, self._step,
                                              callback_group=timer_group)
         self._cmd_timer = self.create_timer(1.0 / self._command_rate, self._send_command,

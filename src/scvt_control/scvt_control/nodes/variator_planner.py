@@ -30,7 +30,7 @@ import rclpy
 from action_msgs.msg import GoalStatus
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
 
@@ -147,10 +147,8 @@ class VariatorPlanner(Node):
                                     callback_group=action_group)
         # goals go out through a GoalSender (goal_sender.py: rclpy's send_goal_async is
         # not safe from the worker thread that waits for the server)
-        switch_group = MutuallyExclusiveCallbackGroup()
-        self._switch_client = ActionClient(self, SwitchMode, 'switch_mode',
-                                           callback_group=switch_group)
-        self._switch_sender = GoalSender(self, self._switch_client, switch_group)
+        self._switch_sender = GoalSender(self, SwitchMode, 'switch_mode')
+        self._switch_client = self._switch_sender.client
         # the loop runs at `rate` while a mission runs and at `idle_rate` otherwise
         self._timer = self.create_timer(1.0 / self._idle_rate, self._tick,
                                         callback_group=timer_group)
