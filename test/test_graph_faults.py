@@ -114,7 +114,6 @@ def test_plant_killed_controller_holds_and_reports():
         time.sleep(0.5)
         t_kill_wall = time.time()            # before the kill: an upper bound on latency
         g.procs['plant'].kill()
-        t_kill = time.monotonic()
         time.sleep(1.5)
         last_state = max(t for t, _ in w.states)
         # the commands end in one unbroken run of HOLD (never force while the plant is
@@ -129,15 +128,16 @@ def test_plant_killed_controller_holds_and_reports():
         assert cmds[-1][0] - t_hold >= 1.0, 'HOLD run too short: still commanding force'
         # measured on the system clock (one machine): the controller stamps each command
         # when it decides it; the kill's time was taken just before the kill. Receive
-        # times in this process would add this process's own delays. Printed too: the
-        # time from the plant's last measured state (includes that state's delivery).
+        # times in this process would add this process's own delays. The HOLD comes after
+        # the plant's last measured state and at most 100 ms after the kill (a stream gap
+        # just before the kill can put it before the kill: the state was stale already).
         hold_stamp = _sec(first_hold.header.stamp)
         latency = hold_stamp - t_kill_wall
         last_stamp = max(_sec(m.header.stamp) for _, m in w.states)
         print(f'HOLD decided {1e3 * latency:.1f} ms after the kill '
               f'({1e3 * (hold_stamp - last_stamp):.1f} ms after the last state was measured; '
               f'received here {1e3 * (t_hold - last_state):.1f} ms after it)')
-        assert 0.0 < latency <= 0.100
+        assert last_stamp < hold_stamp <= t_kill_wall + 0.100
         stale = [m for t, m in w.status if t > last_state and m.state == m.STATE_STALE]
         assert stale, 'STATE_STALE not reported on shift_controller/status'
         for name in ('shift_controller', 'variator_planner', 'pivot_sequencer', 'recorder'):
