@@ -17,7 +17,6 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
-from nav_msgs.msg import Odometry
 from scvt_msgs.action import FollowMission
 from scvt_msgs.msg import MissionState, MotorState, ScvtState
 
@@ -54,11 +53,14 @@ class MissionClient(Node):
         self.progress = Progress()
         self.state_count = 0
         self.motor_count = 0
-        self.last_odom: Odometry | None = None
         self.mission_states: list[MissionState] = []
-        self.create_subscription(ScvtState, 'scvt/state', self._on_state, qos_profile_sensor_data)
-        self.create_subscription(MotorState, 'motor/state', self._on_motor, qos_profile_sensor_data)
-        self.create_subscription(Odometry, 'odom', self._on_odom, qos_profile_sensor_data)
+        # the 1 kHz streams only prove the graph is up (wait_graph), then they go: counting
+        # them cost this process a quarter of a core, next to the control path
+        self._stream_subs = [
+            self.create_subscription(ScvtState, 'scvt/state', self._on_state,
+                                     qos_profile_sensor_data),
+            self.create_subscription(MotorState, 'motor/state', self._on_motor,
+                                     qos_profile_sensor_data)]
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(MissionState, 'mission/state', self.mission_states.append, latched)
@@ -71,8 +73,10 @@ class MissionClient(Node):
     def _on_motor(self, msg):
         self.motor_count += 1
 
-    def _on_odom(self, msg):
-        self.last_odom = msg
+    def drop_streams(self):
+        for sub in self._stream_subs:
+            self.destroy_subscription(sub)
+        self._stream_subs = []
 
     def server_ready(self) -> bool:
         return self._client.server_is_ready()
@@ -126,6 +130,8 @@ class Runner:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if self.node.server_ready() and self.node.state_count > 10 and self.node.motor_count > 10:
+                with self._io:
+                    self.node.drop_streams()
                 return None
             time.sleep(0.1)
         missing = []

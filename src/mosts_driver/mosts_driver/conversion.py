@@ -18,7 +18,7 @@ from . import protocol as P
 
 __all__ = ['wrap_delta', 'Unwrapper', 'Calibration', 'Geometry', 'VelocityEstimator',
            'Odometry', 'ClockMapper', 'Sample', 'TelemetryConverter', 'kinematic_slip',
-           'CalibrationError', 'Decimator']
+           'CalibrationError', 'Decimator', 'PivotStateLatch']
 
 TWO_PI = 2.0 * math.pi
 
@@ -201,6 +201,37 @@ class Decimator:
         else:
             self._next = t + self.period
         return True
+
+
+class PivotStateLatch:
+    """What pivot_switch/state must carry between two decimated publications.
+
+    The switch's discrete state (mode, motor on, direction) and the end-stop flag are
+    events, not samples: the sequencer decides on them, and a 100 Hz decimation of 1 kHz
+    telemetry (or a burst of frames after a host stall) can skip the few frames that
+    carried them. ``observe`` every frame; ``due`` is true when the discrete state or the
+    end-stop flag differs from what was last published; ``take`` returns the end-stop
+    flag to publish (true if any frame since the last publication had it) and restarts
+    the latch. Each edge is published once, at the frame that shows it.
+    """
+
+    def __init__(self):
+        self._published = None        # (mode, motor_on, direction, end_stop) last published
+        self._key = None              # (mode, motor_on, direction) of the last frame
+        self._end_stop = False        # any frame since the last publication
+
+    def observe(self, mode: int, motor_on: bool, direction: int, end_stop: bool) -> None:
+        self._key = (int(mode), bool(motor_on), int(direction) if motor_on else 0)
+        self._end_stop = self._end_stop or bool(end_stop)
+
+    @property
+    def due(self) -> bool:
+        return self._key is not None and self._key + (self._end_stop,) != self._published
+
+    def take(self) -> bool:
+        end_stop, self._end_stop = self._end_stop, False
+        self._published = self._key + (end_stop,)
+        return end_stop
 
 
 class VelocityEstimator:

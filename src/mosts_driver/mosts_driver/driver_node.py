@@ -36,7 +36,7 @@ from sensor_msgs.msg import JointState
 
 from . import protocol as P
 from .conversion import (Calibration, CalibrationError, Decimator, Geometry,
-                         TelemetryConverter)
+                         PivotStateLatch, TelemetryConverter)
 from .link import LinkState
 from .worker import LinkWorker, WorkerConfig
 
@@ -133,6 +133,7 @@ class MostsDriver(LifecycleNode):
         self._pubs: dict = {}
         self._subs: list = []
         self._slow = Decimator(0.01)
+        self._pivot_latch = PivotStateLatch()
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
         self._diag_timer = self.create_timer(1.0, self._publish_diagnostics)
         # 50 Hz supervision tick: proves the executor stays free while the link is down
@@ -201,6 +202,7 @@ class MostsDriver(LifecycleNode):
                                   slip_rel_tolerance=g('slip_relative_tolerance'))
         self._frame_id, self._odom_frame = g('frame_id'), g('odom_frame_id')
         self._slow = Decimator(1.0 / g('slow_rate'))
+        self._pivot_latch = PivotStateLatch()
         self._pubs = {
             'scvt': self.create_lifecycle_publisher(ScvtState, 'scvt/state',
                                                     qos_profile_sensor_data),
@@ -336,21 +338,28 @@ class MostsDriver(LifecycleNode):
         mm.armature_current = s.motor_current
         mm.speed = s.input_speed
         pubs['motor'].publish(mm)
-        # slow topics on the sample time (host-mapped: continuous across MCU resets)
-        if not self._slow.due(s.stamp):
+        # slow topics on the sample time (host-mapped: continuous across MCU resets);
+        # pivot_switch/state also at once when the switch's discrete state changes or an
+        # end stop is seen, with the end stop of any frame since the last one (an event
+        # the decimation must not lose)
+        latch = self._pivot_latch
+        latch.observe(s.pivot_mode, s.pivot_motor_on, s.pivot_direction, s.end_stop)
+        slow = self._slow.due(s.stamp)
+        if slow or latch.due:
+            ps = PivotSwitchState()
+            ps.header.stamp = stamp
+            ps.header.frame_id = self._frame_id
+            ps.mode = int(s.pivot_mode)
+            ps.motor_on = s.pivot_motor_on
+            ps.motor_direction = int(s.pivot_direction) if s.pivot_motor_on else 0
+            ps.motor_current = s.pivot_current
+            ps.end_stop = latch.take()
+            pubs['pivot'].publish(ps)
+        if not slow:
             return
         conv = self._worker.converter if self._worker else None
         if conv is None:
             return
-        ps = PivotSwitchState()
-        ps.header.stamp = stamp
-        ps.header.frame_id = self._frame_id
-        ps.mode = int(s.pivot_mode)
-        ps.motor_on = s.pivot_motor_on
-        ps.motor_direction = int(s.pivot_direction) if s.pivot_motor_on else 0
-        ps.motor_current = s.pivot_current
-        ps.end_stop = s.end_stop
-        pubs['pivot'].publish(ps)
         js = JointState()
         js.header.stamp = stamp
         js.name = list(JOINT_NAMES)

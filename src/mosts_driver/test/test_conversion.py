@@ -143,3 +143,39 @@ def test_decimator_steady_cadence_and_resync():
     assert len(hits) == 100 and all(b - a == 10 for a, b in zip(hits, hits[1:]))
     assert d.due(50.0)                 # time base jumped back (> 1 s): restart at once
     assert not d.due(50.005) and d.due(50.0101)
+
+
+def test_pivot_state_latch_publishes_every_edge_once():
+    """The driver decimates pivot_switch/state to 100 Hz; the switch's discrete changes
+    and the end stop must still reach the sequencer, even when they last one frame."""
+    from mosts_driver.conversion import Decimator, PivotStateLatch
+    d, latch = Decimator(0.01), PivotStateLatch()
+    published = []
+    # 1 kHz frames: swing (mode MOVING, motor on +1), one frame at the stop with the end
+    # stop and the motor still on, then the device cuts its motor (end stop held 3 frames)
+    frames = ([(2, True, 1, False)] * 25 + [(1, True, 1, True)]
+              + [(1, False, 0, True)] * 3 + [(1, False, 0, False)] * 30)
+    for i, (mode, on, direction, end_stop) in enumerate(frames):
+        latch.observe(mode, on, direction, end_stop)
+        if d.due(100.0 + i * 0.001) or latch.due:
+            published.append((i, mode, on, latch.take()))
+    by_frame = {i: (m, on, es) for i, m, on, es in published}
+    assert by_frame[25] == (1, True, True)       # the one frame at the stop, at once
+    assert by_frame[26] == (1, False, True)      # motor cut: published at once
+    # frames 27-28 still had the flag: the 100 Hz tick at 30 reports it, the next frame
+    # the cleared flag
+    assert by_frame[30] == (1, False, True) and by_frame[31] == (1, False, False)
+    assert sum(1 for *_, es in published if es) == 3     # no 1 kHz flood while held
+    assert [i for i, *_ in published] == [0, 10, 20, 25, 26, 30, 31, 40, 50]
+
+
+def test_pivot_state_latch_keeps_an_end_stop_seen_between_publications():
+    from mosts_driver.conversion import PivotStateLatch
+    latch = PivotStateLatch()
+    latch.observe(1, False, 0, False)
+    assert latch.due and latch.take() is False
+    latch.observe(1, False, 0, True)           # an end-stop frame ...
+    latch.observe(1, False, 0, False)          # ... already cleared in the next one
+    assert latch.due and latch.take() is True  # still published, once
+    assert latch.due and latch.take() is False  # then its falling edge (the last frame)
+    assert not latch.due
