@@ -3,12 +3,12 @@ by the plant model) over a pseudo-terminal, compared with the pure-sim run: same
 pose within 2 % of the path length, same energy within 5 % (issue 8).
 
 KNOWN FAILURE, so opt-in (MOSTS_HIL_TEST=1): on this 2-core machine the mission
-completes in about half of the runs, and a completed run ends ~0.5 m (2.5 % of 20 m) from
-the sim pose at ~+6 % energy. With eight Python processes on two cores the state reaches
-the controller ~17 ms (p90) / ~48 ms (p99) late on a quiet machine and up to 170 ms (p99)
-late under load, against 0.6 / 5.9 ms through the driver and emulator alone; the loop then
-overshoots, the contacts slip and the variator runs to its stop, or a pivot's residual
-rotation does not settle within the planner's switch_wait_timeout. See the README
+completes in a minority of runs (1 of 8 in the default configuration on a shared machine,
+about half on a quiet one); a completed run meets the targets (0.19 m = 0.9 % of 20 m,
++0.7 % energy). The emulator is descheduled for 20-90 ms a few times a run (its plant then
+runs the missed steps open loop and the driver holds the variator), the loop tracks about
+5x worse than on the sim's exact states, the contacts slip and the variator runs to its
+stops, or the wheels do not settle below the switch threshold in time. See the README
 ("Known limits") and issue 8's note. The assertions are the issue's targets.
 """
 import math
