@@ -30,7 +30,8 @@ from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
-from scvt_msgs.msg import MotorState, PivotSwitchCommand, ScvtState, ShiftCommand  # noqa: E402
+from scvt_msgs.msg import (MotorState, PivotSwitchCommand, PivotSwitchState, ScvtState,  # noqa: E402
+                           ShiftCommand)
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from mosts_driver.driver_node import MostsDriver  # noqa: E402
@@ -271,6 +272,49 @@ TIMER_PERIOD = 0.02
 # for each reconnect backoff step (50 .. 400 ms); the scheduler of a loaded 2-core
 # machine alone gives gaps of up to ~110 ms (seen with a CPU hog running).
 BLOCKED_GAP = 0.25
+
+
+def test_end_stop_of_a_swing_reaches_pivot_switch_state(ros, tmp):
+    """A whole swing of the emulated pivot switch (plant model) through the driver node:
+    the end stop (the plant holds its flag 0.1 s) must be published even when the slow
+    topics are decimated far below that (slow_rate 5 Hz = one sample per 0.2 s), and the
+    switch's state changes at once, without a message per telemetry frame."""
+    emu, port, ctl = _emulator(tmp)
+    drv = _driver(tmp, port, 'slow_rate:=5.0')
+    probe = Probe(ros)
+    got = []
+    sub = ros.create_subscription(PivotSwitchState, 'pivot_switch/state',
+                                  lambda m: got.append((time.monotonic(), m)),
+                                  qos_profile_sensor_data)
+    try:
+        assert probe.transition(Transition.TRANSITION_CONFIGURE)
+        assert probe.transition(Transition.TRANSITION_ACTIVATE)
+        assert probe.spin_until(lambda: len(probe.msgs['scvt']) > 20, 15.0)
+        got.clear()
+        t0 = time.monotonic()
+
+        def end_stop_seen():
+            return any(m.end_stop for _, m in got)
+        while not end_stop_seen() and time.monotonic() - t0 < 8.0:
+            probe.pivot_pub.publish(PivotSwitchCommand(
+                direction=PivotSwitchCommand.DIRECTION_TO_PIVOT))
+            probe.spin(0.05)
+        swing = time.monotonic() - t0
+        probe.spin(0.5)
+        assert end_stop_seen(), [(m.mode, m.motor_on, m.end_stop) for _, m in got]
+        hit = next(m for _, m in got if m.end_stop)
+        assert hit.mode == PivotSwitchState.MODE_PIVOT
+        assert 1.5 < swing < 4.0                        # the ~2 s swing of the device
+        assert got[-1][1].mode == PivotSwitchState.MODE_PIVOT and not got[-1][1].motor_on
+        assert sum(1 for _, m in got if m.end_stop) <= 3     # each edge once, no flood
+        # 5 Hz samples plus a few edges, not the 250 Hz telemetry
+        rate = len(got) / (got[-1][0] - got[0][0])
+        assert rate < 15.0, rate
+    finally:
+        ros.destroy_subscription(sub)
+        probe.destroy()
+        drv.stop()
+        emu.stop()
 
 
 def _jitter_figures(stamps):
