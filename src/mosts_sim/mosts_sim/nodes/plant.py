@@ -5,8 +5,9 @@ Same interface as mosts_driver/driver (docs/interfaces.md, HW rows):
 Publishes   scvt/state (ScvtState, sensor data) and motor/state (MotorState, sensor data)
             every ``state_decimation`` simulated steps (1 kHz at the 1 ms step);
             pivot_switch/state (PivotSwitchState), joint_states (JointState) and odom
-            (nav_msgs/Odometry), sensor data, at ``slow_rate`` (100 Hz) of simulated time;
-            /diagnostics (1 Hz); /clock (rosgraph_msgs/Clock) after every batch of steps
+            (nav_msgs/Odometry), sensor data, at ``slow_rate`` (100 Hz) of simulated time,
+            pivot_switch/state also at once on a change of the switch's state or an end
+            stop (as the driver does); /diagnostics (1 Hz); /clock (rosgraph_msgs/Clock) after every batch of steps
             when ``publish_clock`` is true (the stamps are then simulated time; nodes with
             use_sim_time follow it).
 Subscribes  scvt/shift_command (ShiftCommand, reliable 10), pivot_switch/command
@@ -41,6 +42,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
+from mosts_driver.conversion import PivotStateLatch
 from scvt_control import params as mosts_params
 from scvt_control import spin_loss as _spin_loss
 from scvt_control import vehicle as _vehicle
@@ -219,6 +221,7 @@ class PlantNode(Node):
                 self.plant.state.t = old.t
         self._slow_every = max(1, int(round(1.0 / (v['slow_rate'] * opts.step))))
         self._k = 0
+        self._pivot_latch = PivotStateLatch()
 
     def _on_set_parameters(self, changes):
         v = dict(self._v)
@@ -321,12 +324,20 @@ class PlantNode(Node):
             self._wall_ref = time.monotonic()
             self._wall_epoch = time.time()
         dec = v['state_decimation']
+        latch = self._pivot_latch
         for _ in range(n):
             s = plant.step()
             self._k += 1
             if self._k % dec == 0:
                 self._publish_fast(s)
-            if self._k % self._slow_every == 0:
+            # pivot_switch/state as the driver publishes it: at slow_rate, and at once on
+            # a change of the switch's state or an end stop (mosts_driver.conversion)
+            d = s.pivot_motor_direction
+            latch.observe(s.pivot_mode, d != 0, d, s.end_stop)
+            slow = self._k % self._slow_every == 0
+            if slow or latch.due:
+                self._publish_pivot(s, latch.take())
+            if slow:
                 self._publish_slow(s)
         if n and v['publish_clock']:
             self._pub_clock.publish(ClockMsg(clock=_stamp(plant.state.t)))
@@ -353,18 +364,19 @@ class PlantNode(Node):
         b.speed = s.motor_speed
         self._pub_motor.publish(b)
 
-    def _publish_slow(self, s):
-        m = self.plant.sensors()
-        stamp = self._stamp_of(s.t)
+    def _publish_pivot(self, s, end_stop: bool):
         p = PivotSwitchState()
-        p.header.stamp = stamp
+        p.header.stamp = self._stamp_of(s.t)
         p.header.frame_id = self._v['frame_id']
         p.mode = s.pivot_mode
         p.motor_on = s.pivot_motor_direction != 0
         p.motor_direction = s.pivot_motor_direction
-        p.motor_current = m.pivot_current
-        p.end_stop = s.end_stop
+        p.motor_current = self.plant.sensors().pivot_current
+        p.end_stop = end_stop
         self._pub_pivot.publish(p)
+
+    def _publish_slow(self, s):
+        stamp = self._stamp_of(s.t)
         j = JointState()
         j.header.stamp = stamp
         j.name = JOINTS
