@@ -116,8 +116,12 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     law = ShiftControlLaw(params.scvt, case=case)
     n = int(math.ceil(plan.duration / dt - 1e-9))
     s = plant.state
-    # traces as lists (a list append costs less than a numpy item store), arrays at the end
-    T, V, I, W, TH = [s.t], [s.armature_voltage], [s.armature_current], [s.motor_speed], [s.variator_angle]
+    # traces as lists (a list append costs less than a numpy item store), arrays at the end.
+    # Time and voltage are not recorded per step: the plant's clock advances by exactly
+    # dt each step (s.t += dt, rebuilt below by the same additions in the same order) and
+    # the supply voltage is held (the batch never changes it); both checked at the end.
+    t0, v0 = s.t, s.armature_voltage
+    I, W, TH = [s.armature_current], [s.motor_speed], [s.variator_angle]
     max_err = 0.0
     slip_steps = 0
     dist = 0.0
@@ -139,14 +143,20 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     predict, reference, compute = pred.predict, _planner.variator_reference, law.compute
     set_pivot, set_shift, step = plant.set_pivot_command, plant.set_shift_command, plant.step
     hypot = math.hypot
-    t_app, v_app, i_app, w_app, th_app = T.append, V.append, I.append, W.append, TH.append
+    i_app, w_app, th_app = I.append, W.append, TH.append
     for k in range(n):
         t = s.t
-        while seg_i < last_seg and t >= t_next:
-            seg_i += 1
-            t_next, direction, tracking, mode = seg_info[seg_i]
+        if t >= t_next and seg_i < last_seg:
+            while seg_i < last_seg and t >= t_next:
+                seg_i += 1
+                t_next, direction, tracking, mode = seg_info[seg_i]
             ref_k = -every          # a new segment re-plans at once
-        set_pivot(direction)        # every step: the plant's pivot watchdog wants it
+            if not direction:
+                set_pivot(DIRECTION_OFF)    # once, at the segment's start: a switch ended
+        if direction:
+            set_pivot(direction)    # every step of a switch: the plant's pivot watchdog wants it
+        # (outside a switch the command is DIRECTION_OFF: the plant keeps it, and its
+        # watchdog only ever falls back to it, so repeating it every step changes nothing)
         th = s.variator_angle
         if tracking:
             if k - ref_k >= every:
@@ -172,14 +182,19 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
         xa, ya = s.x, s.y
         step()
         dist += hypot(s.x - xa, s.y - ya)
-        slip_steps += s.slip
-        t_app(s.t)
-        v_app(s.armature_voltage)
+        if s.slip:
+            slip_steps += 1
         i_app(s.armature_current)
         w_app(s.motor_speed)
         th_app(s.variator_angle)
     wall = _time.perf_counter() - wall0
-    T, V, I, W, TH = (np.array(a, dtype=float) for a in (T, V, I, W, TH))
+    # (np.add.accumulate adds in sequence, as the plant's clock did: the same floats)
+    T = np.add.accumulate(np.concatenate(([t0], np.full(n, dt))))
+    V = np.full(n + 1, v0)
+    if T[-1] != s.t or s.armature_voltage != v0:
+        raise RuntimeError('batch: the plant clock or its voltage did not follow the batch '
+                           f'(t {s.t!r} vs {T[-1]!r}, voltage {s.armature_voltage!r} vs {v0!r})')
+    I, W, TH = (np.array(a, dtype=float) for a in (I, W, TH))
     energy = integrate_energy(T, V, I, max_gap=1.5 * dt).energy
     # differential drive on the same wheel-speed plan
     tt = T

@@ -75,7 +75,7 @@ _SLIP_NONE, _SLIP_OUTPUT, _SLIP_INPUT = 0, 1, 2
 _shift_accelerations = model.shift_accelerations
 _wheel_speeds_to_twist = vehicle.wheel_speeds_to_twist
 _integrate_pose = vehicle.integrate_pose
-_tanh, _cos, _sin = math.tanh, math.cos, math.sin
+_INF = math.inf
 
 
 def wrap_int32(n: int) -> int:
@@ -223,6 +223,117 @@ class Sensors:
     output_encoder_cpr: int = 2048
 
 
+def _stage_function(pl: 'Plant'):
+    """The right-hand side of the RK4 for the parameters and options of plant ``pl``,
+    with its constants bound as closure variables (the hot path: 4 calls per step; a
+    closure reads them cheaper than the instance). The mode that is fixed during a step
+    (engaged, frame, slip kind, HOLD, F_s, voltage) is read from the plant passed in
+    (so a copy of a plant steps its own state). Returns ``derivs``:
+
+        derivs(pl, i, w, th, thd, ww, want_outputs=False) ->
+            (di, dw, dth, dthd, dww, P_el, |P_el|, P_copper, P_load, P_other)
+
+    P_other = (P_friction, P_spin, P_slip, P_grade), or None where all four are 0 by
+    configuration and mode (no losses, no grade, not slipping: the ideal case builds no
+    tuple for them); with ``want_outputs`` also (T_m, T_c, T_out, F_i, F_o, cos th,
+    sin th). dthd is then not evaluated (0.0): it depends on F_s, and step() evaluates it
+    with the next step's command when it reuses these derivatives as its first stage."""
+    m = pl.motor
+    Kt, J, Ra, Kb, La = m.K_t, m.J, m.R_a, m.K_b, m.L_a
+    k, G, TLmag, w_eps = pl._k, pl._G, pl._TLmag, pl._w_eps_load
+    r_i, r_o, fric, spin, paper_forces = pl._r_i, pl._r_o, pl._friction, pl._spin, pl._paper_forces
+    Iw_drive, Iw_pivot, Tgrade = pl._Iw_drive, pl._Iw_pivot, pl._Tgrade
+    JIw_drive, JIw_pivot = J * Iw_drive, J * Iw_pivot
+    neg_TLmag = -TLmag
+    sp = pl._sp
+    shift_c = pl._shift_c
+    losses = bool(fric or spin)
+    other = bool(losses or Tgrade)       # P_other needed whatever the slip state
+    # (the constants of the branches the ideal, sticking case does not take: in tuples,
+    # each closure variable costs every call)
+    loss_c = (fric, spin, spin_loss.input_loss_torque_c,
+              spin_loss.spin_constants(sp) if spin else None, pl._spin_form)
+    # Stribeck friction of a slipping contact (eq. 4): N, 2 N, mu_k, mu_s - mu_k, V_str
+    slip_c = (sp.normal_force, 2.0 * sp.normal_force, sp.mu_kinetic,
+              sp.mu_static - sp.mu_kinetic, sp.stribeck_velocity)
+    accel = model.shift_accelerations
+    tanh, cos, sin = math.tanh, math.cos, math.sin
+
+    def derivs(pl, i, w, th, thd, ww, want_outputs=False):
+        Tm = Kt * i
+        if losses:
+            fric, spin, loss_torque, spin_c, spin_form = loss_c
+            Tf = fric * tanh(w) if fric else 0.0
+            Ts = loss_torque(th, w, spin_c, spin_form) if spin else 0.0
+            Tnet = Tm - Tf - Ts
+        else:
+            Tf = Ts = 0.0
+            Tnet = Tm                # = Tm - 0.0 - 0.0, exactly
+        engaged = pl._mode_engaged
+        if pl._frame_pivot:
+            Iw, JIw, TLg = Iw_pivot, JIw_pivot, 0.0
+        else:
+            Iw, JIw, TLg = Iw_drive, JIw_drive, Tgrade
+        TLc = neg_TLmag * tanh(ww / w_eps)           # = -TLmag * tanh(ww / w_eps)
+        TL = TLc + TLg
+        ct = cos(th)
+        st = sin(th)
+        kap = k * st / ct
+        n = kap / G
+        slip_kind = pl._slip_kind
+        P_slip = 0.0
+        if not engaged:
+            Tc = Tout = 0.0
+            dw = Tnet / J
+            dww = TL / Iw
+        elif slip_kind == _SLIP_NONE:
+            dn = k / (ct * ct * G)
+            nnI = n * n * Iw
+            a = J + nnI
+            kin = JIw * dn * thd * w
+            Tc = (nnI * Tnet + n * kin - n * J * TL) / a
+            Tout = (n * Iw * Tnet + kin - J * TL) / (G * a)
+            dw = (Tnet - Tc) / J
+            dww = n * dw + dn * thd * w
+        else:
+            N, N2, mu_k, dmu, v_str = slip_c
+            if slip_kind == _SLIP_OUTPUT:
+                dv = r_o * (kap * w - G * ww)
+                F = N2 * (mu_k + dmu * math.exp(-(dv / v_str) ** 2))
+                F = math.copysign(F, dv if dv != 0.0 else pl._slip_sign)
+                Tout = r_o * F
+                Tc = kap * Tout
+            else:
+                dv = r_i * (w - (G * ww / kap if kap != 0.0 else 0.0))
+                F = N * (mu_k + dmu * math.exp(-(dv / v_str) ** 2))
+                F = math.copysign(F, dv if dv != 0.0 else pl._slip_sign)
+                Tc = r_i * F
+                Tout = Tc / kap if kap != 0.0 else 0.0
+            P_slip = F * dv
+            dw = (Tnet - Tc) / J
+            dww = (G * Tout + TL) / Iw
+        V = pl._V
+        di = (V - Ra * i - Kb * w) / La
+        # forces of eq. 3
+        if paper_forces:
+            Fi = Tnet / r_i
+            Fo = (-TL / (G * r_o)) if engaged else 0.0
+        else:
+            Fi = Tc / r_i
+            Fo = Tout / r_o
+        vi = V * i
+        P_other = (Tf * w, Ts * w, P_slip, -TLg * ww) if (other or slip_kind) else None
+        if want_outputs:
+            return (di, dw, 0.0 if pl._hold else thd, 0.0, dww, vi, abs(vi), Ra * i * i,
+                    -TLc * ww, P_other, Tm, Tc, Tout, Fi, Fo, ct, st)
+        if pl._hold:
+            return (di, dw, 0.0, 0.0, dww, vi, abs(vi), Ra * i * i, -TLc * ww, P_other)
+        return (di, dw, thd, accel(th, pl._Fs, Fi, Fo, shift_c, ct, st)[0], dww, vi, abs(vi),
+                Ra * i * i, -TLc * ww, P_other)
+
+    return derivs
+
+
 class Plant:
     """The simulated robot. ``step()`` advances one RK4 step of ``options.step``."""
 
@@ -257,11 +368,6 @@ class Plant:
         self._spin_form = o.spin_form
         self._paper_forces = o.force_model == 'paper'
         self._angle_q = 2.0 * math.pi / (2 ** o.variator_angle_bits)
-        # constants of the RK4 stages, unpacked at once by _derivs (the hot path)
-        m = self.motor
-        self._consts = (m.K_t, m.J, m.R_a, m.K_b, m.L_a, self._k, self._G, self._TLmag,
-                        self._w_eps_load, self._r_i, self._r_o, self._friction, self._spin,
-                        self._paper_forces)
         self._shift_c = model.shift_coefficients(sp)
         self._theta_min, self._theta_max = sp.variator_angle_min, sp.variator_angle_max
         self._rate_max = sp.variator_rate_max
@@ -271,6 +377,12 @@ class Plant:
         self._pivot_timeout = o.pivot_command_timeout + 1e-12
         self._shift_timeout = o.command_timeout + 1e-12
         self._pivot_gain = min(1.0, o.step / o.pivot_current_tau)
+        self._end_stop_hold = o.end_stop_hold
+        self._magnetic_energy = self.motor.magnetic_energy
+        self._half_J = 0.5 * self.motor.J
+        self._half_Iw_drive, self._half_Iw_pivot = 0.5 * self._Iw_drive, 0.5 * self._Iw_pivot
+        # the RK4 right-hand side (derivatives and stage powers), constants bound
+        self._derivs = _stage_function(self)
 
     def set_voltage(self, voltage: float) -> None:
         """Armature voltage [V] (held by the supply)."""
@@ -337,7 +449,7 @@ class Plant:
         # current with di/dt = 0 at this speed (no electrical transient at the start)
         s.armature_current = self.motor.steady_state_current(self._V, s.motor_speed)
         self._mode_engaged = self._engaged()
-        self._update_outputs(self._derivs(s.armature_current, s.motor_speed, s.variator_angle,
+        self._update_outputs(self._derivs(self, s.armature_current, s.motor_speed, s.variator_angle,
                                           s.variator_velocity, self._ww, True))
         self._stored0 = s.kinetic_energy + s.magnetic_energy
         self._energy0 = (s.electrical_energy, s.copper_loss, s.friction_loss, s.spin_loss,
@@ -353,6 +465,15 @@ class Plant:
     def set_shift_command(self, mode: int, shifting_force: float = 0.0) -> None:
         """ShiftCommand: MODE_FORCE with F_s [N] (saturated to scvt.shifting_force_max) or
         MODE_HOLD. Bad input raises ValueError and puts the actuator in HOLD."""
+        f = shifting_force
+        if mode == MODE_FORCE and type(f) is float and -_INF < f < _INF:
+            # fast path (a finite float force, the 1 kHz loop's case) of the tests below
+            fmax = self._fs_max
+            # = min(max(f, -fmax), fmax), without the builtin calls
+            self._cmd_force = -fmax if -fmax > f else (fmax if fmax < f else f)
+            self._cmd_mode = mode
+            self._t_shift_cmd = self.state.t
+            return
         if mode not in (MODE_FORCE, MODE_HOLD):
             self._cmd_mode = MODE_HOLD
             raise ValueError(f'shift command: unknown mode {mode!r} (HOLD applied)')
@@ -391,90 +512,6 @@ class Plant:
     def _n(self, th):
         return self._k * math.tan(th) / self._G
 
-    def _effective_shift(self):
-        if self.state.t - self._t_shift_cmd > self._shift_timeout:
-            return MODE_HOLD, 0.0, True
-        return self._cmd_mode, self._cmd_force, False
-
-    def _derivs(self, i, w, th, thd, ww, want_outputs=False):
-        """Derivatives and stage powers for the RK4, as one flat tuple (the hot path):
-
-            (di, dw, dth, dthd, dww, P_el, |P_el|, P_copper, P_friction, P_spin, P_slip,
-             P_load, P_grade)
-
-        and with ``want_outputs`` also (T_m, T_c, T_out, F_i, F_o); dthd is then not
-        evaluated (0.0): it depends on F_s, and step() evaluates it with the next
-        step's command when it reuses these derivatives as its first stage."""
-        Kt, J, Ra, Kb, La, k, G, TLmag, w_eps, r_i, r_o, fric, spin, paper_forces = self._consts
-        Tm = Kt * i
-        Tf = fric * _tanh(w) if fric else 0.0
-        Ts = spin_loss.input_loss_torque(th, w, self._sp, self._spin_form) if spin else 0.0
-        Tnet = Tm - Tf - Ts
-        engaged = self._mode_engaged
-        if self._frame_pivot:
-            Iw, TLg = self._Iw_pivot, 0.0
-        else:
-            Iw, TLg = self._Iw_drive, self._Tgrade
-        TLc = -TLmag * _tanh(ww / w_eps)
-        TL = TLc + TLg
-        ct = _cos(th)
-        kap = k * _sin(th) / ct
-        n = kap / G
-        slip_kind = self._slip_kind
-        P_slip = 0.0
-        if not engaged:
-            Tc = Tout = 0.0
-            dw = Tnet / J
-            dww = TL / Iw
-        elif slip_kind == _SLIP_NONE:
-            dn = k / (ct * ct * G)
-            a = J + n * n * Iw
-            kin = J * Iw * dn * thd * w
-            Tc = (n * n * Iw * Tnet + n * kin - n * J * TL) / a
-            Tout = (n * Iw * Tnet + kin - J * TL) / (G * a)
-            dw = (Tnet - Tc) / J
-            dww = n * dw + dn * thd * w
-        else:
-            sp = self._sp
-            if slip_kind == _SLIP_OUTPUT:
-                dv = r_o * (kap * w - G * ww)
-                F = 2.0 * sp.normal_force * (sp.mu_kinetic + (sp.mu_static - sp.mu_kinetic)
-                                             * math.exp(-(dv / sp.stribeck_velocity) ** 2))
-                F = math.copysign(F, dv if dv != 0.0 else self._slip_sign)
-                Tout = r_o * F
-                Tc = kap * Tout
-            else:
-                dv = r_i * (w - (G * ww / kap if kap != 0.0 else 0.0))
-                F = sp.normal_force * (sp.mu_kinetic + (sp.mu_static - sp.mu_kinetic)
-                                       * math.exp(-(dv / sp.stribeck_velocity) ** 2))
-                F = math.copysign(F, dv if dv != 0.0 else self._slip_sign)
-                Tc = r_i * F
-                Tout = Tc / kap if kap != 0.0 else 0.0
-            P_slip = F * dv
-            dw = (Tnet - Tc) / J
-            dww = (G * Tout + TL) / Iw
-        V = self._V
-        di = (V - Ra * i - Kb * w) / La
-        # forces of eq. 3
-        if paper_forces:
-            Fi = Tnet / r_i
-            Fo = (-TL / (G * r_o)) if engaged else 0.0
-        else:
-            Fi = Tc / r_i
-            Fo = Tout / r_o
-        if self._hold:
-            thdd = thd = 0.0
-        elif want_outputs:
-            thdd = 0.0
-        else:
-            thdd = _shift_accelerations(th, self._Fs, Fi, Fo, self._shift_c)[0]
-        vi = V * i
-        if want_outputs:
-            return (di, dw, thd, thdd, dww, vi, abs(vi), Ra * i * i, Tf * w, Ts * w, P_slip,
-                    -TLc * ww, -TLg * ww, Tm, Tc, Tout, Fi, Fo)
-        return (di, dw, thd, thdd, dww, vi, abs(vi), Ra * i * i, Tf * w, Ts * w, P_slip,
-                -TLc * ww, -TLg * ww)
-
     # ------------------------------------------------------------------ integration
     def step(self, dt: float | None = None) -> PlantState:
         """One RK4 step (default options.step). Returns the state."""
@@ -485,7 +522,11 @@ class Plant:
             if not (math.isfinite(h) and 0 < h <= 0.01):
                 raise ValueError(f'step: dt must be in (0, 0.01] s, got {dt!r}')
         s = self.state
-        mode, Fs, wd = self._effective_shift()
+        # the shift command after the watchdog (HOLD when none came for command_timeout)
+        if s.t - self._t_shift_cmd > self._shift_timeout:
+            mode, Fs, wd = MODE_HOLD, 0.0, True
+        else:
+            mode, Fs, wd = self._cmd_mode, self._cmd_force, False
         hold = self._hold = mode == MODE_HOLD
         self._Fs = Fs
         s.shift_mode, s.shifting_force, s.watchdog = mode, (0.0 if hold else Fs), wd
@@ -497,32 +538,38 @@ class Plant:
             thd = 0.0
         f = self._derivs
         slip0 = self._slip_kind
+        frame = self._frame_pivot
+        V = self._V
         dv0 = self._slip_velocity(w, th, ww) if slip0 else 0.0
         h2 = 0.5 * h
-        key = (i, w, th, thd, ww, engaged, self._frame_pivot, slip0, self._V)
         c = self._cache
-        if c is not None and c[0] == key:
+        if c is not None and c[0] == (i, w, th, thd, ww, engaged, frame, slip0, V):
             # first stage = the end of the last step (only theta_ddot depends on F_s / HOLD)
-            (di1, dw1, _, _, dww1, a0, a1, a2, a3, a4, a5, a6, a7,
-             _, _, _, Fi1, Fo1) = c[1]
+            (di1, dw1, _, _, dww1, a0, a1, a2, a6, ao,
+             _, _, _, Fi1, Fo1, ct1, st1) = c[1]
             dth1 = thd
-            dthd1 = 0.0 if hold else _shift_accelerations(th, Fs, Fi1, Fo1, self._shift_c)[0]
+            dthd1 = 0.0 if hold else _shift_accelerations(th, Fs, Fi1, Fo1, self._shift_c,
+                                                          ct1, st1)[0]
         else:
-            di1, dw1, dth1, dthd1, dww1, a0, a1, a2, a3, a4, a5, a6, a7 = f(i, w, th, thd, ww)
-        (di2, dw2, dth2, dthd2, dww2, b0, b1, b2, b3, b4, b5, b6, b7) = f(
-            i + h2 * di1, w + h2 * dw1, th + h2 * dth1, thd + h2 * dthd1, ww + h2 * dww1)
-        (di3, dw3, dth3, dthd3, dww3, c0, c1, c2, c3, c4, c5, c6, c7) = f(
-            i + h2 * di2, w + h2 * dw2, th + h2 * dth2, thd + h2 * dthd2, ww + h2 * dww2)
-        (di4, dw4, dth4, dthd4, dww4, d0, d1, d2, d3, d4, d5, d6, d7) = f(
-            i + h * di3, w + h * dw3, th + h * dth3, thd + h * dthd3, ww + h * dww3)
+            di1, dw1, dth1, dthd1, dww1, a0, a1, a2, a6, ao = f(self, i, w, th, thd, ww)
+        # (the stage speeds w_k, ww_k are kept: the shaft angles integrate them below)
+        (di2, dw2, dth2, dthd2, dww2, b0, b1, b2, b6, bo) = f(
+            self, i + h2 * di1, w_2 := w + h2 * dw1, th + h2 * dth1, thd + h2 * dthd1,
+            ww_2 := ww + h2 * dww1)
+        (di3, dw3, dth3, dthd3, dww3, c0, c1, c2, c6, co) = f(
+            self, i + h2 * di2, w_3 := w + h2 * dw2, th + h2 * dth2, thd + h2 * dthd2,
+            ww_3 := ww + h2 * dww2)
+        (di4, dw4, dth4, dthd4, dww4, d0, d1, d2, d6, do) = f(
+            self, i + h * di3, w_4 := w + h * dw3, th + h * dth3, thd + h * dthd3,
+            ww_4 := ww + h * dww3)
         h6 = h / 6.0
         i += h6 * (di1 + 2.0 * di2 + 2.0 * di3 + di4)
         w += h6 * (dw1 + 2.0 * dw2 + 2.0 * dw3 + dw4)
         th += h6 * (dth1 + 2.0 * dth2 + 2.0 * dth3 + dth4)
         thd += h6 * (dthd1 + 2.0 * dthd2 + 2.0 * dthd3 + dthd4)
-        dq_w = h6 * (ww + 2.0 * (ww + h2 * dww1) + 2.0 * (ww + h2 * dww2) + (ww + h * dww3))
+        dq_w = h6 * (ww + 2.0 * ww_2 + 2.0 * ww_3 + ww_4)
         ww += h6 * (dww1 + 2.0 * dww2 + 2.0 * dww3 + dww4)
-        dq_in = h6 * (w0 + 2.0 * (w0 + h2 * dw1) + 2.0 * (w0 + h2 * dw2) + (w0 + h * dw3))
+        dq_in = h6 * (w0 + 2.0 * w_2 + 2.0 * w_3 + w_4)
         E = None     # (the stage powers are integrated into the energy accounts below)
         # actuator hard stops: mechanical range and rate limit (inelastic)
         at_limit = False
@@ -533,15 +580,18 @@ class Plant:
         elif th < self._theta_min:
             th, thd, at_limit = self._theta_min, max(thd, 0.0), True
         s.at_angle_limit = at_limit
-        if abs(thd) > self._rate_max:
-            thd = math.copysign(self._rate_max, thd)
+        rate_max = self._rate_max
+        if thd > rate_max or -thd > rate_max:            # = abs(thd) > rate_max
+            thd = math.copysign(rate_max, thd)
         # contact mode bookkeeping (between steps; the RK4 stages keep the mode fixed)
         if engaged:
             if self._slip_kind == _SLIP_NONE:
                 n = self._n(th)
                 ww_c = n * w
                 if ww != ww_c:   # RK4 drift off the constraint (or a hard stop): project
-                    self._account_projection(w, ww, n, E)
+                    # the wheel-side kinetic energy the projection takes away
+                    half_Iw = self._half_Iw_pivot if frame else self._half_Iw_drive  # = _iw()/2
+                    s.impact_loss += half_Iw * (ww * ww - (n * w) ** 2)
                     ww = ww_c
             else:
                 dv1 = self._slip_velocity(w, th, ww)
@@ -554,7 +604,7 @@ class Plant:
         self._ww = ww
         s.input_angle += dq_in
         # wheels and pose
-        sign_l = -1.0 if self._frame_pivot else 1.0
+        sign_l = -1.0 if frame else 1.0
         s.wheel_angle_right += dq_w
         s.wheel_angle_left += sign_l * dq_w
         v_mean, r_mean = _wheel_speeds_to_twist(sign_l * dq_w / h, dq_w / h, self._vp)
@@ -562,23 +612,25 @@ class Plant:
         s.electrical_energy += h6 * (a0 + 2.0 * b0 + 2.0 * c0 + d0)
         s.absolute_energy += h6 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
         s.copper_loss += h6 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-        # (an account whose stage powers are all exactly 0.0 in this configuration or step
-        # -- no friction, no spin loss, no slip, no grade -- would only add 0.0)
-        if self._friction:
-            s.friction_loss += h6 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
-        if self._spin:
-            s.spin_loss += h6 * (a4 + 2.0 * b4 + 2.0 * c4 + d4)
-        if slip0:
-            s.slip_loss += h6 * (a5 + 2.0 * b5 + 2.0 * c5 + d5)
         s.load_work += h6 * (a6 + 2.0 * b6 + 2.0 * c6 + d6)
-        if self._Tgrade:
-            s.potential_energy += h6 * (a7 + 2.0 * b7 + 2.0 * c7 + d7)
-        out = f(i, w, th, thd, ww, True)
+        # (an account whose stage powers are all exactly 0.0 in this configuration or step
+        # -- no friction, no spin loss, no slip, no grade -- would only add 0.0; the stages
+        # then give no P_other)
+        if ao is not None:
+            if self._friction:
+                s.friction_loss += h6 * (ao[0] + 2.0 * bo[0] + 2.0 * co[0] + do[0])
+            if self._spin:
+                s.spin_loss += h6 * (ao[1] + 2.0 * bo[1] + 2.0 * co[1] + do[1])
+            if slip0:
+                s.slip_loss += h6 * (ao[2] + 2.0 * bo[2] + 2.0 * co[2] + do[2])
+            if self._Tgrade:
+                s.potential_energy += h6 * (ao[3] + 2.0 * bo[3] + 2.0 * co[3] + do[3])
+        slip1 = self._slip_kind
+        out = f(self, i, w, th, thd, ww, True)
         self._update_outputs(out)
-        self._cache = ((i, w, th, thd, ww, engaged, self._frame_pivot, self._slip_kind,
-                        self._V), out)
+        self._cache = ((i, w, th, thd, ww, engaged, frame, slip1, V), out)
         # slip onset (decided on the state at the end of the step, applied next step)
-        if engaged and self._slip_kind == _SLIP_NONE and self._slip_enabled:
+        if engaged and slip1 == _SLIP_NONE and self._slip_enabled:
             Tc, Tout = abs(s.input_torque), abs(s.output_torque)
             if Tc > self._Tmax_in or Tout > self._Tmax_out:
                 self._slip_kind = (_SLIP_INPUT if Tc / self._Tmax_in > Tout / self._Tmax_out
@@ -588,10 +640,10 @@ class Plant:
                 self._slip_sign = math.copysign(1.0, s.input_torque if self._slip_kind == _SLIP_INPUT
                                                 else s.output_torque)
                 # report what the slipping contact really carries (friction, not the demand)
-                out = f(i, w, th, thd, ww, True)
+                out = f(self, i, w, th, thd, ww, True)
                 self._update_outputs(out)
-                self._cache = ((i, w, th, thd, ww, engaged, self._frame_pivot,
-                                self._slip_kind, self._V), out)
+                self._cache = ((i, w, th, thd, ww, engaged, frame,
+                                self._slip_kind, V), out)
         return s
 
     def advance(self, duration: float) -> PlantState:
@@ -621,22 +673,23 @@ class Plant:
         self.state.impact_loss += ke0 - ke1
         return w1, ww1
 
-    def _account_projection(self, w, ww, n, E):
-        Iw = self._iw()
-        self.state.impact_loss += 0.5 * Iw * (ww * ww - (n * w) ** 2)
-
     def _update_outputs(self, out):
-        Tm, Tc, Tout, Fi, Fo = out[13:]
         s = self.state
         s.armature_voltage = self._V
-        s.motor_torque = Tm
-        s.input_torque, s.output_torque = Tc, Tout
-        s.input_force, s.output_force = Fi, Fo
-        sign_l = -1.0 if self._frame_pivot else 1.0
+        s.motor_torque = out[10]
+        s.input_torque = Tc = out[11]
+        s.output_torque = Tout = out[12]
+        s.input_force = out[13]
+        s.output_force = out[14]
         ww = self._ww
         G = self._G
+        # (sign_l * ww with sign_l = -1.0 in the pivot frame, +1.0 else: exact)
+        if self._frame_pivot:
+            wl, half_Iw = -ww, self._half_Iw_pivot            # = self._iw() / 2
+        else:
+            wl, half_Iw = ww, self._half_Iw_drive
         s.wheel_speed_right = ww
-        s.wheel_speed_left = wl = sign_l * ww
+        s.wheel_speed_left = wl
         s.output_speed_right = G * ww
         s.output_speed_left = G * wl
         s.v, s.yaw_rate = _wheel_speeds_to_twist(wl, ww, self._vp)
@@ -644,19 +697,18 @@ class Plant:
         if s.pivot_mode != PIVOT_MOVING:     # = self._engaged()
             # 1 - |T|/T_max of the most loaded contact (model.traction_check's margin;
             # the two output discs share T_out, limits from model.traction_limit)
-            margin = 1.0 - max(abs(Tc) / self._Tmax_in, abs(Tout) / self._Tmax_out)
+            m_in, m_out = abs(Tc) / self._Tmax_in, abs(Tout) / self._Tmax_out
+            margin = 1.0 - (m_out if m_out > m_in else m_in)        # = max(m_in, m_out)
             # slipping: the contact carries only kinetic friction; report the margin < 0
             s.traction_margin = -abs(margin) if slip else margin
         else:
             s.traction_margin = 1.0
-        m = self.motor
-        Iw = self._Iw_pivot if self._frame_pivot else self._Iw_drive    # = self._iw()
-        s.kinetic_energy = 0.5 * m.J * s.motor_speed ** 2 + 0.5 * Iw * ww ** 2
-        s.magnetic_energy = m.magnetic_energy(s.armature_current)
+        s.kinetic_energy = self._half_J * s.motor_speed ** 2 + half_Iw * ww ** 2
+        s.magnetic_energy = self._magnetic_energy(s.armature_current)
 
     # ------------------------------------------------------------------ pivot device
     def _pivot_step(self, h):
-        s, pp = self.state, self._pp
+        s = self.state
         t = s.t
         if t - self._t_pivot_cmd > self._pivot_timeout:
             self._pivot_cmd = DIRECTION_OFF
@@ -665,9 +717,12 @@ class Plant:
         if d != latched:
             latched = self._pivot_latched = 0 if d != 0 else latched
         on = d != 0 and latched != d
-        target = 0.0
         pos = s.pivot_position
+        # first-order current: gain min(1, h / tau), computed once for the default step
+        a = self._pivot_gain if h == self._h else min(1.0, h / self.options.pivot_current_tau)
+        pc = s.pivot_current
         if on:
+            pp = self._pp
             at_stop = (d > 0 and pos >= 1.0) or (d < 0 and pos <= 0.0)
             if at_stop:
                 target = pp.stall_current
@@ -680,19 +735,24 @@ class Plant:
                     pos = 0.0
                 s.pivot_position = pos
                 s.end_stop = False
-        # first-order current: gain min(1, h / tau), computed once for the default step
-        a = self._pivot_gain if h == self._h else min(1.0, h / self.options.pivot_current_tau)
-        pc = s.pivot_current
-        s.pivot_current = pc = pc + (target - pc) * a
-        if on and pc >= pp.current_limit and target == pp.stall_current:
-            s.end_stop = True
-            self._t_end_stop = t
-            self._pivot_latched = d      # the device cuts its motor at the current limit
-            on = False
-        elif s.end_stop and t - self._t_end_stop > self.options.end_stop_hold:
-            # the flag reports the crossing for end_stop_hold, then clears: a stale
-            # flag must not be mistaken for the end stop of the next swing
-            s.end_stop = False
+            s.pivot_current = pc = pc + (target - pc) * a
+            if pc >= pp.current_limit and target == pp.stall_current:
+                s.end_stop = True
+                self._t_end_stop = t
+                self._pivot_latched = d      # the device cuts its motor at the current limit
+                on = False
+            elif s.end_stop and t - self._t_end_stop > self._end_stop_hold:
+                s.end_stop = False
+        else:
+            s.pivot_current = pc + (0.0 - pc) * a        # target 0
+            if s.end_stop and t - self._t_end_stop > self._end_stop_hold:
+                # the flag reports the crossing for end_stop_hold, then clears: a stale
+                # flag must not be mistaken for the end stop of the next swing
+                s.end_stop = False
+            s.pivot_motor_direction = 0
+            # the position did not move: the mode and the frame are those the last call
+            # (or reset()) derived from it, nothing below would change
+            return
         s.pivot_motor_direction = d if on else 0
         old_engaged = s.pivot_mode != PIVOT_MOVING
         if pos <= 0.0:

@@ -39,6 +39,11 @@ __all__ = [
 ]
 
 
+# bound once: these run at 1 kHz in the control law and 4x per plant step
+_cos, _sin, _atan2 = math.cos, math.sin, math.atan2
+_HALF_PI = math.pi / 2
+
+
 def _is_scalar(x) -> bool:
     # float/int first: np.ndim costs ~1 us, this runs at 1 kHz in the planner
     return isinstance(x, (float, int)) or np.ndim(x) == 0
@@ -221,7 +226,7 @@ def shift_determinant_closed_form(p: ScvtParams) -> float:
 
 def sphere_load(theta: float, input_force: float, output_force: float) -> float:
     """Right-hand side of the second row of eq. 3: F_i cos θ − F_o sin θ [N]."""
-    return input_force * math.cos(theta) - output_force * math.sin(theta)
+    return input_force * _cos(theta) - output_force * _sin(theta)
 
 
 def shift_dynamics(theta: float, theta_dot: float, shifting_force: float,
@@ -239,12 +244,18 @@ def shift_dynamics(theta: float, theta_dot: float, shifting_force: float,
 
 
 def shift_accelerations(theta: float, shifting_force: float, input_force: float,
-                        output_force: float, c: ShiftCoefficients) -> tuple[float, float]:
+                        output_force: float, c: ShiftCoefficients,
+                        cos_theta: float | None = None,
+                        sin_theta: float | None = None) -> tuple[float, float]:
     """:func:`shift_dynamics` with the coefficients ``c`` = :func:`shift_coefficients`
     given: the plant's RK4 stages hold them, and looking them up by the (hashed)
-    parameter set costs more than the equation."""
+    parameter set costs more than the equation. A caller that already has cos θ and
+    sin θ (the plant's stages do) may pass both; they must be ``math.cos(theta)`` and
+    ``math.sin(theta)``."""
     a11, a12, a21, a22, det = c      # one unpack: cheaper than five field lookups
-    b2 = input_force * math.cos(theta) - output_force * math.sin(theta)
+    if cos_theta is None or sin_theta is None:
+        cos_theta, sin_theta = _cos(theta), _sin(theta)
+    b2 = input_force * cos_theta - output_force * sin_theta
     inv_d = 1.0 / det
     return ((a22 * shifting_force - a12 * b2) * inv_d,
             (a11 * b2 - a21 * shifting_force) * inv_d)
@@ -285,10 +296,10 @@ def equilibrium_angle(input_force: float, output_force: float) -> float:
     """
     if input_force == 0.0 and output_force == 0.0:
         return 0.0
-    phi = math.atan2(input_force, output_force)
-    if phi > math.pi / 2:
+    phi = _atan2(input_force, output_force)
+    if phi > _HALF_PI:
         phi -= math.pi
-    elif phi <= -math.pi / 2:
+    elif phi <= -_HALF_PI:
         phi += math.pi
     return phi
 

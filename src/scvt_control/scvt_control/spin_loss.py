@@ -26,6 +26,7 @@ import argparse
 import json
 import math
 import sys
+from typing import NamedTuple
 
 import numpy as np
 from scipy.integrate import quad
@@ -36,7 +37,8 @@ from .params import ScvtParams, load_parameters
 __all__ = ['HERTZ_COEFFICIENT', 'hertz_radius', 'hertz_approach', 'friction_coefficient',
            'contact_pressure', 'spin_moment', 'spin_moment_numeric', 'spin_moment_constant_mu',
            'contact_spin_rates', 'spin_moments', 'total_spin_moment', 'input_loss_torque',
-           'spin_power', 'sweep', 'FORMS', 'main']
+           'spin_power', 'sweep', 'FORMS', 'main', 'SpinConstants', 'spin_constants',
+           'spin_moment_c', 'contact_spin_rates_c', 'spin_power_c', 'input_loss_torque_c']
 
 HERTZ_COEFFICIENT = 1.109
 FORMS = ('polar', 'axis')
@@ -99,41 +101,83 @@ def spin_moment_numeric(spin_rate: float, p: ScvtParams, form: str = 'polar') ->
     raise ValueError(f'unknown form {form!r}; expected one of {FORMS}')
 
 
-def spin_moment(spin_rate: float, p: ScvtParams, form: str = 'polar') -> float:
-    """Spin moment of one contact spinning at ``spin_rate`` [rad/s], closed form [Nm]."""
-    w = abs(float(spin_rate))
+class SpinConstants(NamedTuple):
+    """What the closed forms need of a parameter set, computed once
+    (:func:`spin_constants`): the Hertz radius (eq. 5, a cube root) and the friction
+    and geometry constants."""
+    c: float            # Hertz contact radius [m]
+    normal_force: float
+    mu_kinetic: float
+    dmu: float          # mu_static - mu_kinetic
+    stribeck_velocity: float
+    polar_k: float      # 3 pi / 16 P c (polar form)
+    axis_k: float       # 3/4 P c mu_k (axis form)
+    axis_h: float       # 3 P / c^3 dmu (axis form)
+    c2: float           # c c
+    c4_4: float         # c^4 / 4
+    k: float            # r_i / r_o (eq. 1)
+    r_i: float          # input contact radius [m]
+    eccentric_distance: float
+
+
+def spin_constants(p: ScvtParams) -> SpinConstants:
+    """The per-parameter-set constants of :func:`spin_moment` (the plant holds them:
+    recomputing the Hertz radius for every contact of every RK4 stage costs more than
+    the closed form)."""
     c, P = _c(p), p.normal_force
     dmu = p.mu_static - p.mu_kinetic
+    return SpinConstants(
+        c=c, normal_force=P, mu_kinetic=p.mu_kinetic, dmu=dmu,
+        stribeck_velocity=p.stribeck_velocity,
+        polar_k=3.0 * math.pi / 16.0 * P * c, axis_k=0.75 * P * c * p.mu_kinetic,
+        axis_h=3.0 * P / c ** 3 * dmu, c2=c * c, c4_4=c ** 4 / 4.0,
+        k=p.input_contact_radius / p.output_contact_radius, r_i=p.input_contact_radius,
+        eccentric_distance=p.eccentric_distance)
+
+
+def spin_moment(spin_rate: float, p: ScvtParams, form: str = 'polar') -> float:
+    """Spin moment of one contact spinning at ``spin_rate`` [rad/s], closed form [Nm]."""
+    return spin_moment_c(abs(float(spin_rate)), spin_constants(p), form)
+
+
+def spin_moment_c(w: float, sc: SpinConstants, form: str = 'polar') -> float:
+    """:func:`spin_moment` of a spin rate ``w`` >= 0 (a float) with the constants ``sc``
+    = :func:`spin_constants` given."""
     if form == 'polar':
-        x = 0.5 * (w * c / p.stribeck_velocity) ** 2
+        x = 0.5 * (w * sc.c / sc.stribeck_velocity) ** 2
         g = 1.0 if x < 1e-8 else 2.0 * float(i1e(x)) / x
-        return 3.0 * math.pi / 16.0 * P * c * (p.mu_kinetic + dmu * g)
+        return sc.polar_k * (sc.mu_kinetic + sc.dmu * g)
     if form == 'axis':
-        b = (w / p.stribeck_velocity) ** 2
+        b = (w / sc.stribeck_velocity) ** 2
+        c = sc.c
         bc2 = b * c * c
         if bc2 < 1e-8:
-            h = c ** 4 / 4.0
+            h = sc.c4_4
         else:
             e = math.exp(-bc2)
-            h = 0.5 * (c * c * (1.0 - e) / b - (1.0 - e * (1.0 + bc2)) / (b * b))
-        return 0.75 * P * c * p.mu_kinetic + 3.0 * P / c ** 3 * dmu * h
+            h = 0.5 * (sc.c2 * (1.0 - e) / b - (1.0 - e * (1.0 + bc2)) / (b * b))
+        return sc.axis_k + sc.axis_h * h
     raise ValueError(f'unknown form {form!r}; expected one of {FORMS}')
 
 
 def contact_spin_rates(theta: float, input_speed: float, p: ScvtParams) -> dict:
     """Spin rate of each kind of contact [rad/s] (the element's rotational speed)."""
-    k = p.input_contact_radius / p.output_contact_radius
-    return {
-        'input_disc': abs(input_speed),
-        'output_disc': abs(k * math.tan(theta) * input_speed),
-        'variator': abs(p.input_contact_radius * input_speed
-                        / (p.eccentric_distance * math.cos(theta))),
-    }
+    return dict(zip(CONTACTS, contact_spin_rates_c(theta, input_speed, spin_constants(p))))
+
+
+def contact_spin_rates_c(theta: float, input_speed: float, sc: SpinConstants) -> tuple:
+    """:func:`contact_spin_rates` as a tuple in the order of ``CONTACTS``, with the
+    constants ``sc`` = :func:`spin_constants` given."""
+    return (abs(input_speed),
+            abs(sc.k * math.tan(theta) * input_speed),
+            abs(sc.r_i * input_speed / (sc.eccentric_distance * math.cos(theta))))
 
 
 def spin_moments(theta: float, input_speed: float, p: ScvtParams, form: str = 'polar') -> dict:
     """Spin moment of ONE contact of each kind [Nm] (each kind appears twice)."""
-    return {k: spin_moment(w, p, form) for k, w in contact_spin_rates(theta, input_speed, p).items()}
+    sc = spin_constants(p)
+    return {k: spin_moment_c(w, sc, form)
+            for k, w in zip(CONTACTS, contact_spin_rates_c(theta, input_speed, sc))}
 
 
 def total_spin_moment(theta: float, input_speed: float, p: ScvtParams, form: str = 'polar') -> float:
@@ -143,8 +187,16 @@ def total_spin_moment(theta: float, input_speed: float, p: ScvtParams, form: str
 
 def spin_power(theta: float, input_speed: float, p: ScvtParams, form: str = 'polar') -> float:
     """Power dissipated by spin at the six contacts [W]: Σ T_k |ω_k|."""
-    rates = contact_spin_rates(theta, input_speed, p)
-    return 2.0 * sum(spin_moment(w, p, form) * w for w in rates.values())
+    return spin_power_c(theta, input_speed, spin_constants(p), form)
+
+
+def spin_power_c(theta: float, input_speed: float, sc: SpinConstants,
+                 form: str = 'polar') -> float:
+    """:func:`spin_power` with the constants ``sc`` = :func:`spin_constants` given."""
+    w1, w2, w3 = contact_spin_rates_c(theta, input_speed, sc)
+    # (the order and grouping of sum() over the three contacts)
+    return 2.0 * (spin_moment_c(w1, sc, form) * w1 + spin_moment_c(w2, sc, form) * w2
+                  + spin_moment_c(w3, sc, form) * w3)
 
 
 def input_loss_torque(theta: float, input_speed: float, p: ScvtParams, form: str = 'polar') -> float:
@@ -152,7 +204,17 @@ def input_loss_torque(theta: float, input_speed: float, p: ScvtParams, form: str
     against ω_in. Used by the plant; 0 at rest."""
     if input_speed == 0.0:
         return 0.0
-    return math.copysign(spin_power(theta, input_speed, p, form) / abs(input_speed), input_speed)
+    return input_loss_torque_c(theta, input_speed, spin_constants(p), form)
+
+
+def input_loss_torque_c(theta: float, input_speed: float, sc: SpinConstants,
+                        form: str = 'polar') -> float:
+    """:func:`input_loss_torque` with the constants ``sc`` = :func:`spin_constants`
+    given (the plant's RK4 stages call this)."""
+    if input_speed == 0.0:
+        return 0.0
+    return math.copysign(spin_power_c(theta, input_speed, sc, form) / abs(input_speed),
+                         input_speed)
 
 
 def sweep(p: ScvtParams, input_speed: float, thetas, form: str = 'polar') -> dict:

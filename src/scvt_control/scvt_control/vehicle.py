@@ -26,6 +26,7 @@ __all__ = ['wheel_speeds_to_twist', 'twist_to_wheel_speeds', 'pivot_wheel_angle'
            'load_smoothing_speed']
 
 LOAD_MODELS = ('paper', 'rolling')
+_cos, _sin, _atan2 = math.cos, math.sin, math.atan2
 
 
 def wheel_speeds_to_twist(omega_left, omega_right, vp: VehicleParams):
@@ -60,16 +61,25 @@ def pivot_heading_change(right_wheel_angle, vp: VehicleParams):
 def integrate_pose(x, y, yaw, v, yaw_rate, dt):
     """Pose after ``dt`` at constant (v, yaw_rate): exact arc (unicycle), yaw wrapped."""
     dpsi = yaw_rate * dt
-    if abs(dpsi) < 1e-9:
+    yaw1 = yaw + dpsi
+    # sin and cos of the new heading once (the plant calls this every step)
+    if dpsi == 0.0:
+        # straight (the mid heading yaw + dpsi/2 is the new heading: the same sin, cos)
+        c1, s1 = _cos(yaw1), _sin(yaw1)
+        vdt = v * dt
+        x += vdt * c1
+        y += vdt * s1
+    elif abs(dpsi) < 1e-9:
         mid = yaw + 0.5 * dpsi
-        x += v * dt * math.cos(mid)
-        y += v * dt * math.sin(mid)
+        x += v * dt * _cos(mid)
+        y += v * dt * _sin(mid)
+        c1, s1 = _cos(yaw1), _sin(yaw1)
     else:
+        c1, s1 = _cos(yaw1), _sin(yaw1)
         rho = v / yaw_rate
-        x += rho * (math.sin(yaw + dpsi) - math.sin(yaw))
-        y -= rho * (math.cos(yaw + dpsi) - math.cos(yaw))
-    yaw = math.atan2(math.sin(yaw + dpsi), math.cos(yaw + dpsi))
-    return x, y, yaw
+        x += rho * (s1 - _sin(yaw))
+        y -= rho * (c1 - _cos(yaw))
+    return x, y, _atan2(s1, c1)
 
 
 def output_to_wheel_speed(omega_output, vp: VehicleParams):
