@@ -3,6 +3,7 @@
 Fault counters must match the injected faults exactly; late boot, version mismatch,
 wrong port, deactivate ack, stall, unplug/replug and the int32 encoder wrap.
 """
+import gc
 import math
 import os
 import sys
@@ -171,6 +172,9 @@ def test_unplug_replug_reconnects_and_positions_continue(rig_factory):
     rig = rig_factory()
     assert rig.worker.connect().ok
     assert rig.wait(lambda: len(rig.samples) > 10)
+    # (process-wide count: earlier tests' objects may still close theirs when collected,
+    # so collect first and allow fewer, never more)
+    gc.collect()
     fds = len(os.listdir('/proc/self/fd'))
     for k in range(3):
         rig.runner.unplug(0.2)
@@ -179,7 +183,8 @@ def test_unplug_replug_reconnects_and_positions_continue(rig_factory):
         time.sleep(0.05)
     snap = rig.worker.snapshot()
     assert snap['reconnects'] == 3 and snap['disconnects'] == 3 and snap['mcu_resets'] == 3
-    assert len(os.listdir('/proc/self/fd')) == fds
+    gc.collect()
+    assert len(os.listdir('/proc/self/fd')) <= fds     # three reopens leaked nothing
     # input angle continues across MCU reboots (counters restart at 0 on each boot)
     angles = [s.input_angle for s, _ in rig.samples]
     steps = [b - a for a, b in zip(angles, angles[1:])]
