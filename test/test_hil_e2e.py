@@ -3,9 +3,9 @@ by the plant model) over a pseudo-terminal, compared with the pure-sim run: same
 pose within 2 % of the path length, same energy within 5 % (issue 8).
 
 KNOWN FAILURE, so opt-in (MOSTS_HIL_TEST=1): on this 2-core machine the mission
-completes in a minority of runs (1 of 8 in the default configuration on a shared machine,
-about half on a quiet one); a completed run meets the targets (0.19 m = 0.9 % of 20 m,
-+0.7 % energy). The emulator is descheduled for 20-90 ms a few times a run (its plant then
+completes in half of the runs on a quiet machine (2 of 4) and in a minority on a loaded
+one (1 of 8); completed runs end 0.9-1.0 % of the path from the sim pose (target 2 %) at
++0.7 %, +3.6 %, +14.8 % energy (target 5 %). The emulator is descheduled for 20-90 ms a few times a run (its plant then
 runs the missed steps open loop and the driver holds the variator), the loop tracks about
 5x worse than on the sim's exact states, the contacts slip and the variator runs to its
 stops, or the wheels do not settle below the switch threshold in time. See the README
