@@ -3,11 +3,11 @@
 
 1. plant core alone: RK4 steps per second (HOLD, ideal; and with losses on);
 2. batch mode: the paper mission (planner + control law + plant) as a multiple of real
-   time (goal >= 100x);
+   time (goal >= 100x), median and range of --runs runs;
 3. the plant node at a 1 ms step: achieved real-time factor for a requested factor
    (read from its /diagnostics), alone in its process.
 
-    python src/mosts_sim/bench/bench_sim.py [--json] [--no-node] [--node-seconds 5]
+    python src/mosts_sim/bench/bench_sim.py [--json] [--no-node] [--node-seconds 5] [--runs 7]
 """
 from __future__ import annotations
 
@@ -34,10 +34,17 @@ def bench_core(losses: bool, seconds: float = 2.0) -> dict:
             'realtime_factor': seconds / wall}
 
 
-def bench_batch(losses: bool) -> dict:
+def bench_batch(losses: bool, runs: int = 7) -> dict:
+    """The paper mission ``runs`` times: median and range of the real-time factor (the
+    shared machine's speed varies within seconds; one run says little)."""
+    import statistics
     from mosts_sim.batch import run_mission
-    r = run_mission(None, losses=losses)
-    return {'duration': r.duration, 'wall': r.wall_time, 'realtime_factor': r.realtime_factor,
+    rs = [run_mission(None, losses=losses) for _ in range(runs)]
+    f = sorted(r.realtime_factor for r in rs)
+    r = rs[-1]
+    return {'duration': r.duration, 'wall': statistics.median(x.wall_time for x in rs),
+            'realtime_factor': statistics.median(f), 'realtime_factor_min': f[0],
+            'realtime_factor_max': f[-1], 'runs': runs,
             'energy': r.energy, 'diffdrive_energy': r.diffdrive_energy, 'ratio': r.ratio}
 
 
@@ -79,9 +86,10 @@ def main(argv=None) -> int:
     ap.add_argument('--json', action='store_true')
     ap.add_argument('--no-node', action='store_true')
     ap.add_argument('--node-seconds', type=float, default=5.0)
+    ap.add_argument('--runs', type=int, default=7, help='batch runs per case (median)')
     a = ap.parse_args(argv)
     out = {'core_ideal': bench_core(False), 'core_losses': bench_core(True),
-           'batch_ideal': bench_batch(False), 'batch_losses': bench_batch(True),
+           'batch_ideal': bench_batch(False, a.runs), 'batch_losses': bench_batch(True, a.runs),
            'load_average': os.getloadavg()}
     if not a.no_node:
         out['node'] = [bench_node(f, a.node_seconds) for f in (1.0, 5.0, 20.0)]
@@ -95,7 +103,9 @@ def main(argv=None) -> int:
     for k in ('batch_ideal', 'batch_losses'):
         b = out[k]
         print(f"batch paper mission ({k[6:]}): {b['duration']:.1f} s in {b['wall']:.2f} s = "
-              f"{b['realtime_factor']:.1f}x real time (goal >= 100x); E = {b['energy']:.1f} J")
+              f"{b['realtime_factor']:.1f}x real time, median of {b['runs']} "
+              f"({b['realtime_factor_min']:.0f}-{b['realtime_factor_max']:.0f}x; goal >= 100x); "
+              f"E = {b['energy']:.1f} J")
     for n in out.get('node', []):
         print(f"plant node, 1 ms step: requested {n['requested']:g}x, achieved {n['achieved']:.2f}x "
               f"({n['samples']} diagnostics samples)")
