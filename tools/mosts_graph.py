@@ -11,12 +11,11 @@ import os
 import signal
 import sys
 import tempfile
-import time
 from dataclasses import dataclass, field
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
 sys.path.insert(0, os.path.join(ROOT, 'src', 'scvt_control'))
-from scvt_control.testing import NodeProcess, free_domain_id  # noqa: E402
+from scvt_control.testing import NodeProcess, free_domain_id, wait_until  # noqa: E402
 
 CONFIG = os.path.join(ROOT, 'config')
 
@@ -178,12 +177,3 @@ def install_signal_handlers(on_signal):
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     return state
-
-
-def wait_until(pred, timeout: float, period: float = 0.05) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if pred():
-            return True
-        time.sleep(period)
-    return pred()

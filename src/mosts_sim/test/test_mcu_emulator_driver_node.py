@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from scvt_control.testing import NodeProcess, free_domain_id
+from scvt_control.testing import NodeProcess, free_domain_id, wait_until
 
 DOMAIN = free_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
@@ -359,12 +359,7 @@ def test_timer_in_driver_executor_keeps_firing_while_emulator_stalls_or_unplugs(
             ex.spin_once(timeout_sec=0.05)
 
     def wait(cond, timeout):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if cond():
-                return True
-            time.sleep(0.01)
-        return cond()
+        return wait_until(cond, timeout, 0.01)
 
     def diag_since(t0, level, **values):
         return [d for d in list(diag) if d[0] >= t0 and d[1] == level

@@ -20,6 +20,7 @@ from mosts_driver.transport import SerialTransport, TransportError, open_error_r
 from mosts_driver.worker import LinkWorker, WorkerConfig
 from mosts_sim.mcu_emulator import (EmulatorOptions, EmulatorRunner, KinematicPlant,
                                     McuEmulator, PtyPort)
+from scvt_control.testing import wait_until
 
 RATE = 250.0   # Hz: lean on the shared machine; the protocol does 1 kHz
 
@@ -45,12 +46,7 @@ class Rig:
                                  on_event=lambda lvl, txt: self.events.append((lvl, txt)))
 
     def wait(self, cond, timeout=5.0):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if cond():
-                return True
-            time.sleep(0.01)
-        return cond()
+        return wait_until(cond, timeout, 0.01)
 
     def close(self):
         self.worker.destroy()

@@ -15,7 +15,7 @@ import time
 from typing import Iterable, Sequence
 
 __all__ = ['workspace_root', 'install_prefix', 'executable_path', 'NodeProcess',
-           'ros_env', 'free_domain_id']
+           'ros_env', 'free_domain_id', 'wait_until']
 
 
 def workspace_root() -> str:
@@ -181,3 +181,14 @@ def stop_all(procs: Iterable[NodeProcess]) -> None:
 
 def which(name: str) -> str | None:
     return shutil.which(name)
+
+
+def wait_until(pred, timeout: float, period: float = 0.05) -> bool:
+    """Poll ``pred()`` every ``period`` s until it is true or ``timeout`` s passed; the
+    last answer (checked once more at the deadline)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(period)
+    return pred()
