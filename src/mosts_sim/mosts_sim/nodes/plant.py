@@ -7,9 +7,9 @@ Publishes   scvt/state (ScvtState, sensor data) and motor/state (MotorState, sen
             pivot_switch/state (PivotSwitchState), joint_states (JointState) and odom
             (nav_msgs/Odometry), sensor data, at ``slow_rate`` (100 Hz) of simulated time,
             pivot_switch/state also at once on a change of the switch's state or an end
-            stop (as the driver does); /diagnostics (1 Hz); /clock (rosgraph_msgs/Clock) after every batch of steps
-            when ``publish_clock`` is true (the stamps are then simulated time; nodes with
-            use_sim_time follow it).
+            stop (as the driver does); /diagnostics (1 Hz); /clock (rosgraph_msgs/Clock)
+            after every batch of steps when ``publish_clock`` is true (the stamps are then
+            simulated time; nodes with use_sim_time follow it).
 Subscribes  scvt/shift_command (ShiftCommand, reliable 10), pivot_switch/command
             (PivotSwitchCommand, reliable 10).
 Services    plant/reset (std_srvs/Trigger), plant/pause (std_srvs/SetBool),
