@@ -106,7 +106,6 @@ class SpinConstants(NamedTuple):
     (:func:`spin_constants`): the Hertz radius (eq. 5, a cube root) and the friction
     and geometry constants."""
     c: float            # Hertz contact radius [m]
-    normal_force: float
     mu_kinetic: float
     dmu: float          # mu_static - mu_kinetic
     stribeck_velocity: float
@@ -127,7 +126,7 @@ def spin_constants(p: ScvtParams) -> SpinConstants:
     c, P = _c(p), p.normal_force
     dmu = p.mu_static - p.mu_kinetic
     return SpinConstants(
-        c=c, normal_force=P, mu_kinetic=p.mu_kinetic, dmu=dmu,
+        c=c, mu_kinetic=p.mu_kinetic, dmu=dmu,
         stribeck_velocity=p.stribeck_velocity,
         polar_k=3.0 * math.pi / 16.0 * P * c, axis_k=0.75 * P * c * p.mu_kinetic,
         axis_h=3.0 * P / c ** 3 * dmu, c2=c * c, c4_4=c ** 4 / 4.0,
@@ -202,8 +201,6 @@ def spin_power_c(theta: float, input_speed: float, sc: SpinConstants,
 def input_loss_torque(theta: float, input_speed: float, p: ScvtParams, form: str = 'polar') -> float:
     """Spin loss as a resisting torque at the input shaft [Nm] (power / |ω_in|), signed
     against ω_in. Used by the plant; 0 at rest."""
-    if input_speed == 0.0:
-        return 0.0
     return input_loss_torque_c(theta, input_speed, spin_constants(p), form)
 
 
