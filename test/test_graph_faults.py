@@ -15,6 +15,7 @@ import time
 
 import e2e_support  # noqa: F401  (puts tools/ on sys.path)
 from mosts_graph import Graph, GraphOptions
+from scvt_control.testing import wait_until
 
 
 def _start(tmp, extra=None, use_sim_time=False):
@@ -104,7 +105,22 @@ def _wait_closed_loop(w, g, timeout=60.0):
                          + g.logs())
 
 
+def _mode_runs(cmds, t0):
+    """The commands as runs of one mode: (mode, first, last stamp - t0 [s], count)."""
+    runs = []
+    for t, m in cmds:
+        if runs and runs[-1][0] == m.mode:
+            runs[-1][2], runs[-1][3] = t - t0, runs[-1][3] + 1
+        else:
+            runs.append([m.mode, t - t0, t - t0, 1])
+    return runs
+
+
 def test_plant_killed_controller_holds_and_reports():
+    # Judged on the controller's own stamps (it stamps each command when it decides it;
+    # one machine, system clock), not on receive times here: this process watches three
+    # 1 kHz streams in Python and can fall a second behind on a loaded machine (a CI run
+    # saw the final HOLD run "last only 0.46 s" 1.5 s after the kill, in receive times).
     tmp = tempfile.mkdtemp(prefix='mosts-fault-plant-')
     g = _start(tmp, {'plant': {'diagnostics_period': 0.1}})
     w = None
@@ -114,31 +130,33 @@ def test_plant_killed_controller_holds_and_reports():
         time.sleep(0.5)
         t_kill_wall = time.time()            # before the kill: an upper bound on latency
         g.procs['plant'].kill()
-        time.sleep(1.5)
-        last_state = max(t for t, _ in w.states)
+        # until the commands the controller decided 1.5 s after the kill have arrived
+        arrived = wait_until(lambda: w.cmds and
+                             _sec(w.cmds[-1][1].header.stamp) >= t_kill_wall + 1.5, 20.0)
+        assert arrived, ('the controller stopped commanding when the plant died',
+                         g.logs())
+        cmds = sorted(((_sec(m.header.stamp), m) for _, m in w.cmds), key=lambda c: c[0])
+        runs = _mode_runs([c for c in cmds if c[0] > t_kill_wall - 0.2], t_kill_wall)
         # the commands end in one unbroken run of HOLD (never force while the plant is
         # gone); its first command marks when the controller noticed
-        cmds = list(w.cmds)
-        assert cmds and cmds[-1][1].mode == cmds[-1][1].MODE_HOLD, 'last command not HOLD'
+        assert cmds[-1][1].mode == cmds[-1][1].MODE_HOLD, ('last command not HOLD', runs)
         k = len(cmds) - 1
         while k > 0 and cmds[k - 1][1].mode == cmds[k - 1][1].MODE_HOLD:
             k -= 1
         assert k > 0, 'no FORCE before the final HOLD run'
-        t_hold, first_hold = cmds[k]
-        assert cmds[-1][0] - t_hold >= 1.0, 'HOLD run too short: still commanding force'
-        # measured on the system clock (one machine): the controller stamps each command
-        # when it decides it; the kill's time was taken just before the kill. Receive
-        # times in this process would add this process's own delays. The HOLD comes after
-        # the plant's last measured state and at most 100 ms after the kill (a stream gap
-        # just before the kill can put it before the kill: the state was stale already).
-        hold_stamp = _sec(first_hold.header.stamp)
+        hold_stamp = cmds[k][0]
+        assert cmds[-1][0] - hold_stamp >= 1.0, ('FORCE commanded after the plant died '
+                                                 '(mode, from, to [s after kill], n)', runs)
+        # The HOLD comes after the plant's last measured state and at most 100 ms after
+        # the kill (a stream gap just before the kill can put it before the kill: the
+        # state was stale already).
         latency = hold_stamp - t_kill_wall
         last_stamp = max(_sec(m.header.stamp) for _, m in w.states)
         print(f'HOLD decided {1e3 * latency:.1f} ms after the kill '
-              f'({1e3 * (hold_stamp - last_stamp):.1f} ms after the last state was measured; '
-              f'received here {1e3 * (t_hold - last_state):.1f} ms after it)')
-        assert last_stamp < hold_stamp <= t_kill_wall + 0.100
-        stale = [m for t, m in w.status if t > last_state and m.state == m.STATE_STALE]
+              f'({1e3 * (hold_stamp - last_stamp):.1f} ms after the last state was measured)')
+        assert last_stamp < hold_stamp <= t_kill_wall + 0.100, runs
+        stale = [m for _, m in w.status
+                 if _sec(m.header.stamp) > last_stamp and m.state == m.STATE_STALE]
         assert stale, 'STATE_STALE not reported on shift_controller/status'
         for name in ('shift_controller', 'variator_planner', 'pivot_sequencer', 'recorder'):
             assert g.procs[name].alive(), f'{name} died with the plant'
