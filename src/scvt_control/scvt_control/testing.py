@@ -145,12 +145,18 @@ class NodeProcess:
                 pass
 
     def stop(self, timeout: float = 10.0) -> int | None:
-        """Ctrl-C the node; escalate if it hangs. Returns its exit code."""
+        """Ctrl-C the node; escalate if it hangs (SIGUSR1 for a stack dump, SIGTERM,
+        SIGKILL). Returns its exit code."""
         if self.alive():
             self.signal(signal.SIGINT)
             try:
                 self.proc.wait(timeout)
             except subprocess.TimeoutExpired:
+                # a node that hangs on Ctrl-C: SIGUSR1 makes the nodes that register
+                # faulthandler for it write every thread's stack to their log (the others
+                # it ends, as SIGTERM would)
+                self.signal(signal.SIGUSR1)
+                time.sleep(0.5)
                 self.signal(signal.SIGTERM)
                 try:
                     self.proc.wait(3.0)

@@ -338,7 +338,7 @@ def test_refuses_to_start_without_drive_mode(graph):
     finally:
         client.destroy()
         rc = lonely.stop()
-    assert rc == 0 and 'Traceback' not in log_of(lonely)
+    assert rc == 0 and 'Traceback' not in log_of(lonely), (rc, log_of(lonely))
 
 
 def test_follows_the_node_clock_with_sim_time(graph):
@@ -399,4 +399,4 @@ def test_follows_the_node_clock_with_sim_time(graph):
         node.destroy_timer(timer)
         client.destroy()
         rc = sim.stop()
-    assert rc == 0 and 'Traceback' not in log_of(sim)
+    assert rc == 0 and 'Traceback' not in log_of(sim), (rc, log_of(sim))
