@@ -29,13 +29,11 @@ from __future__ import annotations
 import math
 import time
 
-import rclpy
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -52,6 +50,7 @@ from scvt_msgs.msg import MotorState, PivotSwitchCommand, PivotSwitchState, Scvt
 from scvt_msgs.srv import SetPlantState
 
 from ..plant import FORCE_MODELS, Plant, PlantOptions
+from scvt_control.nodes.spin import run_node
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -430,26 +429,7 @@ class PlantNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    rc = 0
-    try:
-        node = PlantNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        rclpy.logging.get_logger('plant').fatal(str(exc))
-        rc = 1
-    except Exception:  # noqa: BLE001 - rclpy 7.1.6: a SIGINT/SIGTERM while the executor
-        # builds its wait set raises RCLError from an already shut-down context
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    return run_node(PlantNode, 'plant', args)
 
 
 if __name__ == '__main__':

@@ -18,9 +18,7 @@ switch_mode back on this node.
 """
 from __future__ import annotations
 
-import faulthandler
 import math
-import signal
 import threading
 import time
 
@@ -31,8 +29,6 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -45,6 +41,7 @@ from ..sequencer import PivotSequencer, SeqState, SequencerConfig, SwitchFeedbac
 from .drain import DRAINED_SENSOR_QOS, LATEST_SENSOR_QOS, Drain
 from .goal_sender import GoalSender
 from .parameters import descriptor
+from .spin import run_node
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -140,6 +137,7 @@ class PivotSequencerNode(Node):
         self._event_cv = threading.Condition(self._lock)
         self._switch_goal_active = False
         self._pivot_goal_active = False
+        self._stopping = threading.Event()      # set by begin_shutdown (Ctrl-C)
         self._last_switch: PivotSwitchState | None = None
         self._yaw = None               # unwrapped heading from odom
         self._yaw_raw = None
@@ -375,7 +373,7 @@ class PivotSequencerNode(Node):
             ev = None
             fb = SwitchMode.Feedback()
             last_fb = 0.0
-            while rclpy.ok():
+            while rclpy.ok() and not self._stopping.is_set():
                 with self._lock:
                     if self._events:
                         ev = self._events.pop(0)
@@ -473,7 +471,7 @@ class PivotSequencerNode(Node):
             res_future.add_done_callback(lambda fut: (box.__setitem__('res', fut.result()),
                                                       done.set()))
             cancel_sent = False
-            while rclpy.ok() and not done.wait(0.05):
+            while rclpy.ok() and not self._stopping.is_set() and not done.wait(0.05):
                 if goal_handle.is_cancel_requested and not cancel_sent:
                     gh.cancel_goal_async()
                     cancel_sent = True
@@ -495,13 +493,26 @@ class PivotSequencerNode(Node):
             with self._lock:
                 self._pivot_goal_active = False
 
-    def destroy_node(self):
+    # -- shutdown (scvt_control.nodes.spin) ----------------------------------------------
+    def begin_shutdown(self) -> None:
+        """Ctrl-C: switch motor OFF, running goals end (aborted: 'shutting down')."""
+        self._stopping.set()
+        self._switch_off()
+
+    def goals_active(self) -> bool:
+        with self._lock:
+            return self._switch_goal_active or self._pivot_goal_active
+
+    def _switch_off(self) -> None:
         try:
             with self._lock:
                 self.seq.direction = 0
             self._send_command()          # leave the switch motor OFF
         except Exception:  # noqa: BLE001 - context may already be shut down
             pass
+
+    def destroy_node(self):
+        self._switch_off()
         super().destroy_node()
 
 
@@ -515,42 +526,9 @@ def _finish(goal_handle, success: bool) -> None:
         goal_handle.abort()
 
 
-def run_multithreaded(node_factory, name: str, args=None) -> int:
-    """main() of a node with nested actions: MultiThreadedExecutor, Ctrl-C/SIGTERM clean,
-    a refused start-up parameter is a one-line fatal error (exit 1), not a traceback.
-    Shared by pivot_sequencer and variator_planner."""
-    # `kill -USR1 <pid>` dumps every thread's stack to stderr (diagnosing a stuck node)
-    faulthandler.register(signal.SIGUSR1, all_threads=True)
-    rclpy.init(args=args)
-    node = executor = None
-    rc = 0
-    try:
-        executor = MultiThreadedExecutor(num_threads=4)
-        node = node_factory()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as exc:
-        if rclpy.ok():
-            rclpy.logging.get_logger(name).fatal(str(exc))
-            rc = 1
-    except Exception:  # noqa: BLE001 - a signal during start-up invalidates the context
-        if rclpy.ok():
-            raise
-    finally:
-        if executor is not None:
-            # let running callbacks (action goals see rclpy.ok() turn False) finish first
-            executor.shutdown(timeout_sec=3.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
-
-
 def main(args=None):
-    return run_multithreaded(PivotSequencerNode, 'pivot_sequencer', args)
-
+    # MultiThreadedExecutor: the pivot goal waits for the nested switch_mode goal
+    return run_node(PivotSequencerNode, 'pivot_sequencer', args, threads=4)
 
 if __name__ == '__main__':
     main()

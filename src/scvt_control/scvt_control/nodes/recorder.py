@@ -23,9 +23,6 @@ import os
 import time
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.exceptions import NotInitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -35,6 +32,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from scvt_control.bag.recorder import BagRecorder, RecorderError, make_qos
+from .spin import STARTUP_ERRORS, run_node
 
 DEFAULT_TOPICS = [
     'scvt/state', 'motor/state', 'pivot_switch/state', 'odom', 'joint_states',
@@ -272,26 +270,8 @@ class Recorder(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = Recorder()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RecorderError as exc:
-        print(f'recorder: {exc}', flush=True)
-        raise SystemExit(2) from None
-    except (RCLError, NotInitializedException):
-        # rclpy race: a SIGINT/SIGTERM shut the context down in the middle of a call
-        # (building the wait set, or creating the node during start-up). Only a
-        # shutdown is tolerated here; a real error is raised.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Record until SIGINT/SIGTERM; a bag that cannot be written ends it with code 2."""
+    return run_node(Recorder, 'recorder', args, fatal={RecorderError: 2, **STARTUP_ERRORS})
 
 
 if __name__ == '__main__':

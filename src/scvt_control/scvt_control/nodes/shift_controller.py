@@ -19,18 +19,12 @@ use_sim_time) feed the estimator's derivatives and stamp the outputs.
 from __future__ import annotations
 
 import math
-import signal
-import threading
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import SetBool
 
 from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand, ShiftControllerStatus, \
@@ -42,6 +36,7 @@ from ..control import Gains, ShiftControlLaw, ShiftSupervisor, SupervisorState, 
 from ..estimator import METHODS as ESTIMATOR_METHODS, ForceEstimator
 from .drain import Drain
 from .parameters import descriptor as _descriptor
+from .spin import run_node
 
 FORCE_SOURCES = ('estimate', 'state')
 
@@ -411,40 +406,8 @@ class ShiftController(Node):
 
 
 def main(args=None):
-    """Spin until SIGINT/SIGTERM.
-
-    Signals set a flag the spin loop checks (at least every 0.1 s, in practice every
-    tick) instead of letting rclpy shut the context down under a running wait set:
-    with rclpy 7.1.6 that race surfaces as an RCLError traceback ("failed to
-    initialize wait set: the given context is not valid") instead of
-    ExternalShutdownException.
-    """
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-
-    def _on_signal(signum, frame):
-        stop.set()
-
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
-    node = None
-    rc = 0
-    try:
-        node = ShiftController()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as exc:   # refused start-up parameters
-        rclpy.logging.get_logger('shift_controller').fatal(str(exc))
-        rc = 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    """Spin until SIGINT/SIGTERM (scvt_control.nodes.spin: signals set a flag)."""
+    return run_node(ShiftController, 'shift_controller', args)
 
 
 if __name__ == '__main__':

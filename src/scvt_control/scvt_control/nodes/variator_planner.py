@@ -45,7 +45,8 @@ from ..planner import MissionRunner, MotorSpeedPredictor, plan_mission
 from .drain import DRAINED_SENSOR_QOS, LATEST_SENSOR_QOS, Drain
 from .goal_sender import GoalSender
 from .pivot_sequencer import (LATCHED, RELIABLE, check_numbers, declare_node_parameters,
-                              declare_physical, run_multithreaded)
+                              declare_physical)
+from .spin import run_node
 
 SPEED_SOURCES = ('motor', 'scvt')
 LOAD_MODELS = ('paper', 'rolling')
@@ -116,6 +117,7 @@ class VariatorPlanner(Node):
         self._runner: MissionRunner | None = None
         self._plan = None
         self._goal_reserved = False
+        self._stopping = threading.Event()      # set by begin_shutdown (Ctrl-C)
         self._last_out = None
         self._final_state = None        # (segment_type, label) after a mission ended
         self._state_key = None
@@ -464,7 +466,7 @@ class VariatorPlanner(Node):
             # a just-started graph a moment to deliver the sequencer's latched state (on a
             # loaded machine discovery takes a while).
             deadline = time.monotonic() + 2.0
-            while time.monotonic() < deadline:
+            while time.monotonic() < deadline and not self._stopping.is_set():
                 with self._lock:
                     omega, ps = self._omega, self._pivot_state
                 if (omega is not None and self._now() - omega[0] <= 0.5 * self._motor_timeout
@@ -514,7 +516,7 @@ class VariatorPlanner(Node):
             fb = FollowMission.Feedback()
             cancelled = False
             out = None
-            while rclpy.ok():
+            while rclpy.ok() and not self._stopping.is_set():
                 time.sleep(1.0 / self._feedback_rate)
                 with self._lock:
                     out = self._last_out
@@ -561,15 +563,22 @@ class VariatorPlanner(Node):
                 self._goal_reserved = False
                 self._timer.timer_period_ns = int(1e9 / self._idle_rate)
 
-    def destroy_node(self):
+    # -- shutdown (scvt_control.nodes.spin) ----------------------------------------------
+    def begin_shutdown(self) -> None:
+        """Ctrl-C: a running mission ends now (aborted: 'shutting down')."""
         if self._runner is not None:
             self.get_logger().warning('shutting down during a mission: the shift controller '
                                       'holds the variator when the reference goes stale')
-        super().destroy_node()
+        self._stopping.set()
+
+    def goals_active(self) -> bool:
+        with self._lock:
+            return self._goal_reserved
 
 
 def main(args=None):
-    return run_multithreaded(VariatorPlanner, 'variator_planner', args)
+    # MultiThreadedExecutor: the mission goal runs while the tick and the switch goals do
+    return run_node(VariatorPlanner, 'variator_planner', args, threads=4)
 
 
 if __name__ == '__main__':

@@ -1,0 +1,108 @@
+"""One ``main()`` for the graph's rclpy nodes: Ctrl-C and SIGTERM end a node cleanly.
+
+Why not ``rclpy.spin(node)`` with rclpy's own signal handling (rclpy 7.1.6, Jazzy):
+its handler shuts the context down from the signal and Python then raises
+KeyboardInterrupt at whatever bytecode the main thread is running. Inside the executor
+building its wait set that surfaces as RCLError ("the given context is not valid"); inside
+a ``with lock:`` or a thread-pool submit it can leave a lock held; and a node cannot send
+a last safe command from ``destroy_node`` because the context is already gone. Here a
+signal only sets a flag; the spin loop checks it at least every ``poll`` seconds (in rcl_wait
+the GIL is free, Python runs the handler when the wait returns), then the node is
+destroyed while the context still works, then the context is shut down (goal loops that
+check ``rclpy.ok()`` end).
+
+A node that does not end within ``exit_timeout`` seconds of the signal writes every
+thread's stack to stderr (its log) and exits with code 1 (``faulthandler``, a C watchdog
+thread: it works while the interpreter waits on a stuck worker thread at exit). At any
+time ``kill -USR1 <pid>`` writes the stacks without stopping the node.
+"""
+from __future__ import annotations
+
+import faulthandler
+import signal
+import sys
+import threading
+import time
+from typing import Callable, Mapping
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import (ExternalShutdownException, MultiThreadedExecutor,
+                             SingleThreadedExecutor)
+from rclpy.signals import SignalHandlerOptions
+
+# start-up errors that end a node with a one-line fatal log (no traceback), and the code
+STARTUP_ERRORS: Mapping[type, int] = {ValueError: 1, ParameterException: 1}
+
+
+def run_node(node_factory: Callable[[], object], name: str, args=None, *,
+             threads: int = 1, fatal: Mapping[type, int] = STARTUP_ERRORS,
+             poll: float = 0.1, goal_timeout: float = 2.0, exit_timeout: float = 5.0) -> int:
+    """Create the node, spin it until SIGINT/SIGTERM (or the context ends), clean up.
+
+    ``threads`` > 1 spins a MultiThreadedExecutor with that many workers (nodes with
+    nested actions), else a SingleThreadedExecutor. An exception of a type in ``fatal``
+    (raised while creating the node or from a callback) is logged as FATAL in one line and
+    gives its exit code; any other exception propagates (a traceback: a bug).
+    Returns the exit code (0 after a signal).
+
+    A node with action goals that run for a while may define ``begin_shutdown()`` (called
+    once on the signal: end the goals, command the safe state) and ``goals_active()``
+    (True while a goal callback runs): the executor goes on spinning, at most
+    ``goal_timeout`` seconds, until the goals have ended and their results went out.
+    """
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+    stop = threading.Event()
+
+    def _on_signal(_signum, _frame):
+        stop.set()
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = executor = None
+    rc = 0
+    try:
+        node = node_factory()
+        executor = (MultiThreadedExecutor(num_threads=threads) if threads > 1
+                    else SingleThreadedExecutor())
+        executor.add_node(node)
+        while not stop.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=poll)
+        if rclpy.ok():
+            _finish_goals(node, executor, goal_timeout)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except tuple(fatal) as exc:
+        rclpy.logging.get_logger(name).fatal(str(exc))
+        rc = next(code for kind, code in fatal.items() if isinstance(exc, kind))
+    finally:
+        # from here on the node must end: a stuck thread is reported, not waited for
+        faulthandler.dump_traceback_later(exit_timeout, exit=True, file=sys.stderr)
+        try:
+            if node is not None:
+                node.destroy_node()
+            if executor is not None:
+                executor.shutdown(timeout_sec=1.0)
+        finally:
+            rclpy.try_shutdown()
+            for s, handler in previous.items():
+                signal.signal(s, handler)
+    return rc
+
+
+def _finish_goals(node, executor, timeout: float) -> None:
+    """Let a node end its running goals (results and a safe command still go out)."""
+    begin = getattr(node, 'begin_shutdown', None)
+    active = getattr(node, 'goals_active', None)
+    if begin is None:
+        return
+    begin()
+    if active is None:
+        return
+    deadline = time.monotonic() + timeout
+    while active() and time.monotonic() < deadline and rclpy.ok():
+        executor.spin_once(timeout_sec=0.02)
+    # the action server sends the result after the goal callback returned
+    settle = time.monotonic() + 0.1
+    while time.monotonic() < settle and rclpy.ok():
+        executor.spin_once(timeout_sec=0.02)
