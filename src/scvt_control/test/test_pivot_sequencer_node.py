@@ -262,6 +262,42 @@ def test_switch_timeout_ends_in_fault_with_switch_off(ros):
     assert rc == 0 and 'Traceback' not in log_of(seq), log_of(seq)
 
 
+def test_ctrl_c_during_a_swing_switches_the_motor_off_and_aborts(ros):
+    """SIGINT while the switch motor runs: an OFF command goes out after the signal, the
+    switch_mode client gets its goal's end (ABORTED, 'shutting down'), exit code 0."""
+    from action_msgs.msg import GoalStatus
+    from scvt_msgs.msg import PivotSwitchCommand
+    fake = FakeSwitchProcess(reach_limit=True, swing_time=3.0)
+    seq = NodeProcess('scvt_control', 'pivot_sequencer', SEQ_ARGS + [
+        '-p', 'switch_timeout:=6.0'], domain_id=DOMAIN)
+    client = ActionClient(ros, SwitchMode, 'switch_mode')
+    cmds = []
+    sub = ros.create_subscription(PivotSwitchCommand, 'pivot_switch/command',
+                                  lambda m: cmds.append((time.monotonic(), m.direction)),
+                                  QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+    try:
+        assert seq.wait_for_output('pivot_sequencer ready', 30), seq.output()
+        assert wait_diagnostics_ok(ros, {'pivot_sequencer'}), log_of(seq)
+        assert client.wait_for_server(timeout_sec=20.0)
+        fut = client.send_goal_async(SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_PIVOT))
+        assert spin_until(ros, fut.done, 10.0) and fut.result().accepted
+        assert spin_until(ros, lambda: cmds and cmds[-1][1] != 0, 10.0), (cmds, log_of(seq))
+        res = fut.result().get_result_async()
+        t_sig = time.monotonic()
+        seq.signal(signal.SIGINT)
+        assert spin_until(ros, res.done, 10.0), ('no result after Ctrl-C', log_of(seq))
+        assert res.result().status == GoalStatus.STATUS_ABORTED
+        assert res.result().result.message == 'shutting down'
+        assert spin_until(ros, lambda: any(t > t_sig and d == 0 for t, d in cmds), 5.0), cmds
+        seq.proc.wait(10.0)
+    finally:
+        ros.destroy_subscription(sub)
+        client.destroy()
+        rc = seq.stop()
+        fake.stop()
+    assert rc == 0 and 'Traceback' not in log_of(seq), (rc, log_of(seq))
+
+
 def test_sigterm_and_bad_parameters():
     seq = NodeProcess('scvt_control', 'pivot_sequencer', ['--ros-args', '-p',
                                                           'switch_timeout:=0.5'],

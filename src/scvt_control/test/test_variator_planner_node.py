@@ -400,3 +400,49 @@ def test_follows_the_node_clock_with_sim_time(graph):
         client.destroy()
         rc = sim.stop()
     assert rc == 0 and 'Traceback' not in log_of(sim), (rc, log_of(sim))
+
+
+def test_ctrl_c_mid_mission_aborts_the_goal_and_exits_clean(graph):
+    """SIGINT while a mission runs: the client gets the goal's end (ABORTED, 'shutting
+    down'), and the process exits 0 within a few seconds, without a traceback."""
+    from action_msgs.msg import GoalStatus
+    from rclpy.qos import qos_profile_sensor_data
+    from scvt_msgs.msg import MotorState
+    node = graph[0]
+    p = NodeProcess('scvt_control', 'variator_planner',
+                    ['--ros-args', '-r', '__ns:=/ctrlc', '-p', 'rate:=100.0',
+                     '-p', 'require_drive_mode:=false', '-p', 'motor_timeout:=3.0',
+                     '-p', 'position_gain:=0.0', '-p', 'switch_speed:=100.0'],
+                    domain_id=DOMAIN, name='ctrlc_planner')
+    motor_pub = node.create_publisher(MotorState, '/ctrlc/motor/state', qos_profile_sensor_data)
+    client = ActionClient(node, FollowMission, '/ctrlc/follow_mission')
+    feedback = []
+
+    def tick():
+        m = MotorState(armature_voltage=VOLTAGE, armature_current=CURRENT, speed=MOTOR_SPEED)
+        m.header.stamp = node.get_clock().now().to_msg()
+        motor_pub.publish(m)
+    timer = node.create_timer(0.01, tick)
+    try:
+        assert p.wait_for_output('variator_planner ready', 40), log_of(p)
+        assert client.wait_for_server(timeout_sec=20)
+        spin_until(node, lambda: False, 0.5)
+        gh = send(node, client, 'name: long\nsegments:\n  - {type: straight, distance: 5.0, '
+                                'time: 20.0}\n', feedback=lambda f: feedback.append(f))
+        assert gh.accepted
+        assert spin_until(node, lambda: len(feedback) >= 3, 20.0), 'mission never ran'
+        res = gh.get_result_async()
+        p.signal(signal.SIGINT)
+        t0 = time.monotonic()
+        assert spin_until(node, res.done, 10.0), ('no result after Ctrl-C', log_of(p))
+        assert res.result().status == GoalStatus.STATUS_ABORTED
+        assert res.result().result.message == 'shutting down'
+        p.proc.wait(10.0)
+        exit_time = time.monotonic() - t0
+    finally:
+        node.destroy_timer(timer)
+        client.destroy()
+        rc = p.stop()
+    assert rc == 0 and 'Traceback' not in log_of(p), (rc, log_of(p))
+    assert 'shutting down during a mission' in log_of(p)
+    assert exit_time < 5.0, exit_time
