@@ -13,3 +13,7 @@ mcu_emulator:
     encoder_offset: 0                 # counts added to all encoders (int32 wrap tests)
     plant: sim                        # sim = mosts_sim.plant.Plant, kinematic = constant speeds
     seed: 1
+    # plant steps run at most per loop after the emulator process was descheduled; the
+    # rest of the missed time is skipped (the emulated world pauses, a real MCU never
+    # stalls) instead of run in one open-loop burst on the last command. [1, 10000]
+    max_catch_up: 50

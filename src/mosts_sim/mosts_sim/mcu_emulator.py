@@ -150,7 +150,10 @@ class EmulatorOptions:
     boot_delay: float = 0.0                # silent time after (re)boot before the HELLO
     command_timeout: float = P.COMMAND_TIMEOUT
     encoder_offset: int = 0                # counts added to every encoder (wrap tests)
-    max_catch_up: int = 50                 # telemetry frames produced at most per loop
+    # plant steps (telemetry frames) run at most per loop when the emulator process was
+    # descheduled; the rest of the missed time is skipped: the emulated world pauses
+    # (a real MCU never stalls; a burst would run the plant open loop on the last command)
+    max_catch_up: int = 50
     seed: int = 1
 
 
@@ -197,6 +200,8 @@ class McuEmulator:
             self.plant.set_pivot_command(0)
             self.shift_watchdog = self.pivot_watchdog = True
             self._count_base = None
+            self.skipped_time = 0.0            # [s] of real time the plant did not run
+            self.skips = 0
 
     @property
     def booted(self) -> bool:
@@ -374,8 +379,11 @@ class McuEmulator:
                 self.mcu_time_us += int(round(period * 1e6))
                 self.next_telemetry += period
                 n += 1
-                if n > self.opt.max_catch_up:
-                    self.next_telemetry = now + period   # overloaded host: skip ahead
+                if n >= self.opt.max_catch_up and self.next_telemetry <= now:
+                    # overloaded host: skip ahead (the plant does not see that time)
+                    self.skipped_time += now - self.next_telemetry + period
+                    self.skips += 1
+                    self.next_telemetry = now + period
                 frame = self._emit(self._telemetry())
                 if self._pending['drop'] > 0:
                     self._pending['drop'] -= 1
@@ -431,7 +439,8 @@ class McuEmulator:
                     'boot_id': self.boot_id, 'tx_seq': self.encoder.seq,
                     'shift_mode': int(self.shift_mode), 'shifting_force': self.force,
                     'pivot_direction': self.pivot_dir,
-                    'shift_watchdog': self.shift_watchdog}
+                    'shift_watchdog': self.shift_watchdog,
+                    'skipped_time': self.skipped_time, 'skips': self.skips}
 
 
 # --- the pseudo-terminal ------------------------------------------------------------
@@ -701,6 +710,8 @@ def build_arg_parser() -> argparse.ArgumentParser:
     ap.add_argument('--encoder-offset', type=int)
     ap.add_argument('--plant', choices=('sim', 'kinematic'))
     ap.add_argument('--seed', type=int)
+    ap.add_argument('--max-catch-up', type=int, dest='max_catch_up',
+                    help='plant steps run at most per loop after a stall (the rest is skipped)')
     return ap
 
 
@@ -712,18 +723,20 @@ def main(args=None) -> int:
     cfg_dir = _default_config_dir()
     conf = {'port': '/tmp/mosts_mcu', 'control': '', 'telemetry_rate': 1000.0,
             'protocol_version': P.PROTOCOL_VERSION, 'boot_delay': 0.0, 'encoder_offset': 0,
-            'plant': 'sim', 'seed': 1, 'firmware_version': 0x0100}
+            'plant': 'sim', 'seed': 1, 'firmware_version': 0x0100, 'max_catch_up': 50}
     cfg_path = ns.config or os.path.join(cfg_dir, 'mcu_emulator.yaml')
     try:
         if os.path.isfile(cfg_path):
             conf.update(_ros_section(cfg_path, 'mcu_emulator'))
         for k in ('port', 'control', 'telemetry_rate', 'protocol_version', 'boot_delay',
-                  'encoder_offset', 'plant', 'seed'):
+                  'encoder_offset', 'plant', 'seed', 'max_catch_up'):
             v = getattr(ns, k)
             if v is not None:
                 conf[k] = v
         if not (math.isfinite(conf['telemetry_rate']) and 1.0 <= conf['telemetry_rate'] <= 5000):
             raise ValueError(f"telemetry_rate {conf['telemetry_rate']} outside [1, 5000] Hz")
+        if not (isinstance(conf['max_catch_up'], int) and 1 <= conf['max_catch_up'] <= 10000):
+            raise ValueError(f"max_catch_up {conf['max_catch_up']} outside [1, 10000] steps")
         cal = load_calibration(ns.driver_config or os.path.join(cfg_dir, 'driver.yaml'))
         plant = make_plant(conf['plant'])
     except Exception as exc:  # noqa: BLE001 - one clear line instead of a traceback
@@ -733,7 +746,8 @@ def main(args=None) -> int:
                           protocol_version=int(conf['protocol_version']),
                           firmware_version=int(conf['firmware_version']),
                           boot_delay=float(conf['boot_delay']),
-                          encoder_offset=int(conf['encoder_offset']), seed=int(conf['seed']))
+                          encoder_offset=int(conf['encoder_offset']), seed=int(conf['seed']),
+                          max_catch_up=int(conf['max_catch_up']))
     emu = McuEmulator(plant, cal, opt)
     runner = EmulatorRunner(emu, conf['port'], conf['control'] or None)
 

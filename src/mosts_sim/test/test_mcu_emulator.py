@@ -108,6 +108,26 @@ def test_stall_and_reset():
     assert out[0].seq == 0
 
 
+def test_a_descheduled_emulator_skips_time_beyond_max_catch_up():
+    """After a 100 ms gap the emulator runs at most max_catch_up plant steps (frames);
+    the rest of the gap is skipped, not run open loop, and is counted."""
+    e = _emu(max_catch_up=3)
+    e.tick(0.0)
+    frames = _frames(e.tick(0.010))               # 10 ms late: only 3 steps
+    assert len(frames) == 3
+    t_plant = e.plant.t
+    assert t_plant == pytest.approx(0.004)         # the step at 0.0, then 3
+    assert e.stats()['skips'] == 1
+    assert e.stats()['skipped_time'] == pytest.approx(0.007)
+    frames = _frames(e.tick(0.011))               # on time again: one step per period
+    assert len(frames) == 1 and e.plant.t == pytest.approx(t_plant + 0.001)
+    # the MCU clock is the plant's: it does not jump over the skipped time
+    assert frames[-1].message.mcu_time_us == 5000
+    big = _emu()                                   # default 50: a 30 ms gap runs in full
+    big.tick(0.0)
+    assert len(_frames(big.tick(0.0305))) == 30 and big.stats()['skips'] == 0
+
+
 def test_simulated_plant_counts_match_calibration():
     plant = make_plant('sim')          # mosts_sim.plant.Plant at its defaults
     cal = Calibration()
