@@ -19,6 +19,21 @@ from scvt_control.testing import executable_path  # noqa: E402
 PAPER_MISSION = os.path.join(ROOT, 'config', 'missions', 'paper.yaml')
 
 
+def uncovered_segments(report: dict, min_coverage: float = 0.95) -> list:
+    """Mission segments the bag's motor/state does not cover (samples over less than
+    ``min_coverage`` of the segment's span): a recorder that started late loses the
+    start of the energy account. Before the mission, idle and the closing segment are
+    not counted."""
+    bad = []
+    for s in report.get('segments', []):
+        span = s['t_end'] - s['t_start']
+        if s['index'] < 0 or s['type'] in ('idle', 'done', 'aborted') or span <= 0.0:
+            continue
+        if s['duration'] < min_coverage * span:
+            bad.append((s['label'], round(s['duration'], 3), round(span, 3)))
+    return bad
+
+
 def expected_pose(mission_path: str):
     """Final (x, y, yaw) and path length of a mission, from its geometry alone."""
     m = load_mission(mission_path)
@@ -69,7 +84,7 @@ def run_mission(tmp_dir: str, hardware: str = 'sim', mission: str = PAPER_MISSIO
                         **({} if control_nice is None else {'control_nice': control_nice}))
     graph = Graph(opts)
     os.environ['ROS_DOMAIN_ID'] = str(graph.domain_id)
-    from mission_client import Runner
+    from mission_client import RECORDED_BEFORE_START, Runner
     t0 = time.monotonic()
     runner = None
     outcome = None
@@ -77,7 +92,7 @@ def run_mission(tmp_dir: str, hardware: str = 'sim', mission: str = PAPER_MISSIO
     try:
         graph.start()
         runner = Runner()
-        missing = runner.wait_graph(60.0)
+        missing = runner.wait_graph(60.0, recorded=RECORDED_BEFORE_START)
         assert missing is None, f'graph did not come up: {missing}\n{graph.logs()}'
         assert runner.send(mission_file=mission), 'mission refused\n' + graph.logs()
         deadline = time.monotonic() + timeout

@@ -2,14 +2,11 @@
 by the plant model) over a pseudo-terminal, compared with the pure-sim run: same final
 pose within 2 % of the path length, same energy within 5 % (issue 8).
 
-KNOWN FAILURE, so opt-in (MOSTS_HIL_TEST=1): on this 2-core machine the mission
-completes in half of the runs on a quiet machine (2 of 4) and in a minority on a loaded
-one (1 of 8); completed runs end 0.9-1.0 % of the path from the sim pose (target 2 %) at
-+0.7 %, +3.6 %, +14.8 % energy (target 5 %). The emulator is descheduled for 20-90 ms a few times a run (its plant then
-runs the missed steps open loop and the driver holds the variator), the loop tracks about
-5x worse than on the sim's exact states, the contacts slip and the variator runs to its
-stops, or the wheels do not settle below the switch threshold in time. See the README
-("Known limits") and issue 8's note. The assertions are the issue's targets.
+Opt-in (MOSTS_HIL_TEST=1): the targets are met on a quiet 2-core machine (fourth
+session: 15 of 15 missions complete; pose 0.29-1.95 % of the path from the sim run's,
+energy +0.9 to +2.3 %), but the pose margin is too thin for a gate (one run in eight came
+within 0.05 % of the 2 % limit), and a loaded machine breaks the loop (earlier: 1 of 8).
+See the README ("Known limits") and issue 8's note. The assertions are the issue's targets.
 """
 import math
 import os
@@ -17,13 +14,12 @@ import tempfile
 
 import pytest
 
-from e2e_support import PAPER_MISSION, expected_pose, run_mission
+from e2e_support import PAPER_MISSION, expected_pose, run_mission, uncovered_segments
 from test_mission_e2e import _bag_summary
 
 pytestmark = pytest.mark.skipif(os.environ.get('MOSTS_HIL_TEST') != '1',
-                                reason='known failure (the variator loop through driver + '
-                                       'emulator is not robust to the delays of 8 processes '
-                                       'on 2 cores); run with MOSTS_HIL_TEST=1')
+                                reason='opt-in: the pose margin on a 2-core machine is too thin '
+                                       'for a gate; run with MOSTS_HIL_TEST=1')
 
 
 def _pose(bag):
@@ -37,8 +33,13 @@ def test_hil_matches_sim():
     hil = run_mission(tempfile.mkdtemp(prefix='mosts-hil-'), hardware='hil', timeout=150.0)
     assert sim.outcome.success, sim.outcome.message
     assert hil.outcome.success, f'{hil.outcome.message}\n{hil.logs[-6000:]}'
+    for run in (sim, hil):        # both bags hold the whole mission (energy from the start)
+        assert not uncovered_segments(run.report), uncovered_segments(run.report)
     length = expected_pose(PAPER_MISSION)[3]
     (xs, ys, _), (xh, yh, _) = _pose(sim.bag), _pose(hil.bag)
-    assert math.hypot(xs - xh, ys - yh) <= 0.02 * length
     es, eh = sim.report['mission_energy'], hil.report['mission_energy']
+    print(f'HIL vs sim: final pose {math.hypot(xs - xh, ys - yh):.3f} m apart '
+          f'({100 * math.hypot(xs - xh, ys - yh) / length:.2f} % of {length:.1f} m), energy '
+          f'{eh:.1f} J vs {es:.1f} J ({100 * (eh - es) / es:+.2f} %)')
+    assert math.hypot(xs - xh, ys - yh) <= 0.02 * length
     assert abs(eh - es) <= 0.05 * es

@@ -14,7 +14,7 @@ import tempfile
 
 import pytest
 
-from e2e_support import PAPER_MISSION, expected_pose, run_mission
+from e2e_support import PAPER_MISSION, expected_pose, run_mission, uncovered_segments
 
 PAPER_E = 727.86
 
@@ -79,6 +79,8 @@ def test_energy_account_from_the_bag(sim_run):
     assert seg_sum == pytest.approx(r['energy'], rel=1e-9, abs=1e-9)
     labels = {s['label'] for s in r['segments']}
     assert {'run 1', 'pivot ccw', 'run 2', 'pivot cw', 'run 3'} <= labels
+    assert not uncovered_segments(r), ('the bag misses part of the mission',
+                                       uncovered_segments(r))
     # the differential drive on the same recorded wheels needs more energy
     assert r['baseline']['available'] and r['baseline']['energy'] > e
 

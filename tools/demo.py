@@ -66,7 +66,7 @@ def main(argv=None) -> int:
     graph = Graph(opts)
     print(f'[demo] output folder {out}  (ROS_DOMAIN_ID={graph.domain_id}, logs in {graph.log_dir})')
     os.environ['ROS_DOMAIN_ID'] = str(graph.domain_id)
-    from mission_client import Runner  # rclpy import after the domain is set
+    from mission_client import RECORDED_BEFORE_START, Runner  # rclpy import after the domain is set
 
     interrupted = {'sig': None}
     install_signal_handlers(lambda s: interrupted.__setitem__('sig', s))
@@ -76,7 +76,7 @@ def main(argv=None) -> int:
         graph.start()
         print('[demo] started: ' + ', '.join(graph.procs))
         runner = Runner()
-        missing = runner.wait_graph(60.0)
+        missing = runner.wait_graph(60.0, recorded=RECORDED_BEFORE_START)
         if missing:
             print(f'[demo] the graph did not come up: missing {missing}', file=sys.stderr)
             print(graph.logs(), file=sys.stderr)

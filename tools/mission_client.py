@@ -17,8 +17,15 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
+from diagnostic_msgs.msg import DiagnosticArray
 from scvt_msgs.action import FollowMission
 from scvt_msgs.msg import MissionState, MotorState, ScvtState
+
+
+# What the bag must hold from the start (energy, pose, segments): the goal goes out only
+# once the recorder reports messages on each (its diagnostics, 1 Hz). On a loaded machine
+# discovery can take seconds: a mission sent before lost the first metres of its account.
+RECORDED_BEFORE_START = ('/motor/state', '/scvt/state', '/odom', '/mission/state')
 
 
 @dataclass
@@ -64,6 +71,9 @@ class MissionClient(Node):
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.create_subscription(MissionState, 'mission/state', self.mission_states.append, latched)
+        self.recorded: dict[str, int] = {}      # the recorder's message count per topic
+        self._stream_subs.append(self.create_subscription(
+            DiagnosticArray, '/diagnostics', self._on_diagnostics, 10))
         self._goal_handle = None
         self._lock = threading.Lock()
 
@@ -72,6 +82,16 @@ class MissionClient(Node):
 
     def _on_motor(self, msg):
         self.motor_count += 1
+
+    def _on_diagnostics(self, arr):
+        for st in arr.status:
+            if st.name == 'recorder: bag':
+                self.recorded = {kv.key: int(kv.value) for kv in st.values
+                                 if kv.key.startswith('/') and kv.value.isdigit()}
+
+    def recording(self, topics) -> bool:
+        rec = self.recorded
+        return all(rec.get(t, 0) > 0 for t in topics)
 
     def drop_streams(self):
         for sub in self._stream_subs:
@@ -125,16 +145,21 @@ class Runner:
                     return
                 raise
 
-    def wait_graph(self, timeout: float) -> str | None:
-        """None when ready, else what is missing."""
+    def wait_graph(self, timeout: float, recorded: tuple = ()) -> str | None:
+        """None when ready, else what is missing. ``recorded``: topics the recorder must
+        have messages of first (RECORDED_BEFORE_START when the run is recorded)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if self.node.server_ready() and self.node.state_count > 10 and self.node.motor_count > 10:
+            if (self.node.server_ready() and self.node.state_count > 10
+                    and self.node.motor_count > 10 and self.node.recording(recorded)):
                 with self._io:
                     self.node.drop_streams()
                 return None
             time.sleep(0.1)
         missing = []
+        if not self.node.recording(recorded):
+            missing.append('recorder not yet recording ' + ', '.join(
+                t for t in recorded if self.node.recorded.get(t, 0) == 0))
         if not self.node.server_ready():
             missing.append('follow_mission action server')
         if self.node.state_count <= 10:
