@@ -296,6 +296,7 @@ def test_ctrl_c_during_a_swing_switches_the_motor_off_and_aborts(ros):
         rc = seq.stop()
         fake.stop()
     assert rc == 0 and 'Traceback' not in log_of(seq), (rc, log_of(seq))
+    assert 'never retrieved' not in log_of(seq), log_of(seq)   # no callback hit a destroyed node
 
 
 def test_sigterm_and_bad_parameters():

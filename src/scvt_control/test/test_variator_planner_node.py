@@ -426,7 +426,10 @@ def test_ctrl_c_mid_mission_aborts_the_goal_and_exits_clean(graph):
     try:
         assert p.wait_for_output('variator_planner ready', 40), log_of(p)
         assert client.wait_for_server(timeout_sec=20)
-        spin_until(node, lambda: False, 0.5)
+        # the client seeing the server is not the server seeing the client's response
+        # reader: a goal sent too early can lose its response ("failed to send response
+        # (timeout)" in the planner's log, seen once on a loaded machine)
+        spin_until(node, lambda: False, 2.0)
         gh = send(node, client, 'name: long\nsegments:\n  - {type: straight, distance: 5.0, '
                                 'time: 20.0}\n', feedback=lambda f: feedback.append(f))
         assert gh.accepted
@@ -445,4 +448,5 @@ def test_ctrl_c_mid_mission_aborts_the_goal_and_exits_clean(graph):
         rc = p.stop()
     assert rc == 0 and 'Traceback' not in log_of(p), (rc, log_of(p))
     assert 'shutting down during a mission' in log_of(p)
+    assert 'never retrieved' not in log_of(p), log_of(p)   # no callback hit a destroyed node
     assert exit_time < 5.0, exit_time

@@ -79,15 +79,30 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
         # from here on the node must end: a stuck thread is reported, not waited for
         faulthandler.dump_traceback_later(exit_timeout, exit=True, file=sys.stderr)
         try:
+            if executor is not None:
+                _stop_executor(executor)
             if node is not None:
                 node.destroy_node()
-            if executor is not None:
-                executor.shutdown(timeout_sec=1.0)
         finally:
             rclpy.try_shutdown()
             for s, handler in previous.items():
                 signal.signal(s, handler)
     return rc
+
+
+def _stop_executor(executor) -> None:
+    """No more callbacks, and the running ones finished, before the node is destroyed (a
+    callback still running then fails on a destroyed handle: 'exception never retrieved'
+    at exit). rclpy 7.1.6's Executor.shutdown does not wait for them (its
+    wait is skipped once the flag is set) and MultiThreadedExecutor never shuts its
+    thread pool down (fixed upstream by ros2/rclpy#1309): done here."""
+    # (called from the thread that spun: nothing new is dispatched meanwhile) first the
+    # workers finish; a finished callback triggers the executor's guard condition, which
+    # Executor.shutdown destroys
+    pool = getattr(executor, '_executor', None)      # MultiThreadedExecutor's workers
+    if pool is not None and hasattr(pool, 'shutdown'):
+        pool.shutdown(wait=True)
+    executor.shutdown(timeout_sec=1.0)
 
 
 def _finish_goals(node, executor, timeout: float) -> None:
