@@ -111,7 +111,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E
 
 from scvt_control.testing import NodeProcess, free_domain_id, ros_env  # noqa: E402
 from scvt_msgs.action import FollowMission, Pivot  # noqa: E402
-from scvt_msgs.msg import MissionState, ShiftReference  # noqa: E402
+from scvt_msgs.msg import MissionState, MotorState, ShiftReference  # noqa: E402
 
 from ros_helpers import log_of, spin_until, wait_diagnostics_ok  # noqa: E402
 
@@ -130,6 +130,23 @@ name: long
 segments:
   - {type: straight, label: far, distance: 8.0, time: 8.0}
 """
+# a planner alone in its own namespace, fed motor/state by this process: no drive-mode
+# check, no wheel-rotation feedback or switch wait (no wheels), a generous motor timeout
+ALONE = ['-p', 'rate:=100.0', '-p', 'require_drive_mode:=false', '-p', 'motor_timeout:=3.0',
+         '-p', 'position_gain:=0.0', '-p', 'switch_speed:=100.0']
+
+
+def planner_alone(ns, *params):
+    return NodeProcess('scvt_control', 'variator_planner',
+                       ['--ros-args', '-r', f'__ns:=/{ns}', *ALONE, *params],
+                       domain_id=DOMAIN, name=f'{ns}_planner')
+
+
+def motor_state(stamp):
+    """The fake drive's 60 W motor/state (12 V, 5 A, 720 rad/s) at ``stamp``."""
+    m = MotorState(armature_voltage=VOLTAGE, armature_current=CURRENT, speed=MOTOR_SPEED)
+    m.header.stamp = stamp
+    return m
 
 
 class Script:
@@ -346,14 +363,8 @@ def test_follows_the_node_clock_with_sim_time(graph):
     from builtin_interfaces.msg import Time
     from rclpy.qos import qos_profile_sensor_data
     from rosgraph_msgs.msg import Clock
-    from scvt_msgs.msg import MotorState
     node = graph[0]
-    sim = NodeProcess('scvt_control', 'variator_planner',
-                      ['--ros-args', '-r', '__ns:=/simtime', '-p', 'use_sim_time:=true',
-                       '-p', 'rate:=100.0', '-p', 'require_drive_mode:=false',
-                       '-p', 'motor_timeout:=3.0', '-p', 'energy_max_gap:=1.0',
-                       '-p', 'position_gain:=0.0', '-p', 'switch_speed:=100.0'],
-                      domain_id=DOMAIN, name='simtime_planner')
+    sim = planner_alone('simtime', '-p', 'use_sim_time:=true', '-p', 'energy_max_gap:=1.0')
     clock_pub = node.create_publisher(Clock, '/clock', 10)
     motor_pub = node.create_publisher(MotorState, '/simtime/motor/state', qos_profile_sensor_data)
     client = ActionClient(node, FollowMission, '/simtime/follow_mission')
@@ -367,9 +378,7 @@ def test_follows_the_node_clock_with_sim_time(graph):
         sec = int(t_sim[0])
         stamp = Time(sec=sec, nanosec=int((t_sim[0] - sec) * 1e9))
         clock_pub.publish(Clock(clock=stamp))
-        m = MotorState(armature_voltage=VOLTAGE, armature_current=CURRENT, speed=MOTOR_SPEED)
-        m.header.stamp = stamp
-        motor_pub.publish(m)
+        motor_pub.publish(motor_state(stamp))
     timer = node.create_timer(0.005, tick)
     try:
         assert sim.wait_for_output('variator_planner ready', 40), log_of(sim)
@@ -407,22 +416,14 @@ def test_ctrl_c_mid_mission_aborts_the_goal_and_exits_clean(graph):
     down'), and the process exits 0 within a few seconds, without a traceback."""
     from action_msgs.msg import GoalStatus
     from rclpy.qos import qos_profile_sensor_data
-    from scvt_msgs.msg import MotorState
     node = graph[0]
-    p = NodeProcess('scvt_control', 'variator_planner',
-                    ['--ros-args', '-r', '__ns:=/ctrlc', '-p', 'rate:=100.0',
-                     '-p', 'require_drive_mode:=false', '-p', 'motor_timeout:=3.0',
-                     '-p', 'position_gain:=0.0', '-p', 'switch_speed:=100.0'],
-                    domain_id=DOMAIN, name='ctrlc_planner')
+    p = planner_alone('ctrlc')
     motor_pub = node.create_publisher(MotorState, '/ctrlc/motor/state', qos_profile_sensor_data)
     client = ActionClient(node, FollowMission, '/ctrlc/follow_mission')
     feedback = []
 
-    def tick():
-        m = MotorState(armature_voltage=VOLTAGE, armature_current=CURRENT, speed=MOTOR_SPEED)
-        m.header.stamp = node.get_clock().now().to_msg()
-        motor_pub.publish(m)
-    timer = node.create_timer(0.01, tick)
+    timer = node.create_timer(
+        0.01, lambda: motor_pub.publish(motor_state(node.get_clock().now().to_msg())))
     try:
         assert p.wait_for_output('variator_planner ready', 40), log_of(p)
         assert client.wait_for_server(timeout_sec=20)
