@@ -61,8 +61,9 @@ class MissionClient(Node):
         self.state_count = 0
         self.motor_count = 0
         self.mission_states: list[MissionState] = []
-        # the 1 kHz streams only prove the graph is up (wait_graph), then they go: counting
-        # them cost this process a quarter of a core, next to the control path
+        # the 1 kHz streams (and the recorder's diagnostics) only prove the graph is up
+        # (wait_graph), then they go: counting them cost this process a quarter of a
+        # core, next to the control path
         self._stream_subs = [
             self.create_subscription(ScvtState, 'scvt/state', self._on_state,
                                      qos_profile_sensor_data),

@@ -512,7 +512,8 @@ class PivotSequencerNode(Node):
             pass
 
     def destroy_node(self):
-        self._switch_off()
+        if not self._stopping.is_set():   # begin_shutdown has sent it already
+            self._switch_off()
         super().destroy_node()
 
 
@@ -529,6 +530,7 @@ def _finish(goal_handle, success: bool) -> None:
 def main(args=None):
     # MultiThreadedExecutor: the pivot goal waits for the nested switch_mode goal
     return run_node(PivotSequencerNode, 'pivot_sequencer', args, threads=4)
+
 
 if __name__ == '__main__':
     main()

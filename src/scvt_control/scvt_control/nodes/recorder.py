@@ -250,7 +250,7 @@ class Recorder(Node):
         if not self.recorder.closed:
             try:
                 self._drain()          # what is queued already is not lost
-            except Exception:  # noqa: BLE001 - context may be gone after a signal
+            except Exception:  # noqa: BLE001 - the context may be gone already
                 pass
             n = self.recorder.message_count
             self.recorder.close()
@@ -258,7 +258,7 @@ class Recorder(Node):
             text = f'bag closed: {self.recorder.path}, {n} messages ({per})'
             if self.context.ok():
                 self.get_logger().info(text)
-            else:  # after Ctrl-C the context is gone: rosout cannot take it
+            else:  # the context is gone already: rosout cannot take it
                 print(f'[recorder] {text}', flush=True)
 
     def destroy_node(self):
