@@ -44,8 +44,16 @@ variator_planner:
     switch_speed: 0.5             # [rad/s]
     # ...and only once the run or turn before it is within this wheel rotation of the
     # plan (the residual is still corrected in the switch period): 0.05 rad of wheel =
-    # 4 mm at the rim, 0.6 deg of a pivot.
+    # 4 mm at the rim, 1.15 deg of heading in a pivot (r / (b/2) = 0.4 rad per rad).
+    # Runs and turns are counted from the mission start, so one turn's residual is
+    # taken back by the next instead of adding up.
     position_tolerance: 0.05      # [rad]
+    # While a run or turn is closed in the switch period, the correction is PI, the
+    # integral running only while the output shafts turn slower than switch_speed: on
+    # the robot one count of the variator-angle sensor (0.38 mrad) is ~0.3 rad/s of
+    # output shaft, a dead band in which position_gain alone stalls ~0.06 rad short.
+    # 1 1/s^2 = position_gain^2 / 4: critically damped on the wheel angle.
+    closing_integral_gain: 1.0    # [1/s^2]
     speed_source: motor           # motor (motor/state speed) | scvt (scvt/state input_speed)
     load_model: paper             # paper (2.5215 Nm) | rolling
     # The paper's simulation has no motor friction; the hardware has ~0.066 Nm

@@ -697,15 +697,28 @@ class MissionRunner:
     - theta_d is re-planned every step from the measured motor speed (first-order filter
       ``filter_time``): ratio = G omega_w / omega_m, its derivatives from the predictor's
       omega_m' and omega_m'' at that speed (:class:`MotorSpeedPredictor`).
-    - Position feedback (``position_gain`` [1/s]): the plan is a feed-forward; the wheel
-      rotation actually made within the current straight run or turn (measured output
-      shafts, :meth:`observe_wheels`) is compared with the plan's, and the wheel-speed
+    - Position feedback (``position_gain`` [1/s]): the plan is a feed-forward; the
+      wheel rotation actually made is compared with the plan's, and the wheel-speed
       reference becomes ω_plan + k (φ_plan − φ_meas), the correction limited to
       ``max_correction`` of the segment's peak speed. Delays and tracking lag of the
       graph (not of the plan) would otherwise leave every run short and every pivot
-      under-turned. Switch periods carry no correction (the wheels must stand still).
+      under-turned. Both are counted from the mission start, in the coordinate the
+      segment moves: the drive coordinate (l + r)/2 for straight runs, the pivot
+      coordinate (r − l)/2 (the heading, r/(b/2) of it) for turns; each is fixed while the
+      other mode drives. So what one turn leaves over (at most ``position_tolerance``) the
+      next turn takes back, instead of the headings' errors adding up. Measured from the
+      wheel positions (:meth:`observe_wheel_positions`) or, while none come, from the
+      output-shaft speeds (:meth:`observe_wheels`).
     - A switch is requested only once the measured output shafts turn slower than
-      ``switch_speed`` [rad/s] (the plan clock waits at the end of the period for it).
+      ``switch_speed`` [rad/s] and the run or turn before it is within
+      ``position_tolerance`` of its planned end (the residual is still corrected in the
+      switch period; the plan clock waits at the end of the period for both). While it
+      closes there, the correction is PI: k e + k_i ∫e dt (``closing_integral_gain``
+      k_i [1/s^2]; the integral starts with the switch period and runs only while the
+      output shafts turn slower than ``switch_speed`` and the correction is within its
+      limit), so that a dead band of the drive (the variator angle
+      sensor's resolution on the robot: one count 0.38 mrad = ~0.3 rad/s of output
+      shaft) cannot leave a residual k e the wheels no longer follow.
     - ``cancel`` (or a stale motor speed, ``motor_timeout``) ramps the wheel speed to zero
       with a sine-shaped deceleration (``stop_accel`` [m/s^2] at the rim), then regulates
       theta = 0: it never leaves the variator mid-ratio.
@@ -715,7 +728,8 @@ class MissionRunner:
                  stop_accel: float | None = None, switch_wait_timeout: float = 3.0,
                  predictor: MotorSpeedPredictor | None = None, switch_settle: float = 0.05,
                  position_gain: float = 0.0, max_correction: float = 0.25,
-                 switch_speed: float = math.inf, position_tolerance: float = 0.05):
+                 switch_speed: float = math.inf, position_tolerance: float = 0.05,
+                 closing_integral_gain: float = 0.0):
         self.plan = plan
         self.p = plan.params
         self.pred = predictor or MotorSpeedPredictor(plan.params)
@@ -743,16 +757,27 @@ class MissionRunner:
         self.max_correction = float(max_correction)
         self.switch_speed = float(switch_speed)
         self.position_tolerance = float(position_tolerance)
-        self._pos_seg: Optional[int] = None     # segment the integrals below belong to
-        self._angle_plan = 0.0                  # planned reference-wheel rotation [rad]
-        self._angle_meas = 0.0                  # measured reference-wheel rotation [rad]
+        self.closing_integral_gain = float(closing_integral_gain)
+        self._closing_int = 0.0                 # integral of the residual while closing [rad s]
+        self._pos_seg: Optional[int] = None     # run or turn the feedback belongs to
+        # planned (drive, pivot) coordinate at the start of each run or turn [rad]
+        self._target_before: dict = {}
+        acc = {'drive': 0.0, 'pivot': 0.0}
+        for sg in plan.segments:
+            if sg.type in ('straight', 'pivot'):
+                self._target_before[sg.index] = acc[sg.mode]
+                acc[sg.mode] += sg.wheel_angle
+        self._coord_int = [0.0, 0.0]            # (drive, pivot) from output speeds [rad]
+        self._coord_origin: Optional[tuple] = None  # wheel-position coordinates at start
         self._wheel_stamp: Optional[float] = None
-        self._wheel_meas = 0.0                  # last measured reference-wheel speed
-        self._plan_ws = 0.0                     # last planned reference-wheel speed
+        self._wheel_meas = (0.0, 0.0)           # last (drive, pivot) wheel speeds [rad/s]
         self._wheel_pos: Optional[tuple] = None  # measured wheel angles (left, right) [rad]
-        self._pos0: Optional[float] = None      # reference-wheel angle at segment start
+        self._seg_meas0 = 0.0                   # measured coordinate at the run's start
         self._out_speed = 0.0                   # largest |output-shaft speed| measured (none yet: 0)
         self.position_error = 0.0               # last phi_plan - phi_meas [rad]
+        # at each switch request: (index of the run or turn before it, its planned
+        # rotation, the rotation measured in it, the residual phi_plan - phi_meas) [rad]
+        self.closed_run: Optional[tuple] = None
 
     # inputs --------------------------------------------------------------------------
     def observe_motor_speed(self, now: float, speed: float) -> Optional[str]:
@@ -774,11 +799,16 @@ class MissionRunner:
             return
         self._wheel_pos = (float(left), float(right))
 
-    def _reference_wheel_angle(self, mode: str) -> Optional[float]:
+    def measured_rotation(self, mode: str) -> float:
+        """The drive ('drive') or pivot coordinate made since :meth:`start` [rad]."""
+        k = 0 if mode == 'drive' else 1
         if self._wheel_pos is None:
-            return None
+            return self._coord_int[k]
         l, r = self._wheel_pos
-        return 0.5 * (l + r) if mode == 'drive' else 0.5 * (r - l)
+        c = (0.5 * (l + r), 0.5 * (r - l))
+        if self._coord_origin is None:      # positions from now on, continuing the speeds'
+            self._coord_origin = (c[0] - self._coord_int[0], c[1] - self._coord_int[1])
+        return c[k] - self._coord_origin[k]
 
     def observe_wheels(self, stamp: float, left_output_speed: float,
                        right_output_speed: float) -> None:
@@ -787,15 +817,13 @@ class MissionRunner:
                 and math.isfinite(stamp)):
             return
         G = self.p.vehicle.wheel_gear_ratio
-        last = self._last
-        mode = last.mode if last is not None else 'drive'
-        # the reference wheel: both wheels in drive, the right one (forward for CCW) in pivot
-        w = (0.5 * (left_output_speed + right_output_speed) if mode == 'drive'
-             else 0.5 * (right_output_speed - left_output_speed)) / G
+        w = (0.5 * (left_output_speed + right_output_speed) / G,
+             0.5 * (right_output_speed - left_output_speed) / G)
         if self._wheel_stamp is not None:
             dt = stamp - self._wheel_stamp
             if 0.0 < dt < 0.1:
-                self._angle_meas += 0.5 * (w + self._wheel_meas) * dt
+                for k in (0, 1):
+                    self._coord_int[k] += 0.5 * (w[k] + self._wheel_meas[k]) * dt
         self._wheel_stamp = stamp
         self._wheel_meas = w
         self._out_speed = max(abs(left_output_speed), abs(right_output_speed))
@@ -809,6 +837,8 @@ class MissionRunner:
         self.t0 = now
         self.last_now = now
         self.phase = 'running'
+        self._coord_int = [0.0, 0.0]
+        self._coord_origin = None
 
     def switch_result(self, segment_index: int, success: bool, message: str = ''):
         self._switch_ok[segment_index] = bool(success)
@@ -899,16 +929,28 @@ class MissionRunner:
             settle = min(self.switch_settle, 0.5 * seg.duration)
             settled = (self._out_speed < self.switch_speed and
                        (self.position_gain <= 0.0 or self._pos_seg is None
-                        or abs(self._angle_plan - self._angle_meas) < self.position_tolerance))
+                        or abs(self.position_error) < self.position_tolerance))
             if self._switch_seg != seg.index and tau - seg.t_start >= settle and settled:
                 self._switch_seg = seg.index
                 self._waiting_since = None
                 request = 'pivot' if seg.type == 'switch_to_pivot' else 'drive'
+                if self._pos_seg is not None:
+                    prev = plan.segments[self._pos_seg]
+                    made = self.measured_rotation(prev.mode) - self._seg_meas0
+                    self.closed_run = (prev.index, prev.wheel_angle, made,
+                                       self.position_error)
             self.phase = 'switching' if self._switch_ok.get(seg.index) is None else 'running'
         else:
             self.phase = 'running'
         if tau >= plan.duration:
+            # the last run or turn is not held for its residual: the mission's time (and
+            # energy) is the plan's, as in the paper
             self.phase = 'done'
+            if self._pos_seg is not None:
+                prev = plan.segments[self._pos_seg]
+                self.closed_run = (prev.index, prev.wheel_angle,
+                                   self.measured_rotation(prev.mode) - self._seg_meas0,
+                                   self.position_error)
             last = plan.sample(plan.duration, prediction=False)
             return self._neutral(now, None, 'done', finished=True, seg=plan.segments[-1],
                                  success=True, message='mission complete', smp=last)
@@ -919,12 +961,6 @@ class MissionRunner:
         return RunnerOutput(self.phase, True, th, thd, thdd, seg.index, seg.type, seg.label,
                             smp.progress, smp.distance, now - self.t0, tau, smp.mode,
                             ws, wm, request)
-
-    def _update_measured(self, mode: str) -> None:
-        """Measured rotation since the segment start from wheel positions, when known."""
-        a = self._reference_wheel_angle(mode)
-        if a is not None and self._pos0 is not None:
-            self._angle_meas = a - self._pos0
 
     def _position_feedback(self, seg, smp, dt: float) -> float:
         """Planned wheel speed plus the correction for the rotation not yet made.
@@ -938,22 +974,25 @@ class MissionRunner:
                 self._pos_seg = None
                 self.position_error = 0.0
                 return smp.wheel_speed
-            self._update_measured(self.plan.segments[self._pos_seg].mode)
-            err = self._angle_plan - self._angle_meas
-            self.position_error = err
             prev = self.plan.segments[self._pos_seg]
+            err = (self._target_before[prev.index] + prev.wheel_angle
+                   - self.measured_rotation(prev.mode))
+            self.position_error = err
             lim = self.max_correction * max(abs(prev.peak_wheel_speed), 1e-6)
-            return max(-lim, min(lim, self.position_gain * err))
-        if self._pos_seg != seg.index:          # a new run or turn: start both integrals
+            # integrated only while the wheels (nearly) stand: the dead band, not the
+            # transient of the run's end, and held while the correction is at its limit
+            integral = self._closing_int + (err * dt if self._out_speed < self.switch_speed
+                                            else 0.0)
+            u = self.position_gain * err + self.closing_integral_gain * integral
+            if abs(u) <= lim:
+                self._closing_int = integral
+            return max(-lim, min(lim, u))
+        meas = self.measured_rotation(seg.mode)
+        if self._pos_seg != seg.index:          # a new run or turn
             self._pos_seg = seg.index
-            self._angle_plan = 0.0
-            self._angle_meas = 0.0
-            self._pos0 = self._reference_wheel_angle(smp.mode)
-        else:
-            self._angle_plan += 0.5 * (smp.wheel_speed + self._plan_ws) * dt
-        self._plan_ws = smp.wheel_speed
-        self._update_measured(smp.mode)
-        err = self._angle_plan - self._angle_meas
+            self._seg_meas0 = meas
+        self._closing_int = 0.0
+        err = self._target_before[seg.index] + smp.wheel_angle - meas
         self.position_error = err
         if self.position_gain <= 0.0:
             return smp.wheel_speed

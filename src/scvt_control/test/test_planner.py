@@ -452,3 +452,100 @@ def test_without_feedback_the_lagging_drive_falls_short(plan):
     got = _lagging_drive(rig)
     assert got is not None
     assert got[0] < 0.95 * run1.wheel_angle           # 10 % slip: ~10 % short
+
+
+def _fly_mission(rig, tau=0.08, dt=1e-3, n=40000, speeds_only=False, nudge=None,
+                 dead_band=0.0):
+    """The whole plan through a drive with a first-order lag `tau`: both wheels turn
+    with the reference wheel in drive mode, opposite in pivot mode. `nudge(o)` at a
+    switch request may return a pivot-coordinate offset added to the wheels then (the
+    wheels creeping after the request). Reference speeds below `dead_band` [rad/s] do not
+    move the wheels. Returns the final (drive, pivot) coordinates,
+    the runner's closed_run records and the last output."""
+    G = PARAMS.vehicle.wheel_gear_ratio
+    st = {'w': 0.0, 'l': 0.0, 'r': 0.0}
+    closed = []
+
+    def on_switch(rig_, o):
+        closed.append(rig_.r.closed_run)
+        d = nudge(o) if nudge else 0.0
+        st['l'] -= d
+        st['r'] += d
+        _ok(rig_, o)
+
+    o = None
+    for _ in range(n):
+        o = rig.tick(1, dt, on_switch=on_switch)
+        if o.finished:
+            break
+        cmd = o.wheel_speed if abs(o.wheel_speed) > dead_band else 0.0
+        st['w'] += dt / tau * (cmd - st['w'])
+        sl = -1.0 if o.mode == 'pivot' else 1.0
+        st['l'] += sl * st['w'] * dt
+        st['r'] += st['w'] * dt
+        if not speeds_only:
+            rig.r.observe_wheel_positions(st['l'], st['r'])
+        rig.r.observe_wheels(rig.now, sl * st['w'] * G, st['w'] * G)
+    return (0.5 * (st['l'] + st['r']), 0.5 * (st['r'] - st['l'])), closed, o
+
+
+def _planned_totals(plan):
+    drive = sum(s.wheel_angle for s in plan.segments if s.type == 'straight')
+    pivot = sum(s.wheel_angle for s in plan.segments if s.type == 'pivot')
+    return drive, pivot
+
+
+def test_rotation_feedback_counts_from_the_mission_start(plan):
+    """What the first turn leaves over (here: the wheels creep 0.1 rad after its switch
+    request) the second turn takes back, so the heading errors do not add up."""
+    tol = 0.05
+    rig = RunnerRig(plan, position_gain=2.0, switch_speed=0.5, position_tolerance=tol)
+    turns = [s.index for s in plan.segments if s.type == 'pivot']
+    runs = [s.index for s in plan.segments if s.type in ('straight', 'pivot')]
+    (drive, pivot), closed, o = _fly_mission(
+        rig, nudge=lambda o: 0.1 if o.segment_index == turns[0] + 1 else 0.0)
+    assert o.finished and o.success and o.message == 'mission complete', o.message
+    want_drive, want_pivot = _planned_totals(plan)
+    assert abs(pivot - want_pivot) < tol + 1e-3          # not 0.1 + the residuals
+    # the last run is not held for its residual (the mission keeps the plan's time)
+    assert abs(drive - want_drive) < 0.02 * plan.segments[runs[-1]].wheel_angle
+    # each request reports its run or turn: (index, planned, made, residual), and the end
+    # the last one
+    assert [c[0] for c in closed] == runs[:-1]
+    # (made = planned + what the run before it in the same coordinate left - residual,
+    # give or take what the wheels coasted after that request)
+    last = rig.r.closed_run
+    before = next(c for c in reversed(closed) if plan.segments[c[0]].type == 'straight')
+    assert last[0] == runs[-1]
+    assert last[2] == pytest.approx(last[1] + before[3] - last[3], abs=tol)   # + coasting
+    second = next(c for c in closed if c[0] == turns[1])
+    assert second[2] - second[1] < -0.1 + tol           # the second turn took the 0.1 back
+    assert all(abs(c[3]) < tol for c in closed)
+
+
+def test_rotation_feedback_from_output_speeds_alone(plan):
+    """Without joint_states the same counting runs on the integrated output speeds."""
+    rig = RunnerRig(plan, position_gain=2.0, switch_speed=0.5, position_tolerance=0.05)
+    (drive, pivot), closed, o = _fly_mission(rig, speeds_only=True)
+    assert o.finished and o.success, o.message
+    want_drive, want_pivot = _planned_totals(plan)
+    assert abs(pivot - want_pivot) < 0.05 + 1e-3
+    assert abs(drive - want_drive) < 0.02 * plan.segments[-1].wheel_angle
+    assert len(closed) == 4 and all(abs(c[3]) < 0.05 for c in closed)
+
+
+def test_closing_integral_gets_through_a_dead_band(plan):
+    """Reference wheel speeds below 0.15 rad/s do not move the wheels (as one count of the
+    variator-angle sensor on the robot): the proportional correction alone stalls 0.075
+    rad short, beyond the 0.05 rad tolerance, and the first switch is never requested;
+    with the integral it is, and the mission completes."""
+    kw = dict(position_gain=2.0, switch_speed=0.5, position_tolerance=0.05,
+              switch_wait_timeout=3.0)
+    _, closed, o = _fly_mission(RunnerRig(plan, **kw), dead_band=0.15)
+    assert o.finished and not o.success and 'no switch confirmation' in o.message
+    assert closed == []
+    (drive, pivot), closed, o = _fly_mission(RunnerRig(plan, closing_integral_gain=1.0, **kw),
+                                             dead_band=0.15)
+    assert o.finished and o.success, o.message
+    assert len(closed) == 4 and all(abs(c[3]) < 0.05 for c in closed)
+    assert abs(pivot - _planned_totals(plan)[1]) < 0.05 + 1e-3

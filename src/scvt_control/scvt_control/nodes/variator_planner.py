@@ -74,6 +74,10 @@ NODE_PARAMETERS = {
                              'wheel speed [-]', (0.0, 1.0)),
     'position_tolerance': (0.05, 'a pivot switch waits until the run or turn before it is '
                                  'within this wheel rotation of the plan [rad]', (0.0, 10.0)),
+    'closing_integral_gain': (1.0, 'integral gain of that correction while a run or turn '
+                                   'is closed in the switch period after it, wheels nearly '
+                                   'standing (a dead band of the drive) [1/s^2]; 0 = P only',
+                              (0.0, 100.0)),
     'switch_speed': (0.5, 'request a pivot switch only when both output shafts turn slower '
                           'than this [rad/s] (below the sequencer\'s refusal threshold)',
                      (0.0, 100.0)),
@@ -195,6 +199,7 @@ class VariatorPlanner(Node):
         self._max_correction = float(v['max_correction'])
         self._switch_speed = float(v['switch_speed'])
         self._position_tolerance = float(v['position_tolerance'])
+        self._closing_integral_gain = float(v['closing_integral_gain'])
         self._server_timeout = float(v['server_timeout'])
         self._speed_source = v['speed_source']
         self._load_model = v['load_model']
@@ -341,7 +346,12 @@ class VariatorPlanner(Node):
 
     def _request_switch(self, seg_index: int, target: str):
         runner = self._runner
-        self.get_logger().info(f'segment {seg_index}: switch_mode to {target.upper()}')
+        closed = runner.closed_run
+        rot = ''
+        if closed is not None and closed[0] == seg_index - 1:
+            rot = (f' (segment {closed[0]} turned the reference wheel {closed[2]:+.3f} rad '
+                   f'of {closed[1]:+.3f} rad; {closed[3]:+.4f} rad short of the plan)')
+        self.get_logger().info(f'segment {seg_index}: switch_mode to {target.upper()}{rot}')
 
         def fail(msg):
             self.get_logger().error(f'switch_mode to {target.upper()} failed: {msg}')
@@ -483,7 +493,8 @@ class VariatorPlanner(Node):
                                    position_gain=self._position_gain,
                                    max_correction=self._max_correction,
                                    switch_speed=self._switch_speed,
-                                   position_tolerance=self._position_tolerance)
+                                   position_tolerance=self._position_tolerance,
+                                   closing_integral_gain=self._closing_integral_gain)
             with self._lock:
                 ps = self._pivot_state
                 if self._require_drive and (ps is None or ps[0] != 'DRIVE'):
