@@ -749,7 +749,7 @@ class MissionRunner:
         self._cur_seg: Optional[int] = None      # segment of the last plan step
         self._switch_ok: dict = {}              # segment index -> True/False
         self._switch_msg = ''
-        self._waiting_since: Optional[float] = None
+        self._waiting_since: Optional[tuple] = None   # (switch segment, since) at its end
         self._stop: Optional[tuple] = None      # (t_start, StopRamp, mode, dist0, seg, reason, ok)
         self._last: Optional[RunnerOutput] = None
         # position feedback
@@ -914,14 +914,21 @@ class MissionRunner:
             if ok is None and tau >= end:
                 self.held += tau - end
                 tau = end
-                if self._waiting_since is None:
-                    self._waiting_since = now
-                if now - self._waiting_since > self.switch_wait_timeout:
+                # the wait belongs to this switch period: a confirmation that came after
+                # the end of the last one must not leave its start time behind
+                if self._waiting_since is None or self._waiting_since[0] != sseg.index:
+                    self._waiting_since = (sseg.index, now)
+                if now - self._waiting_since[1] > self.switch_wait_timeout:
                     self.phase = 'failed'
+                    after = f'{self.switch_wait_timeout:.1f} s after the planned period'
+                    if self._switch_seg == sseg.index:
+                        why = f'no switch confirmation {after}'
+                    else:
+                        why = (f'switch not requested {after}: the run or turn before it '
+                               f'{self.position_error:+.3f} rad short of the plan, output '
+                               f'shafts at {self._out_speed:.2f} rad/s')
                     return self._neutral(now, None, 'failed', finished=True, seg=sseg,
-                                         message=f'{sseg.label}: no switch confirmation '
-                                                 f'{self.switch_wait_timeout:.1f} s after the '
-                                                 'planned period')
+                                         message=f'{sseg.label}: {why}')
         seg = plan.segment_at(tau)
         self._cur_seg = seg.index
         request = None

@@ -542,10 +542,41 @@ def test_closing_integral_gets_through_a_dead_band(plan):
     kw = dict(position_gain=2.0, switch_speed=0.5, position_tolerance=0.05,
               switch_wait_timeout=3.0)
     _, closed, o = _fly_mission(RunnerRig(plan, **kw), dead_band=0.15)
-    assert o.finished and not o.success and 'no switch confirmation' in o.message
+    assert o.finished and not o.success and 'switch not requested' in o.message
     assert closed == []
     (drive, pivot), closed, o = _fly_mission(RunnerRig(plan, closing_integral_gain=1.0, **kw),
                                              dead_band=0.15)
     assert o.finished and o.success, o.message
     assert len(closed) == 4 and all(abs(c[3]) < 0.05 for c in closed)
     assert abs(pivot - _planned_totals(plan)[1]) < 0.05 + 1e-3
+
+
+def test_a_late_confirmation_does_not_shorten_the_next_wait(plan):
+    """The first switch is confirmed 0.55 s after its planned period (the plan clock
+    waits for it); at the second, the wheels still turn until 1 s after its period, so
+    its request waits. That wait is its own: it starts at the end of the second period,
+    not at the end of the first (the stale start failed the second switch at once in a
+    loaded HIL run, "3.4 s after" with a 3 s timeout)."""
+    rig = RunnerRig(plan, switch_wait_timeout=3.0, switch_speed=0.5)
+    second = plan.segments[3]
+    assert second.type == 'switch_to_drive'
+    pending, requests = [], []
+
+    def later(rig_, o):
+        requests.append((o.segment_index, rig_.now))
+        pending.append((o.segment_index, rig_.now + (2.5 if o.segment_index == 1 else 0.0)))
+
+    o = None
+    for _ in range(40000):
+        o = rig.tick(1, 1e-3, on_switch=later)
+        if o.finished:
+            break
+        for item in list(pending):
+            if rig.now >= item[1]:
+                rig.r.switch_result(item[0], True, 'ok')
+                pending.remove(item)
+        turning = o.segment_index == 3 and rig.now < second.t_end + 0.55 + 1.0
+        rig.r.observe_wheels(rig.now, 5.0 if turning else 0.0, 5.0 if turning else 0.0)
+    assert o.finished and o.success, o.message
+    assert [i for i, _ in requests] == [1, 3, 5, 7]
+    assert requests[1][1] == pytest.approx(second.t_end + 0.55 + 1.0, abs=0.01)
