@@ -42,12 +42,16 @@ variator_planner:
     # A pivot switch is requested only below this output-shaft speed; the sequencer
     # refuses above its own (higher) threshold, 5 rad/s.
     switch_speed: 0.5             # [rad/s]
-    # ...and only once the run or turn before it is within this wheel rotation of the
+    # ...and only once the straight run before it is within this wheel rotation of the
     # plan (the residual is still corrected in the switch period): 0.05 rad of wheel =
-    # 4 mm at the rim, 1.15 deg of heading in a pivot (r / (b/2) = 0.4 rad per rad).
-    # Runs and turns are counted from the mission start, so one turn's residual is
-    # taken back by the next instead of adding up.
+    # 4 mm at the rim.
     position_tolerance: 0.05      # [rad]
+    # ...or the turn before it within this heading: a turn's residual turns the whole
+    # next run (0.05 rad of wheel would be 1.15 deg, 14 cm sideways over the paper's
+    # 6.8 m run). 0.008 rad = 0.46 deg = 0.02 rad of wheel, 5 cm over 6.8 m. Runs and
+    # turns are counted from the mission start, so one turn's residual is taken back by
+    # the next instead of adding up.
+    heading_tolerance: 0.008      # [rad]
     # While a run or turn is closed in the switch period, the correction is PI, the
     # integral running only while the output shafts turn slower than switch_speed: on
     # the robot one count of the variator-angle sensor (0.38 mrad) is ~0.3 rad/s of

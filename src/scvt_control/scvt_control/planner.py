@@ -692,8 +692,8 @@ class MissionRunner:
     - The plan clock follows ``now`` (node clock, so sim time works), except that at the
       end of a switch period it waits for the pivot switch to confirm (``switch_result``)
       and fails after ``switch_wait_timeout`` beyond the planned period. The switch is
-      requested ``switch_settle`` into the period (at most half of it), once the
-      reference has been at neutral long enough for the wheels to have stopped.
+      requested once the wheels have been settled (below) for ``switch_settle`` without
+      a break (at most half the period).
     - theta_d is re-planned every step from the measured motor speed (first-order filter
       ``filter_time``): ratio = G omega_w / omega_m, its derivatives from the predictor's
       omega_m' and omega_m'' at that speed (:class:`MotorSpeedPredictor`).
@@ -705,13 +705,15 @@ class MissionRunner:
       under-turned. Both are counted from the mission start, in the coordinate the
       segment moves: the drive coordinate (l + r)/2 for straight runs, the pivot
       coordinate (r − l)/2 (the heading, r/(b/2) of it) for turns; each is fixed while the
-      other mode drives. So what one turn leaves over (at most ``position_tolerance``) the
+      other mode drives. So what one turn leaves over (at most its tolerance) the
       next turn takes back, instead of the headings' errors adding up. Measured from the
       wheel positions (:meth:`observe_wheel_positions`) or, while none come, from the
       output-shaft speeds (:meth:`observe_wheels`).
     - A switch is requested only once the measured output shafts turn slower than
       ``switch_speed`` [rad/s] and the run or turn before it is within
-      ``position_tolerance`` of its planned end (the residual is still corrected in the
+      tolerance of its planned end: ``position_tolerance`` [rad of wheel] for a straight
+      run, ``heading_tolerance`` [rad of heading] for a turn, whose residual turns the
+      whole next run (None: the same wheel rotation as a run) (the residual is still corrected in the
       switch period; the plan clock waits at the end of the period for both). While it
       closes there, the correction is PI: k e + k_i ∫e dt (``closing_integral_gain``
       k_i [1/s^2]; the integral starts with the switch period and runs only while the
@@ -729,6 +731,7 @@ class MissionRunner:
                  predictor: MotorSpeedPredictor | None = None, switch_settle: float = 0.05,
                  position_gain: float = 0.0, max_correction: float = 0.25,
                  switch_speed: float = math.inf, position_tolerance: float = 0.05,
+                 heading_tolerance: float | None = None,
                  closing_integral_gain: float = 0.0):
         self.plan = plan
         self.p = plan.params
@@ -750,6 +753,7 @@ class MissionRunner:
         self._switch_ok: dict = {}              # segment index -> True/False
         self._switch_msg = ''
         self._waiting_since: Optional[tuple] = None   # (switch segment, since) at its end
+        self._still_since: Optional[tuple] = None     # (switch segment, since) wheels settled
         self._stop: Optional[tuple] = None      # (t_start, StopRamp, mode, dist0, seg, reason, ok)
         self._last: Optional[RunnerOutput] = None
         # position feedback
@@ -757,6 +761,10 @@ class MissionRunner:
         self.max_correction = float(max_correction)
         self.switch_speed = float(switch_speed)
         self.position_tolerance = float(position_tolerance)
+        # a turn's tolerance as the right wheel's rotation
+        self.turn_tolerance = (self.position_tolerance if heading_tolerance is None else
+                               abs(vehicle.pivot_wheel_angle(float(heading_tolerance),
+                                                             self.p.vehicle)))
         self.closing_integral_gain = float(closing_integral_gain)
         self._closing_int = 0.0                 # integral of the residual while closing [rad s]
         self._pos_seg: Optional[int] = None     # run or turn the feedback belongs to
@@ -934,9 +942,15 @@ class MissionRunner:
         request = None
         if seg.type in ('switch_to_pivot', 'switch_to_drive'):
             settle = min(self.switch_settle, 0.5 * seg.duration)
-            settled = (self._out_speed < self.switch_speed and
-                       (self.position_gain <= 0.0 or self._pos_seg is None
-                        or abs(self.position_error) < self.position_tolerance))
+            still = (self._out_speed < self.switch_speed and
+                     (self.position_gain <= 0.0 or self._pos_seg is None
+                      or abs(self.position_error) < self._tolerance(self._pos_seg)))
+            # settled: still for `settle` without a break (one slow reading of a quantised
+            # speed while the wheels still turn is not enough: they would coast on past
+            # the tolerance after the request)
+            if not still or self._still_since is None or self._still_since[0] != seg.index:
+                self._still_since = (seg.index, now) if still else None
+            settled = still and now - self._still_since[1] >= settle - 1e-9
             if self._switch_seg != seg.index and tau - seg.t_start >= settle and settled:
                 self._switch_seg = seg.index
                 self._waiting_since = None
@@ -968,6 +982,10 @@ class MissionRunner:
         return RunnerOutput(self.phase, True, th, thd, thdd, seg.index, seg.type, seg.label,
                             smp.progress, smp.distance, now - self.t0, tau, smp.mode,
                             ws, wm, request)
+
+    def _tolerance(self, seg_index: int) -> float:
+        return (self.turn_tolerance if self.plan.segments[seg_index].type == 'pivot'
+                else self.position_tolerance)
 
     def _position_feedback(self, seg, smp, dt: float) -> float:
         """Planned wheel speed plus the correction for the rotation not yet made.

@@ -579,4 +579,40 @@ def test_a_late_confirmation_does_not_shorten_the_next_wait(plan):
         rig.r.observe_wheels(rig.now, 5.0 if turning else 0.0, 5.0 if turning else 0.0)
     assert o.finished and o.success, o.message
     assert [i for i, _ in requests] == [1, 3, 5, 7]
-    assert requests[1][1] == pytest.approx(second.t_end + 0.55 + 1.0, abs=0.01)
+    # requested once the wheels have stood for switch_settle (0.05 s)
+    assert requests[1][1] == pytest.approx(second.t_end + 0.55 + 1.0 + 0.05, abs=0.01)
+
+
+def test_turns_close_on_the_heading_tolerance(plan):
+    """heading_tolerance is the heading a turn may be off before the switch after it is
+    requested; as wheel rotation (b/2)/r of it: 0.008 rad -> 0.02 rad."""
+    r = MissionRunner(plan, position_tolerance=0.05, heading_tolerance=0.008)
+    assert r.turn_tolerance == pytest.approx(0.008 * 0.5 * PARAMS.vehicle.track_width
+                                             / PARAMS.vehicle.wheel_radius)
+    assert MissionRunner(plan, position_tolerance=0.05).turn_tolerance == 0.05
+    tight = RunnerRig(plan, position_gain=2.0, switch_speed=0.5, position_tolerance=0.05,
+                      heading_tolerance=0.008, closing_integral_gain=1.0)
+    (_, pivot), closed, o = _fly_mission(tight, dead_band=0.15)
+    assert o.finished and o.success, o.message
+    turns = [c for c in closed if plan.segments[c[0]].type == 'pivot']
+    assert len(turns) == 2 and all(abs(c[3]) < tight.r.turn_tolerance for c in turns)
+    assert abs(pivot) < tight.r.turn_tolerance + 0.01    # + what coasted after the request
+
+
+def test_one_slow_reading_of_turning_wheels_is_not_settled(plan):
+    """A quantised output speed flickers 0.785 / 0.262 rad/s while the wheels still turn
+    at ~0.5 rad/s: the switch is requested only after switch_settle of readings below
+    switch_speed without a break, not at the first low one."""
+    rig = RunnerRig(plan, switch_speed=0.5, switch_settle=0.05)
+    first = plan.segments[1]
+    stop_at = first.t_start + 0.5
+    requests = []
+    k = 0
+    while not requests and rig.now < first.t_end + 1.0:
+        o = rig.tick(1, 1e-3, on_switch=lambda r, o: requests.append(r.now))
+        k += 1
+        turning = rig.now < stop_at
+        w = (0.785 if k % 2 else 0.262) if turning else 0.0
+        rig.r.observe_wheels(rig.now, w, w)
+    assert requests, 'never requested'
+    assert requests[0] == pytest.approx(stop_at + 0.05, abs=3e-3)

@@ -72,8 +72,10 @@ NODE_PARAMETERS = {
                            '0 = pure feed-forward', (0.0, 50.0)),
     'max_correction': (0.25, 'limit of that correction as a fraction of the segment\'s peak '
                              'wheel speed [-]', (0.0, 1.0)),
-    'position_tolerance': (0.05, 'a pivot switch waits until the run or turn before it is '
+    'position_tolerance': (0.05, 'a pivot switch waits until the straight run before it is '
                                  'within this wheel rotation of the plan [rad]', (0.0, 10.0)),
+    'heading_tolerance': (0.008, '...and until the turn before it is within this heading of '
+                                 'the plan [rad]', (0.0, 1.0)),
     'closing_integral_gain': (1.0, 'integral gain of that correction while a run or turn '
                                    'is closed in the switch period after it, wheels nearly '
                                    'standing (a dead band of the drive) [1/s^2]; 0 = P only',
@@ -200,6 +202,7 @@ class VariatorPlanner(Node):
         self._switch_speed = float(v['switch_speed'])
         self._position_tolerance = float(v['position_tolerance'])
         self._closing_integral_gain = float(v['closing_integral_gain'])
+        self._heading_tolerance = float(v['heading_tolerance'])
         self._server_timeout = float(v['server_timeout'])
         self._speed_source = v['speed_source']
         self._load_model = v['load_model']
@@ -494,6 +497,7 @@ class VariatorPlanner(Node):
                                    max_correction=self._max_correction,
                                    switch_speed=self._switch_speed,
                                    position_tolerance=self._position_tolerance,
+                                   heading_tolerance=self._heading_tolerance,
                                    closing_integral_gain=self._closing_integral_gain)
             with self._lock:
                 ps = self._pivot_state
