@@ -4,9 +4,13 @@
 Prints (and with --json emits) from the recorded bag:
 - the shift loop's achieved period (ShiftControllerStatus.loop_period): median, p99, and
   the share of periods within 1.1 ms, with the full graph running;
-- sensor-to-command latency across processes: for each shift command, its receive time at
-  the recorder minus the receive time of the newest ScvtState the recorder had before it
-  (same process, same clock; an upper bound on state -> controller -> command);
+- sensor-to-command latency across processes, in two legs the nodes measure themselves
+  (their /diagnostics, whole run; the last message in the bag): the age of the newest
+  scvt/state at each shift-controller decision (state stamp -> decision stamp), and the
+  age of each shift command when the plant takes it (decision stamp -> plant clock);
+- the same seen from the recorder: for each shift command, its receive time minus the
+  receive time of the newest ScvtState the recorder had before it (one process, one clock;
+  it adds the recorder's own scheduling, so an upper bound);
 - the offline energy account's wall time on that bag.
 Speed is measured here, never in tests; the machine is shared and noisy.
 """
@@ -26,27 +30,48 @@ sys.path.insert(0, HERE)
 import numpy as np  # noqa: E402
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--json', action='store_true')
-    ap.add_argument('--control-nice', type=int, default=None,
-                    help='nice value of the control path (default: GraphOptions, -10)')
-    args = ap.parse_args(argv)
+def _f(text) -> float:
+    try:
+        return float(text)
+    except (TypeError, ValueError):
+        return float('nan')
+
+
+# The profiles make bench runs. default: as the tests and make demo run the graph (control
+# path at nice -10, the plant integrating 5 steps per 5 ms timer tick). realtime: as one
+# would run it on the robot: the control path SCHED_FIFO 50 (ros2_control's default
+# priority for its loop) and the plant ticking every 1 ms step, so each state goes out
+# when it is due instead of in bursts of five. Without the privilege the FIFO request is
+# refused and noted in the node logs; the figures then say so by themselves.
+PROFILES = {'default': dict(control_nice=None, control_rt=0, plant_tick=None),
+            'realtime': dict(control_nice=None, control_rt=50, plant_tick=0.001)}
+
+
+def measure(control_nice=None, control_rt=0, plant_tick=None) -> dict:
     from e2e_support import run_mission
     d = tempfile.mkdtemp(prefix='mosts-bench-graph-')
     t0 = time.monotonic()
     # wall clock (no /clock) so receive times and loop periods are real time
     r = run_mission(d, hardware='sim', use_sim_time=False, timeout=150.0,
-                    control_nice=args.control_nice)
+                    control_nice=control_nice, control_rt_priority=control_rt,
+                    extra_params=({} if plant_tick is None else
+                                  {'plant': {'tick_period': plant_tick}}))
     wall = time.monotonic() - t0
     from pathlib import Path
     from rosbags.highlevel import AnyReader
     periods, states, cmds = [], [], []
+    legs = {}                   # diagnostics key -> value, the last of each node
     with AnyReader([Path(r.bag)]) as reader:
         conns = [c for c in reader.connections if c.topic in
-                 ('/shift_controller/status', '/scvt/state', '/scvt/shift_command')]
+                 ('/shift_controller/status', '/scvt/state', '/scvt/shift_command',
+                  '/diagnostics')]
         for c, t, raw in reader.messages(connections=conns):
-            if c.topic == '/shift_controller/status':
+            if c.topic == '/diagnostics':
+                for st in reader.deserialize(raw, c.msgtype).status:
+                    for kv in st.values:
+                        if kv.key.startswith(('state_age_', 'command_age_')):
+                            legs[kv.key] = kv.value
+            elif c.topic == '/shift_controller/status':
                 m = reader.deserialize(raw, c.msgtype)
                 if np.isfinite(m.loop_period):
                     periods.append(m.loop_period)
@@ -65,18 +90,49 @@ def main(argv=None) -> int:
         'shift_loop_period_p99_ms': float(np.percentile(periods, 99) * 1e3),
         'shift_loop_share_within_1.1ms': float(np.mean(periods <= 1.1e-3)),
         'shift_loop_rate_hz': float(1.0 / np.mean(periods)),
-        'state_to_command_latency_median_ms': float(np.median(lat) * 1e3),
-        'state_to_command_latency_p99_ms': float(np.percentile(lat, 99) * 1e3),
+        'state_age_at_decision_median_ms': _f(legs.get('state_age_median_ms')),
+        'state_age_at_decision_p99_ms': _f(legs.get('state_age_p99_ms')),
+        'command_age_at_plant_median_ms': _f(legs.get('command_age_median_ms')),
+        'command_age_at_plant_p99_ms': _f(legs.get('command_age_p99_ms')),
+        'state_to_plant_p99_sum_ms': (_f(legs.get('state_age_p99_ms'))
+                                      + _f(legs.get('command_age_p99_ms'))),
+        'recorder_state_to_command_median_ms': float(np.median(lat) * 1e3),
+        'recorder_state_to_command_p99_ms': float(np.percentile(lat, 99) * 1e3),
         'mission_elapsed_s': float(r.outcome.elapsed) if r.outcome else None,
         'graph_wall_s': wall,
         'energy_report_s': float(r.report.get('elapsed_s', float('nan'))),
     }
-    if args.json:
-        print(json.dumps(out))
+    out['profile'] = dict(control_nice=control_nice, control_rt_priority=control_rt,
+                          plant_tick_period=plant_tick)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--json', action='store_true')
+    ap.add_argument('--profile', choices=[*PROFILES, 'both'], default='both',
+                    help='default, realtime or both (default)')
+    ap.add_argument('--control-nice', type=int, default=None,
+                    help='one custom run: nice value of the control path (GraphOptions: -10)')
+    ap.add_argument('--control-rt', type=int, default=None, metavar='PRIORITY',
+                    help='one custom run: SCHED_FIFO priority of the control path (1..99)')
+    ap.add_argument('--plant-tick', type=float, default=None, metavar='SECONDS',
+                    help="one custom run: the plant's timer period (config/plant.yaml: 5 ms)")
+    args = ap.parse_args(argv)
+    if any(v is not None for v in (args.control_nice, args.control_rt, args.plant_tick)):
+        runs = {'custom': dict(control_nice=args.control_nice, control_rt=args.control_rt or 0,
+                               plant_tick=args.plant_tick)}
     else:
-        for k, v in out.items():
-            print(f'{k}: {v}')
-    return 0 if out['mission_success'] else 1
+        runs = PROFILES if args.profile == 'both' else {args.profile: PROFILES[args.profile]}
+    results = {name: measure(**kw) for name, kw in runs.items()}
+    if args.json:
+        print(json.dumps(results))
+    else:
+        for name, out in results.items():
+            print(f'== {name} ==')
+            for k, v in out.items():
+                print(f'{k}: {v}')
+    return 0 if all(o['mission_success'] for o in results.values()) else 1
 
 
 if __name__ == '__main__':

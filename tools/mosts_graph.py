@@ -53,6 +53,10 @@ class GraphOptions:
     # controller): on a loaded machine they get the CPU first, as a robot would run them
     # (nice/chrt). Negative values need CAP_SYS_NICE; without it they run at 0. 0 = off.
     control_nice: int = -10
+    # SCHED_FIFO priority of the same processes (1..99; 0 = off, the default): the
+    # real-time setting of a robot's control loop. Off in the tests: a FIFO process that
+    # spins would starve the rest of a 2-core machine. tools/bench_graph.py --control-rt.
+    control_rt_priority: int = 0
     record: bool = True
     bag: str = ''
     log_dir: str = ''
@@ -80,9 +84,11 @@ class Graph:
     CONTROL_PATH = ('plant', 'mcu_emulator', 'driver', 'shift_controller')
 
     def _start(self, name, package, executable, args):
-        nice = self.opts.control_nice if name in self.CONTROL_PATH else 0
-        self.procs[name] = NodeProcess(package, executable, args, domain_id=self.domain_id,
-                                       log_dir=self.log_dir, name=name, nice=nice)
+        control = name in self.CONTROL_PATH
+        self.procs[name] = NodeProcess(
+            package, executable, args, domain_id=self.domain_id, log_dir=self.log_dir,
+            name=name, nice=self.opts.control_nice if control else 0,
+            rt_priority=self.opts.control_rt_priority if control else 0)
         return self.procs[name]
 
     def start_hardware_interface(self):

@@ -90,6 +90,19 @@ def _renice(nice: int) -> None:
         os.write(2, f'note: nice {nice} refused ({exc.strerror}); normal priority\n'.encode())
 
 
+def _set_priority(nice: int, rt_priority: int) -> None:
+    """In the child before exec: the nice value and/or SCHED_FIFO priority (inherited by
+    every thread the node starts), or say why not (stderr = log)."""
+    if nice:
+        _renice(nice)
+    if rt_priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(rt_priority))
+        except OSError as exc:
+            os.write(2, f'note: SCHED_FIFO {rt_priority} refused ({exc.strerror}); '
+                        'normal scheduling\n'.encode())
+
+
 class NodeProcess:
     """A node executable run as its own process; output goes to a log file.
 
@@ -100,9 +113,12 @@ class NodeProcess:
 
     def __init__(self, package: str, executable: str, args: Sequence[str] = (),
                  domain_id: int | None = None, env: dict | None = None,
-                 log_dir: str | None = None, name: str | None = None, nice: int = 0):
+                 log_dir: str | None = None, name: str | None = None, nice: int = 0,
+                 rt_priority: int = 0):
         """``nice`` != 0 runs the process at that nice value (every thread inherits it; a
-        negative value needs CAP_SYS_NICE and falls back to 0, with a note in the log)."""
+        negative value needs CAP_SYS_NICE and falls back to 0, with a note in the log).
+        ``rt_priority`` 1..99 runs it SCHED_FIFO at that priority (as a robot's control
+        loop, e.g. ros2_control's); without the privilege: normal scheduling and a note."""
         self.package, self.executable = package, executable
         self.name = name or executable
         self.log_dir = log_dir or tempfile.mkdtemp(prefix='mosts-test-')
@@ -112,7 +128,8 @@ class NodeProcess:
         full_env = ros_env(domain_id if domain_id is not None else 0, env)
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT,
                                      env=full_env, start_new_session=True,
-                                     preexec_fn=(lambda: _renice(nice)) if nice else None)
+                                     preexec_fn=((lambda: _set_priority(nice, rt_priority))
+                                                 if nice or rt_priority else None))
 
     @property
     def pid(self) -> int:

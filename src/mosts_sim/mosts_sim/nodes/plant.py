@@ -44,6 +44,7 @@ from mosts_driver.conversion import PivotStateLatch
 from scvt_control import params as mosts_params
 from scvt_control import spin_loss as _spin_loss
 from scvt_control import vehicle as _vehicle
+from scvt_control.latency import LatencyHistogram
 from scvt_control.nodes.drain import Drain
 from scvt_control.nodes.parameters import descriptor as _descriptor
 from scvt_msgs.msg import MotorState, PivotSwitchCommand, PivotSwitchState, ScvtState, ShiftCommand
@@ -153,6 +154,9 @@ class PlantNode(Node):
         self._paused = False
         self._rejected = 0
         self._last_reject = ''
+        # age of each shift command when the plant takes it (its stamp to the plant's
+        # clock then), over the node's life: /diagnostics command_age_*
+        self._command_age = LatencyHistogram()
         self._lag_steps = 0
         self._rtf_window = (time.monotonic(), self.plant.state.t)
         self._rtf_achieved = float('nan')
@@ -255,6 +259,9 @@ class PlantNode(Node):
         self.get_logger().warning(text, throttle_duration_sec=1.0)
 
     def _on_shift(self, msg: ShiftCommand):
+        s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if s > 0.0 and not self._paused:
+            self._command_age.add(self._clock_now() - s)
         try:
             self.plant.set_shift_command(int(msg.mode), float(msg.shifting_force))
         except ValueError as exc:
@@ -291,6 +298,14 @@ class PlantNode(Node):
         return response
 
     # ---------------------------------------------------------------- simulation
+    def _clock_now(self) -> float:
+        """The plant's clock now [s]: the simulated time that is due, as a stamp would
+        read it (with publish_clock: the sim time itself)."""
+        due = self._sim_ref + (time.monotonic() - self._wall_ref) * self._v['real_time_factor']
+        if self._v['publish_clock']:
+            return due
+        return self._wall_epoch + (due - self._sim_ref) / self._v['real_time_factor']
+
     def _stamp_of(self, t_sim: float) -> TimeMsg:
         if self._v['publish_clock']:
             return _stamp(t_sim)
@@ -421,7 +436,8 @@ class PlantNode(Node):
               ('slip', str(s.slip)),
               ('traction_margin', f'{s.traction_margin:.3f}'),
               ('pivot_mode', str(s.pivot_mode)), ('energy_abs_J', f'{s.absolute_energy:.2f}'),
-              ('rejected_commands', str(self._rejected)), ('last_rejection', self._last_reject)]
+              ('rejected_commands', str(self._rejected)), ('last_rejection', self._last_reject),
+              *self._command_age.summary_ms('command_age')]
         st.values = [KeyValue(key=k, value=v) for k, v in kv]
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self._stamp_of(s.t)

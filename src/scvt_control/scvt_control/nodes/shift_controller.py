@@ -34,6 +34,7 @@ from .. import params as mosts_params
 from ..control import Gains, ShiftControlLaw, ShiftSupervisor, SupervisorState, \
     advance_reference, validate_gains
 from ..estimator import METHODS as ESTIMATOR_METHODS, ForceEstimator
+from ..latency import LatencyHistogram
 from .drain import Drain
 from .parameters import descriptor as _descriptor
 from .spin import run_node
@@ -130,6 +131,10 @@ class ShiftController(Node):
         self._state_forces = None      # finite (F_i, F_o) of the last ScvtState, or None
         self._force_source_used = 'none'
         self._stats_reset()
+        # age of the newest scvt/state at each decision (its stamp to this step's, ROS
+        # clock), over the node's life: /diagnostics state_age_*
+        self._state_stamp: float | None = None
+        self._state_age = LatencyHistogram()
         self._timer = self.create_timer(1.0 / self._rate, self._tick, clock=self._steady)
         self._diag_timer = self.create_timer(self._diag_period, self._publish_diagnostics,
                                              clock=self._steady)
@@ -229,6 +234,9 @@ class ShiftController(Node):
     def _on_state(self, msg: ScvtState) -> None:
         now = self._now()
         self._stats['state_msgs'] += 1
+        s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        if s > 0.0:
+            self._state_stamp = s
         reason = self._sup.update_state(now, msg.variator_angle, msg.variator_velocity)
         if reason:
             self._stats['rejected'] += 1
@@ -295,7 +303,10 @@ class ShiftController(Node):
         self._last_tick = now
         sup = self._sup
         decision = sup.decide(now, need_forces=True)
-        stamp = self.get_clock().now().to_msg()
+        ros_now = self.get_clock().now()
+        stamp = ros_now.to_msg()
+        if self._state_stamp is not None:
+            self._state_age.add(ros_now.nanoseconds * 1e-9 - self._state_stamp)
         cmd = ShiftCommand()
         cmd.header.stamp = stamp
         status = ShiftControllerStatus()
@@ -394,7 +405,8 @@ class ShiftController(Node):
               ('state_messages', str(st['state_msgs'])),
               ('max_abs_tracking_error', f'{st["abs_error_max"]:.6f}'),
               ('force_source', f'{self._force_source} (using {self._force_source_used})'),
-              ('k1', f'{self._gains.k1:g}'), ('k2', f'{self._gains.k2:g}')]
+              ('k1', f'{self._gains.k1:g}'), ('k2', f'{self._gains.k2:g}'),
+              *self._state_age.summary_ms('state_age')]
         ds.values = [KeyValue(key=k, value=v) for k, v in kv]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
