@@ -82,6 +82,34 @@ def ros_env(domain_id: int, extra: dict | None = None) -> dict:
     return env
 
 
+def module_ros_domain_fixture():
+    """The autouse, module-scoped pytest fixture that gives each test module its own
+    ROS_DOMAIN_ID (its attribute DOMAIN, from free_domain_id()) while it runs, restoring
+    the previous value after it. All modules are imported at collection time, so a module
+    that sets os.environ['ROS_DOMAIN_ID'] at import (or a fixture that sets it without
+    restoring it) would otherwise leave its domain in force for the rclpy contexts of
+    the modules after it. Used by the workspace's conftest.py and by each package's
+    test/conftest.py (so `colcon test`, which runs pytest in the package, gets it too).
+    """
+    import pytest  # the test-only dependency stays out of the nodes' imports
+
+    @pytest.fixture(autouse=True, scope='module')
+    def _module_ros_domain(request):
+        did = getattr(request.module, 'DOMAIN', None)
+        if did is None:
+            yield
+            return
+        old = os.environ.get('ROS_DOMAIN_ID')
+        os.environ['ROS_DOMAIN_ID'] = str(did)
+        yield
+        if old is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = old
+
+    return _module_ros_domain
+
+
 def _renice(nice: int) -> None:
     """In the child before exec: change the nice value, or say why not (stderr = log)."""
     try:
