@@ -5,9 +5,11 @@ Prints (and with --json emits) from the recorded bag:
 - the shift loop's achieved period (ShiftControllerStatus.loop_period): median, p99, and
   the share of periods within 1.1 ms, with the full graph running;
 - sensor-to-command latency across processes, in two legs the nodes measure themselves
-  (their /diagnostics, whole run; the last message in the bag): the age of the newest
-  scvt/state at each shift-controller decision (state stamp -> decision stamp), and the
-  age of each shift command when the plant takes it (decision stamp -> plant clock);
+  and report per /diagnostics period (1 s): the age of the newest scvt/state at each
+  shift-controller decision (state stamp -> decision stamp), and the age of each shift
+  command when the plant takes it (decision stamp -> plant clock); over the periods of
+  the mission (from the first to the last running mission/state): the median of the
+  periods' medians, the median and the worst of their p99s;
 - the same seen from the recorder: for each shift command, its receive time minus the
   receive time of the newest ScvtState the recorder had before it (one process, one clock;
   it adds the recorder's own scheduling, so an upper bound);
@@ -60,17 +62,21 @@ def measure(control_nice=None, control_rt=0, plant_tick=None) -> dict:
     from pathlib import Path
     from rosbags.highlevel import AnyReader
     periods, states, cmds = [], [], []
-    legs = {}                   # diagnostics key -> value, the last of each node
+    legs = {}                   # diagnostics key -> [(receive time, value)]
+    running = []                # receive times of mission/state while a segment runs
     with AnyReader([Path(r.bag)]) as reader:
         conns = [c for c in reader.connections if c.topic in
                  ('/shift_controller/status', '/scvt/state', '/scvt/shift_command',
-                  '/diagnostics')]
+                  '/diagnostics', '/mission/state')]
         for c, t, raw in reader.messages(connections=conns):
             if c.topic == '/diagnostics':
                 for st in reader.deserialize(raw, c.msgtype).status:
                     for kv in st.values:
                         if kv.key.startswith(('state_age_', 'command_age_')):
-                            legs[kv.key] = kv.value
+                            legs.setdefault(kv.key, []).append((t * 1e-9, _f(kv.value)))
+            elif c.topic == '/mission/state':
+                if reader.deserialize(raw, c.msgtype).segment_type in _RUNNING:
+                    running.append(t * 1e-9)
             elif c.topic == '/shift_controller/status':
                 m = reader.deserialize(raw, c.msgtype)
                 if np.isfinite(m.loop_period):
@@ -90,12 +96,7 @@ def measure(control_nice=None, control_rt=0, plant_tick=None) -> dict:
         'shift_loop_period_p99_ms': float(np.percentile(periods, 99) * 1e3),
         'shift_loop_share_within_1.1ms': float(np.mean(periods <= 1.1e-3)),
         'shift_loop_rate_hz': float(1.0 / np.mean(periods)),
-        'state_age_at_decision_median_ms': _f(legs.get('state_age_median_ms')),
-        'state_age_at_decision_p99_ms': _f(legs.get('state_age_p99_ms')),
-        'command_age_at_plant_median_ms': _f(legs.get('command_age_median_ms')),
-        'command_age_at_plant_p99_ms': _f(legs.get('command_age_p99_ms')),
-        'state_to_plant_p99_sum_ms': (_f(legs.get('state_age_p99_ms'))
-                                      + _f(legs.get('command_age_p99_ms'))),
+        **_legs(legs, running),
         'recorder_state_to_command_median_ms': float(np.median(lat) * 1e3),
         'recorder_state_to_command_p99_ms': float(np.percentile(lat, 99) * 1e3),
         'mission_elapsed_s': float(r.outcome.elapsed) if r.outcome else None,
@@ -104,6 +105,29 @@ def measure(control_nice=None, control_rt=0, plant_tick=None) -> dict:
     }
     out['profile'] = dict(control_nice=control_nice, control_rt_priority=control_rt,
                           plant_tick_period=plant_tick)
+    return out
+
+
+_RUNNING = (1, 2, 3, 4)        # MissionState.SEGMENT_STRAIGHT .. SWITCH_TO_DRIVE
+
+
+def _legs(legs: dict, running: list) -> dict:
+    """The two latency legs over the diagnostics periods that end inside the mission."""
+    t0, t1 = (min(running), max(running)) if running else (np.inf, -np.inf)
+
+    def within(key):
+        v = np.asarray([x for t, x in legs.get(key, []) if t0 < t <= t1 and np.isfinite(x)])
+        return v if v.size else np.asarray([np.nan])
+    out = {}
+    for leg, name in (('state_age', 'state_age_at_decision'),
+                      ('command_age', 'command_age_at_plant')):
+        p99 = within(f'{leg}_p99_ms')
+        out[f'{name}_median_ms'] = float(np.median(within(f'{leg}_median_ms')))
+        out[f'{name}_p99_ms'] = float(np.median(p99))
+        out[f'{name}_worst_p99_ms'] = float(np.max(p99))
+        out[f'{name}_periods'] = int(np.isfinite(p99).sum())
+    out['state_to_plant_p99_sum_ms'] = (out['state_age_at_decision_p99_ms']
+                                        + out['command_age_at_plant_p99_ms'])
     return out
 
 

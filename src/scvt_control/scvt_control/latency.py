@@ -2,8 +2,8 @@
 
 A node adds one latency per control step (the age of the sensor sample a decision used,
 the age of a command when the plant applies it) at the cost of one division and one
-increment, and reports percentiles over its whole run in /diagnostics, so a benchmark can
-read them from the bag without any stamp the messages do not carry.
+increment, and reports percentiles per diagnostics period in /diagnostics (then resets),
+so a benchmark can read them from the bag without any stamp the messages do not carry.
 """
 from __future__ import annotations
 

@@ -155,7 +155,7 @@ class PlantNode(Node):
         self._rejected = 0
         self._last_reject = ''
         # age of each shift command when the plant takes it (its stamp to the plant's
-        # clock then), over the node's life: /diagnostics command_age_*
+        # clock then), per diagnostics period: /diagnostics command_age_*
         self._command_age = LatencyHistogram()
         self._lag_steps = 0
         self._rtf_window = (time.monotonic(), self.plant.state.t)
@@ -442,6 +442,7 @@ class PlantNode(Node):
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = self._stamp_of(s.t)
         self._pub_diag.publish(arr)
+        self._command_age.reset()
 
 
 def main(args=None):

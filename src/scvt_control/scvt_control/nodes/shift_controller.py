@@ -132,7 +132,7 @@ class ShiftController(Node):
         self._force_source_used = 'none'
         self._stats_reset()
         # age of the newest scvt/state at each decision (its stamp to this step's, ROS
-        # clock), over the node's life: /diagnostics state_age_*
+        # clock), per diagnostics period: /diagnostics state_age_*
         self._state_stamp: float | None = None
         self._state_age = LatencyHistogram()
         self._timer = self.create_timer(1.0 / self._rate, self._tick, clock=self._steady)
@@ -412,6 +412,7 @@ class ShiftController(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [ds]
         self._diag_pub.publish(arr)
+        self._state_age.reset()
         last_reason, last_state = st['last_reason'], st['last_state']
         self._stats_reset()
         self._stats['last_reason'], self._stats['last_state'] = last_reason, last_state
