@@ -25,10 +25,12 @@ variator_planner:
     # Fail the mission when the pivot switch has not confirmed this long after the
     # planned switch period (the sequencer's own switch_timeout is 4 s).
     switch_wait_timeout: 3.0      # [s]
-    # switch_mode is requested this long into each switch period (the reference is at
-    # neutral from its start; the wheels need a moment to stop): part of the 2 s period.
-    # Kept short: the plant's swing alone takes pivot.switch_time (2 s), so every
-    # overhead here (and the sequencer's stop_settle_time) makes the plan clock wait.
+    # switch_mode is requested once the wheels have been settled (output shafts slower
+    # than switch_speed, the run or turn within its tolerance) this long without a break,
+    # and not before this long into the switch period: one low reading of a quantised
+    # speed while the wheels still turn is not a stop. Kept short: the plant's swing
+    # alone takes pivot.switch_time (2 s), so every overhead here (and the sequencer's
+    # stop_settle_time) makes the plan clock wait.
     switch_settle: 0.05           # [s]
     server_timeout: 5.0           # wait for switch_mode (pivot_sequencer) [s]
     # The plan is a feed-forward; the rotation the wheels really made in the current run
@@ -58,6 +60,11 @@ variator_planner:
     # output shaft, a dead band in which position_gain alone stalls ~0.06 rad short.
     # 1 1/s^2 = position_gain^2 / 4: critically damped on the wheel angle.
     closing_integral_gain: 1.0    # [1/s^2]
+    # A run or turn this far off its plan is a runaway (seen on a loaded machine in HIL:
+    # the variator at its stops, the wheels 50-100 rad past the run's end with the
+    # correction at its limit): the mission stops as on a cancel. 10 rad of wheel =
+    # 0.8 m at the rim; the normal lag and overshoot stay below 1 rad.
+    max_position_error: 10.0      # [rad]
     speed_source: motor           # motor (motor/state speed) | scvt (scvt/state input_speed)
     load_model: paper             # paper (2.5215 Nm) | rolling
     # The paper's simulation has no motor friction; the hardware has ~0.066 Nm

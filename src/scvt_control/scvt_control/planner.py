@@ -721,6 +721,8 @@ class MissionRunner:
       limit), so that a dead band of the drive (the variator angle
       sensor's resolution on the robot: one count 0.38 mrad = ~0.3 rad/s of output
       shaft) cannot leave a residual k e the wheels no longer follow.
+    - A run or turn more than ``max_position_error`` [rad of wheel] off its plan (a
+      runaway the correction cannot take back) stops the mission as a cancel does.
     - ``cancel`` (or a stale motor speed, ``motor_timeout``) ramps the wheel speed to zero
       with a sine-shaped deceleration (``stop_accel`` [m/s^2] at the rim), then regulates
       theta = 0: it never leaves the variator mid-ratio.
@@ -732,7 +734,7 @@ class MissionRunner:
                  position_gain: float = 0.0, max_correction: float = 0.25,
                  switch_speed: float = math.inf, position_tolerance: float = 0.05,
                  heading_tolerance: float | None = None,
-                 closing_integral_gain: float = 0.0):
+                 closing_integral_gain: float = 0.0, max_position_error: float = math.inf):
         self.plan = plan
         self.p = plan.params
         self.pred = predictor or MotorSpeedPredictor(plan.params)
@@ -766,6 +768,7 @@ class MissionRunner:
                                abs(vehicle.pivot_wheel_angle(float(heading_tolerance),
                                                              self.p.vehicle)))
         self.closing_integral_gain = float(closing_integral_gain)
+        self.max_position_error = float(max_position_error)
         self._closing_int = 0.0                 # integral of the residual while closing [rad s]
         self._pos_seg: Optional[int] = None     # run or turn the feedback belongs to
         # planned (drive, pivot) coordinate at the start of each run or turn [rad]
@@ -977,6 +980,14 @@ class MissionRunner:
                                  success=True, message='mission complete', smp=last)
         smp = plan.sample(tau, prediction=False)
         ws = self._position_feedback(seg, smp, dt)
+        if abs(self.position_error) > self.max_position_error:
+            # a runaway (the variator at its stops, slipping contacts): the correction
+            # is not getting the wheels back; stop instead of driving on
+            self.cancel(now, f'{seg.label}: wheels {self.position_error:+.2f} rad of wheel '
+                             f'rotation off the plan (more than max_position_error '
+                             f'{self.max_position_error:g} rad)')
+            self._stop = self._stop[:6] + (False,)
+            return self._step_stop(now, dt)
         (th, thd, thdd), wm = self._reference(now, dt, ws, smp.wheel_accel,
                                               smp.wheel_jerk, smp.mode)
         return RunnerOutput(self.phase, True, th, thd, thdd, seg.index, seg.type, seg.label,

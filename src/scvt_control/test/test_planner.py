@@ -616,3 +616,27 @@ def test_one_slow_reading_of_turning_wheels_is_not_settled(plan):
         rig.r.observe_wheels(rig.now, w, w)
     assert requests, 'never requested'
     assert requests[0] == pytest.approx(stop_at + 0.05, abs=3e-3)
+
+
+def test_a_runaway_stops_the_mission(plan):
+    """Wheels that turn at three times the reference (a stand-in for the variator at its
+    stops) leave the plan further and further behind them: past max_position_error the
+    mission stops as on a cancel (ramp to neutral, failed), it does not drive on."""
+    G = PARAMS.vehicle.wheel_gear_ratio
+    rig = RunnerRig(plan, position_gain=2.0, switch_speed=0.5, max_position_error=10.0)
+    angle = 0.0
+    o = None
+    for _ in range(20000):
+        o = rig.tick(1, 1e-3, on_switch=_ok)
+        if o.finished:
+            break
+        w = 3.0 * o.wheel_speed
+        angle += w * 1e-3
+        rig.r.observe_wheel_positions(angle, angle)
+        rig.r.observe_wheels(rig.now, w * G, w * G)
+    assert o.finished and not o.success and o.phase == 'failed'
+    assert 'max_position_error' in o.message and 'run 1' in o.message
+    assert not o.track and o.theta_d == 0.0
+    stopping = [x for x in rig.outs if x.phase == 'stopping']
+    assert stopping, 'no stop ramp'
+    assert angle < plan.segments[0].wheel_angle * 1.5      # stopped well before 3x the run

@@ -64,8 +64,9 @@ NODE_PARAMETERS = {
                    (0.01, 20.0)),
     'switch_wait_timeout': (3.0, 'fail when the pivot switch has not confirmed this long '
                                  'after the planned switch period [s]', (0.0, 60.0)),
-    'switch_settle': (0.05, 'switch_mode is requested this long into a switch period, once '
-                           'the wheels have stopped at neutral [s]', (0.0, 10.0)),
+    'switch_settle': (0.05, 'switch_mode is requested once the wheels have been settled '
+                            '(slow, within tolerance) this long without a break [s]',
+                      (0.0, 10.0)),
     'server_timeout': (5.0, 'wait for the switch_mode server [s]', (0.0, 60.0)),
     'position_gain': (2.0, 'wheel-rotation feedback: reference wheel speed = plan + gain * '
                            '(planned - measured rotation in the current run or turn) [1/s]; '
@@ -76,6 +77,9 @@ NODE_PARAMETERS = {
                                  'within this wheel rotation of the plan [rad]', (0.0, 10.0)),
     'heading_tolerance': (0.008, '...and until the turn before it is within this heading of '
                                  'the plan [rad]', (0.0, 1.0)),
+    'max_position_error': (10.0, 'stop the mission (as a cancel) when a run or turn is '
+                                 'more than this wheel rotation off its plan: a runaway '
+                                 'guard, not a tolerance [rad]', (0.1, 1000.0)),
     'closing_integral_gain': (1.0, 'integral gain of that correction while a run or turn '
                                    'is closed in the switch period after it, wheels nearly '
                                    'standing (a dead band of the drive) [1/s^2]; 0 = P only',
@@ -203,6 +207,7 @@ class VariatorPlanner(Node):
         self._position_tolerance = float(v['position_tolerance'])
         self._closing_integral_gain = float(v['closing_integral_gain'])
         self._heading_tolerance = float(v['heading_tolerance'])
+        self._max_position_error = float(v['max_position_error'])
         self._server_timeout = float(v['server_timeout'])
         self._speed_source = v['speed_source']
         self._load_model = v['load_model']
@@ -498,6 +503,7 @@ class VariatorPlanner(Node):
                                    switch_speed=self._switch_speed,
                                    position_tolerance=self._position_tolerance,
                                    heading_tolerance=self._heading_tolerance,
+                                   max_position_error=self._max_position_error,
                                    closing_integral_gain=self._closing_integral_gain)
             with self._lock:
                 ps = self._pivot_state
