@@ -4,6 +4,13 @@
 shift_controller:
   ros__parameters:
     rate: 1000.0                  # control loop rate [Hz] (steady-clock timer)
+    # 'timer': a step every 1/rate on its own timer (the state used is 0-1 period old:
+    # the phase between the plant's loop and this one). 'state': a step as each
+    # scvt/state arrives (one executor callback per state, ~0.1 ms of CPU; a timer at
+    # rate/10 steps when states stop, so a stale feed still gets HOLD). 'state' suits a
+    # plant or driver that publishes each sample when due (the realtime bench profile);
+    # with the plant's default 5-step bursts it would step five times per burst.
+    trigger: timer
     # Gains of e'' + k2 e' + k1 e = 0 (eq. 27-28). Table 1 case A (the paper's choice):
     # k1 = 100, k2 = 20 (omega_n = 10 rad/s, zeta = 1). Case B: k1 = 50, k2 = 14.142.
     # Changeable at run time; unstable (k1 <= 0 or k2 <= 0) or too fast for the loop

@@ -45,19 +45,22 @@ def _f(text) -> float:
 # priority for its loop) and the plant ticking every 1 ms step, so each state goes out
 # when it is due instead of in bursts of five. Without the privilege the FIFO request is
 # refused and noted in the node logs; the figures then say so by themselves.
-PROFILES = {'default': dict(control_nice=None, control_rt=0, plant_tick=None),
-            'realtime': dict(control_nice=None, control_rt=50, plant_tick=0.001)}
+PROFILES = {'default': dict(control_nice=None, control_rt=0, plant_tick=None, trigger=None),
+            'realtime': dict(control_nice=None, control_rt=50, plant_tick=0.001,
+                             trigger='state')}
 
 
-def measure(control_nice=None, control_rt=0, plant_tick=None) -> dict:
+def measure(control_nice=None, control_rt=0, plant_tick=None, trigger=None) -> dict:
     from e2e_support import run_mission
     d = tempfile.mkdtemp(prefix='mosts-bench-graph-')
     t0 = time.monotonic()
     # wall clock (no /clock) so receive times and loop periods are real time
     r = run_mission(d, hardware='sim', use_sim_time=False, timeout=150.0,
                     control_nice=control_nice, control_rt_priority=control_rt,
-                    extra_params=({} if plant_tick is None else
-                                  {'plant': {'tick_period': plant_tick}}))
+                    extra_params={**({} if plant_tick is None else
+                                     {'plant': {'tick_period': plant_tick}}),
+                                  **({} if trigger is None else
+                                     {'shift_controller': {'trigger': trigger}})})
     wall = time.monotonic() - t0
     from pathlib import Path
     from rosbags.highlevel import AnyReader
@@ -104,7 +107,7 @@ def measure(control_nice=None, control_rt=0, plant_tick=None) -> dict:
         'energy_report_s': float(r.report.get('elapsed_s', float('nan'))),
     }
     out['profile'] = dict(control_nice=control_nice, control_rt_priority=control_rt,
-                          plant_tick_period=plant_tick)
+                          plant_tick_period=plant_tick, controller_trigger=trigger)
     return out
 
 
@@ -142,10 +145,13 @@ def main(argv=None) -> int:
                     help='one custom run: SCHED_FIFO priority of the control path (1..99)')
     ap.add_argument('--plant-tick', type=float, default=None, metavar='SECONDS',
                     help="one custom run: the plant's timer period (config/plant.yaml: 5 ms)")
+    ap.add_argument('--trigger', choices=('timer', 'state'), default=None,
+                    help="one custom run: the shift controller's trigger")
     args = ap.parse_args(argv)
-    if any(v is not None for v in (args.control_nice, args.control_rt, args.plant_tick)):
+    if any(v is not None for v in (args.control_nice, args.control_rt, args.plant_tick,
+                                   args.trigger)):
         runs = {'custom': dict(control_nice=args.control_nice, control_rt=args.control_rt or 0,
-                               plant_tick=args.plant_tick)}
+                               plant_tick=args.plant_tick, trigger=args.trigger)}
     else:
         runs = PROFILES if args.profile == 'both' else {args.profile: PROFILES[args.profile]}
     results = {name: measure(**kw) for name, kw in runs.items()}

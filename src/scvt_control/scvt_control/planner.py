@@ -721,8 +721,9 @@ class MissionRunner:
       limit), so that a dead band of the drive (the variator angle
       sensor's resolution on the robot: one count 0.38 mrad = ~0.3 rad/s of output
       shaft) cannot leave a residual k e the wheels no longer follow.
-    - A run or turn more than ``max_position_error`` [rad of wheel] off its plan (a
-      runaway the correction cannot take back) stops the mission as a cancel does.
+    - With the feedback on, a run or turn more than ``max_position_error`` [rad of
+      wheel] off its plan (a runaway the correction cannot take back) stops the mission
+      as a cancel does (without it, position_gain 0, nothing is measured against).
     - ``cancel`` (or a stale motor speed, ``motor_timeout``) ramps the wheel speed to zero
       with a sine-shaped deceleration (``stop_accel`` [m/s^2] at the rim), then regulates
       theta = 0: it never leaves the variator mid-ratio.
@@ -980,7 +981,7 @@ class MissionRunner:
                                  success=True, message='mission complete', smp=last)
         smp = plan.sample(tau, prediction=False)
         ws = self._position_feedback(seg, smp, dt)
-        if abs(self.position_error) > self.max_position_error:
+        if self.position_gain > 0.0 and abs(self.position_error) > self.max_position_error:
             # a runaway (the variator at its stops, slipping contacts): the correction
             # is not getting the wheels back; stop instead of driving on
             self.cancel(now, f'{seg.label}: wheels {self.position_error:+.2f} rad of wheel '

@@ -640,3 +640,11 @@ def test_a_runaway_stops_the_mission(plan):
     stopping = [x for x in rig.outs if x.phase == 'stopping']
     assert stopping, 'no stop ramp'
     assert angle < plan.segments[0].wheel_angle * 1.5      # stopped well before 3x the run
+
+
+def test_without_feedback_no_runaway_guard(plan):
+    """position_gain 0 (pure feed-forward, no wheel measurement): the guard has nothing to
+    measure against and the plan runs to its end."""
+    rig = RunnerRig(plan, position_gain=0.0, max_position_error=1.0)
+    o = rig.tick(30000, on_switch=_ok)
+    assert o.finished and o.success, o.message

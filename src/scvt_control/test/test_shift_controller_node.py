@@ -405,6 +405,36 @@ def test_estimated_forces_gains_and_hold_service(ros):
     assert rc == 0 and 'Traceback' not in _log(ctrl), _log(ctrl)
 
 
+def test_state_triggered_steps_and_watchdog_hold(ros):
+    """trigger 'state': a step per scvt/state as it arrives (here the lockstep plant's
+    ping-pong: the plant steps on each command, the controller on each state), and the
+    loop converges as the timer's does; when the states stop, its rate/10 watchdog timer
+    still commands HOLD and reports STALE. The trigger is fixed at start."""
+    ros.state = ros.status = None
+    ctrl = _controller(['-p', 'shift_controller:force_source:=state',
+                        '-p', 'shift_controller:trigger:=state'], name='ctrl_state')
+    plant, plog = _start_plant(['--theta0', '0.3', '--fi', '1.0', '--fo', '1.0'], ctrl.log_dir)
+    try:
+        assert ctrl.wait_for_output('(state-triggered)', 20), ctrl.output()
+        assert ros.wait(lambda pr: pr.state is not None, 20), 'no plant state'
+        assert ros.regulate(0.5), f'{ros.state}\n{ros.status}\n{_log(ctrl)}'
+        assert ros.status.loop_period > 0 and abs(ros.status.tracking_error) < 5e-3
+        req = SetParameters.Request()
+        req.parameters = [Parameter(name='trigger', value=ParameterValue(
+            type=ParameterType.PARAMETER_STRING, string_value='timer'))]
+        res = ros.call(ros.params, req).results[0]
+        assert not res.successful and 'fixed' in res.reason
+        assert _stop(plant, plog) is not None
+        assert ros.wait(lambda pr: pr.status.state == ShiftControllerStatus.STATE_STALE, 10)
+        time.sleep(0.2)
+        with ros.lock:
+            assert ros.cmds[-1][1] == ShiftCommand.MODE_HOLD
+    finally:
+        _stop(plant, plog)
+        rc = ctrl.stop()
+    assert rc == 0 and 'Traceback' not in _log(ctrl), _log(ctrl)
+
+
 def test_sigterm_exits_cleanly():
     ctrl = _controller(name='ctrl_sigterm')
     try:

@@ -44,6 +44,10 @@ FORCE_SOURCES = ('estimate', 'state')
 # name: (default, description, range (lo, hi) or None, type)
 NODE_PARAMETERS = {
     'rate': (1000.0, 'control loop rate [Hz] (steady-clock timer)', (10.0, 5000.0)),
+    'trigger': ('timer', "what starts a control step: 'timer' (a steady-clock timer at "
+                         "rate) or 'state' (each scvt/state as it arrives: no phase "
+                         "between two free-running 1 kHz loops; a timer at rate/10 "
+                         "steps when states stop, for HOLD); fixed at start", None),
     'k1': (100.0, 'position gain k1 = omega_n^2 of e" + k2 e\' + k1 e = 0 [1/s^2] '
                   '(Table 1 case A 100, case B 50)', (0.0, 1.0e6)),
     'k2': (20.0, 'velocity gain k2 = 2 zeta omega_n [1/s] (case A 20, case B 14.142)',
@@ -116,7 +120,12 @@ class ShiftController(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # 1 kHz inputs are taken in batches at the start of each control tick (drain.py)
         self._rx = Drain(self)
-        self._rx.subscribe(ScvtState, 'scvt/state', self._on_state, qos_profile_sensor_data)
+        if self._trigger == 'state':     # an executor callback per state: the step follows it
+            self.create_subscription(ScvtState, 'scvt/state', self._on_state_step,
+                                     qos_profile_sensor_data)
+        else:
+            self._rx.subscribe(ScvtState, 'scvt/state', self._on_state,
+                               qos_profile_sensor_data)
         self._rx.subscribe(MotorState, 'motor/state', self._on_motor, qos_profile_sensor_data)
         self._rx.subscribe(ShiftReference, 'scvt/shift_reference', self._on_reference,
                            QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
@@ -135,11 +144,12 @@ class ShiftController(Node):
         # clock), per diagnostics period: /diagnostics state_age_*
         self._state_stamp: float | None = None
         self._state_age = LatencyHistogram()
-        self._timer = self.create_timer(1.0 / self._rate, self._tick, clock=self._steady)
+        self._timer = self._make_timer()
         self._diag_timer = self.create_timer(self._diag_period, self._publish_diagnostics,
                                              clock=self._steady)
         self.get_logger().info(
-            f'shift_controller running at {self._rate:g} Hz, k1={self._gains.k1:g}, '
+            f'shift_controller running at {self._rate:g} Hz ({self._trigger}-triggered), '
+            f'k1={self._gains.k1:g}, '
             f'k2={self._gains.k2:g}, force_source={self._force_source}')
 
     # -- configuration -----------------------------------------------------------------
@@ -155,6 +165,10 @@ class ShiftController(Node):
             x = v[name]
             if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
                 return f'{name} must be a finite number, got {x!r}'
+        if v['trigger'] not in ('timer', 'state'):
+            return f"trigger must be 'timer' or 'state', got {v['trigger']!r}"
+        if not initial and v['trigger'] != self._trigger:
+            return 'trigger is fixed at start'
         if v['force_source'] not in FORCE_SOURCES:
             return f"force_source must be one of {FORCE_SOURCES}, got {v['force_source']!r}"
         if v['estimator.method'] not in ESTIMATOR_METHODS:
@@ -197,11 +211,18 @@ class ShiftController(Node):
         self._diag_period = float(v['diagnostics_period'])
         old_rate = getattr(self, '_rate', None)
         self._rate = rate
+        self._trigger = v['trigger']
         if not initial and old_rate != rate:
             self._timer.cancel()
             self.destroy_timer(self._timer)
-            self._timer = self.create_timer(1.0 / rate, self._tick, clock=self._steady)
+            self._timer = self._make_timer()
         return None
+
+    def _make_timer(self):
+        if self._trigger == 'state':
+            return self.create_timer(10.0 / self._rate, self._watchdog_tick,
+                                     clock=self._steady)
+        return self.create_timer(1.0 / self._rate, self._tick, clock=self._steady)
 
     def _on_set_parameters(self, changes):
         values = {n: self.get_parameter(n).value for n in
@@ -252,6 +273,17 @@ class ShiftController(Node):
         if self._force_source == 'state' and self._state_forces is not None:
             self._sup.update_forces(now, fi, fo)
             self._force_source_used = 'state'
+
+    def _on_state_step(self, msg: ScvtState) -> None:
+        """trigger 'state': the state, then the step that uses it."""
+        self._on_state(msg)
+        self._tick()
+
+    def _watchdog_tick(self) -> None:
+        """trigger 'state': step without a state when none came for two periods, so the
+        supervisor commands HOLD on a stale feed as the timer would."""
+        if self._last_tick is None or self._now() - self._last_tick > 2.0 / self._rate:
+            self._tick()
 
     def _on_motor(self, msg: MotorState) -> None:
         now = self._now()
