@@ -42,9 +42,13 @@ class Watch:
         self.node.create_subscription(ScvtState, 'scvt/state',
                                       lambda m: self.states.append((time.monotonic(), m)),
                                       qos_profile_sensor_data)
+        # 5 s of 1 kHz commands: this Python process lags by up to a second on a loaded
+        # machine (DDS keeps receiving meanwhile); with 100 a CI run lost the first second
+        # of the HOLD after a kill and read it as 'FORCE commanded after the plant died'
         self.node.create_subscription(ShiftCommand, 'scvt/shift_command',
                                       lambda m: self.cmds.append((time.monotonic(), m)),
-                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
+                                      QoSProfile(depth=5000,
+                                                 reliability=ReliabilityPolicy.RELIABLE))
         self.node.create_subscription(ShiftControllerStatus, 'shift_controller/status',
                                       lambda m: self.status.append((time.monotonic(), m)),
                                       qos_profile_sensor_data)

@@ -82,12 +82,17 @@ class Graph:
         return dict(self.opts.extra_params.get(name, {}))
 
     CONTROL_PATH = ('plant', 'mcu_emulator', 'driver', 'shift_controller')
+    # the planner feeds the controller (reference stale after 100 ms: HOLD) and watches
+    # the motor speed (stale after 0.2 s: the mission stops): at normal priority beside a
+    # nice -10 control path, a slowed shared machine starved it for 100-200 ms (a CI-like
+    # run failed 'motor speed stale'). Nice only: not SCHED_FIFO (a 4-thread node).
+    NICE_ONLY = ('variator_planner',)
 
     def _start(self, name, package, executable, args):
         control = name in self.CONTROL_PATH
         self.procs[name] = NodeProcess(
             package, executable, args, domain_id=self.domain_id, log_dir=self.log_dir,
-            name=name, nice=self.opts.control_nice if control else 0,
+            name=name, nice=self.opts.control_nice if control or name in self.NICE_ONLY else 0,
             rt_priority=self.opts.control_rt_priority if control else 0)
         return self.procs[name]
 
