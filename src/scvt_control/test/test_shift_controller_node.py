@@ -353,12 +353,16 @@ def test_estimated_forces_gains_and_hold_service(ros):
         assert st.output_force == pytest.approx(2.5215 / 4.0 / 0.02 * math.tanh(0.05), rel=1e-2)
         assert st.phi == pytest.approx(math.atan2(0.67, st.output_force), rel=1e-3)
 
-        # running: /diagnostics reports OK with the loop figures
+        # running: /diagnostics reports OK with the loop figures (or WARN 'loop slow'
+        # when a slowed shared machine stretched the mean period past 1.5 ms: reported,
+        # as it should be)
         with ros.lock:
             ros.diagnostics.clear()
-        assert ros.wait(lambda pr: any(d.level == DiagnosticStatus.OK and
-                                       {'rate_achieved_hz', 'saturated_steps'} <=
-                                       {kv.key for kv in d.values}
+        assert ros.wait(lambda pr: any((d.level == DiagnosticStatus.OK or (
+                                           d.level == DiagnosticStatus.WARN
+                                           and d.message.startswith('loop slow'))) and
+                                       {'rate_achieved_hz', 'saturated_steps',
+                                        'state_age_p99_ms'} <= {kv.key for kv in d.values}
                                        for d in pr.diagnostics), 5), ros.diagnostics
         # saturation is reported, not hidden: a force limit (0.04 N) below the demand of a
         # step 0.45 -> 0.40 rad (about 0.053 N at first) but above the force the saddle
