@@ -60,10 +60,11 @@ variator_planner:
     # output shaft, a dead band in which position_gain alone stalls ~0.06 rad short.
     # 1 1/s^2 = position_gain^2 / 4: critically damped on the wheel angle.
     closing_integral_gain: 1.0    # [1/s^2]
-    # A run or turn this far off its plan is a runaway (seen on a loaded machine in HIL:
-    # the variator at its stops, the wheels 50-100 rad past the run's end with the
-    # correction at its limit): the mission stops as on a cancel. 10 rad of wheel =
-    # 0.8 m at the rim; the normal lag and overshoot stay below 1 rad.
+    # Wheels this far past the plan of a run or turn are a runaway (seen on a loaded
+    # machine in HIL: the variator at its stops, the wheels 50-100 rad past the run's end
+    # with the correction at its limit): the mission stops as on a cancel. 10 rad of
+    # wheel = 0.8 m at the rim; the normal overshoot stays below 1 rad. Behind the plan
+    # (a starved plant on the wall clock) is not a runaway: the mission is only late.
     max_position_error: 10.0      # [rad]
     speed_source: motor           # motor (motor/state speed) | scvt (scvt/state input_speed)
     load_model: paper             # paper (2.5215 Nm) | rolling

@@ -721,9 +721,10 @@ class MissionRunner:
       limit), so that a dead band of the drive (the variator angle
       sensor's resolution on the robot: one count 0.38 mrad = ~0.3 rad/s of output
       shaft) cannot leave a residual k e the wheels no longer follow.
-    - With the feedback on, a run or turn more than ``max_position_error`` [rad of
-      wheel] off its plan (a runaway the correction cannot take back) stops the mission
-      as a cancel does (without it, position_gain 0, nothing is measured against).
+    - With the feedback on, wheels more than ``max_position_error`` [rad of wheel] past
+      the plan of the run or turn (a runaway the correction cannot take back) stop the
+      mission as a cancel does (behind the plan only makes it late; without the
+      feedback, position_gain 0, nothing is measured against).
     - ``cancel`` (or a stale motor speed, ``motor_timeout``) ramps the wheel speed to zero
       with a sine-shaped deceleration (``stop_accel`` [m/s^2] at the rim), then regulates
       theta = 0: it never leaves the variator mid-ratio.
@@ -981,11 +982,11 @@ class MissionRunner:
                                  success=True, message='mission complete', smp=last)
         smp = plan.sample(tau, prediction=False)
         ws = self._position_feedback(seg, smp, dt)
-        if self.position_gain > 0.0 and abs(self.position_error) > self.max_position_error:
-            # a runaway (the variator at its stops, slipping contacts): the correction
-            # is not getting the wheels back; stop instead of driving on
-            self.cancel(now, f'{seg.label}: wheels {self.position_error:+.2f} rad of wheel '
-                             f'rotation off the plan (more than max_position_error '
+        if self._runaway(seg):
+            # the wheels ran past the plan (the variator at its stops, slipping contacts)
+            # and the correction is not getting them back: stop instead of driving on
+            self.cancel(now, f'{seg.label}: wheels {-self.position_error:+.2f} rad of wheel '
+                             f'rotation past the plan (more than max_position_error '
                              f'{self.max_position_error:g} rad)')
             self._stop = self._stop[:6] + (False,)
             return self._step_stop(now, dt)
@@ -994,6 +995,20 @@ class MissionRunner:
         return RunnerOutput(self.phase, True, th, thd, thdd, seg.index, seg.type, seg.label,
                             smp.progress, smp.distance, now - self.t0, tau, smp.mode,
                             ws, wm, request)
+
+    def _runaway(self, seg) -> bool:
+        """The wheels more than max_position_error AHEAD of the plan in the direction of
+        the run or turn being followed or closed. Behind it is not a runaway: a plant or a
+        robot that lags (a starved simulation on the wall clock) makes the mission late,
+        not unsafe, and the correction keeps pushing."""
+        if self.position_gain <= 0.0:
+            return False
+        ref = seg if seg.type in ('straight', 'pivot') else (
+            self.plan.segments[self._pos_seg] if self._pos_seg is not None else None)
+        if ref is None:
+            return False
+        ahead = -self.position_error if ref.wheel_angle >= 0.0 else self.position_error
+        return ahead > self.max_position_error
 
     def _tolerance(self, seg_index: int) -> float:
         return (self.turn_tolerance if self.plan.segments[seg_index].type == 'pivot'

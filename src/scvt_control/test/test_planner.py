@@ -635,7 +635,7 @@ def test_a_runaway_stops_the_mission(plan):
         rig.r.observe_wheel_positions(angle, angle)
         rig.r.observe_wheels(rig.now, w * G, w * G)
     assert o.finished and not o.success and o.phase == 'failed'
-    assert 'max_position_error' in o.message and 'run 1' in o.message
+    assert 'past the plan' in o.message and 'run 1' in o.message
     assert not o.track and o.theta_d == 0.0
     stopping = [x for x in rig.outs if x.phase == 'stopping']
     assert stopping, 'no stop ramp'
@@ -648,3 +648,22 @@ def test_without_feedback_no_runaway_guard(plan):
     rig = RunnerRig(plan, position_gain=0.0, max_position_error=1.0)
     o = rig.tick(30000, on_switch=_ok)
     assert o.finished and o.success, o.message
+
+
+def test_wheels_behind_the_plan_are_not_a_runaway(plan):
+    """Wheels that make only 30 % of the reference fall far behind the plan (a starved
+    plant on the wall clock): the guard does not stop that, the mission goes on."""
+    G = PARAMS.vehicle.wheel_gear_ratio
+    rig = RunnerRig(plan, position_gain=2.0, switch_speed=0.5, max_position_error=10.0,
+                    switch_wait_timeout=60.0)
+    angle = 0.0
+    worst = 0.0
+    for _ in range(8000):
+        o = rig.tick(1, 1e-3, on_switch=_ok)
+        assert not o.finished, o.message
+        w = 0.3 * o.wheel_speed
+        angle += w * 1e-3
+        rig.r.observe_wheel_positions(angle, angle)
+        rig.r.observe_wheels(rig.now, w * G, w * G)
+        worst = max(worst, rig.r.position_error)
+    assert worst > 10.0                               # far behind, still running

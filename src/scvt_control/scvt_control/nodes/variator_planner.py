@@ -77,9 +77,9 @@ NODE_PARAMETERS = {
                                  'within this wheel rotation of the plan [rad]', (0.0, 10.0)),
     'heading_tolerance': (0.008, '...and until the turn before it is within this heading of '
                                  'the plan [rad]', (0.0, 1.0)),
-    'max_position_error': (10.0, 'stop the mission (as a cancel) when a run or turn is '
-                                 'more than this wheel rotation off its plan: a runaway '
-                                 'guard, not a tolerance [rad]', (0.1, 1000.0)),
+    'max_position_error': (10.0, 'stop the mission (as a cancel) when the wheels are more '
+                                 'than this rotation past the plan of a run or turn: a '
+                                 'runaway guard, not a tolerance [rad]', (0.1, 1000.0)),
     'closing_integral_gain': (1.0, 'integral gain of that correction while a run or turn '
                                    'is closed in the switch period after it, wheels nearly '
                                    'standing (a dead band of the drive) [1/s^2]; 0 = P only',
