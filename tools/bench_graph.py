@@ -44,10 +44,13 @@ def _f(text) -> float:
 # would run it on the robot: the control path SCHED_FIFO 50 (ros2_control's default
 # priority for its loop) and the plant ticking every 1 ms step, so each state goes out
 # when it is due instead of in bursts of five. Without the privilege the FIFO request is
-# refused and noted in the node logs; the figures then say so by themselves.
+# refused and noted in the node logs; the figures then say so by themselves. On a slowed
+# machine the FIFO processes can starve the rest (a run lost its planner for 2 s).
+# The shift controller's trigger 'state' (--trigger state) is not in the profile: its
+# one bench run fell on a slowed machine and has no figures yet.
 PROFILES = {'default': dict(control_nice=None, control_rt=0, plant_tick=None, trigger=None),
             'realtime': dict(control_nice=None, control_rt=50, plant_tick=0.001,
-                             trigger='state')}
+                             trigger=None)}
 
 
 def measure(control_nice=None, control_rt=0, plant_tick=None, trigger=None) -> dict:
