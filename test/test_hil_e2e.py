@@ -2,11 +2,12 @@
 by the plant model) over a pseudo-terminal, compared with the pure-sim run: same final
 pose within 2 % of the path length, same energy within 5 % (issue 8).
 
-Opt-in (MOSTS_HIL_TEST=1): the targets are met on a quiet 2-core machine (fourth
-session: 15 of 15 missions complete; pose 0.29-1.95 % of the path from the sim run's,
-energy +0.9 to +2.3 %), but the pose margin is too thin for a gate (one run in eight came
-within 0.05 % of the 2 % limit), and a loaded machine breaks the loop (earlier: 1 of 8).
-See the README ("Known limits") and issue 8's note. The assertions are the issue's targets.
+Opt-in (MOSTS_HIL_TEST=1): the targets are met on a quiet 2-core machine (fifth
+session, after the planner's closing rule: 10 of 10 missions complete, pose 0.28-1.06 %
+of the path from the sim run's, energy +0.45 to +4.15 %), but a loaded or slowed machine
+breaks the loop (0 of 4 while the shared machine ran ~60 % slower: telemetry gaps, the
+variator running away), so it cannot gate CI. See the README ("Known limits") and issue
+8's note. The assertions are the issue's targets.
 """
 import math
 import os
@@ -18,8 +19,8 @@ from e2e_support import PAPER_MISSION, expected_pose, run_mission, uncovered_seg
 from test_mission_e2e import _bag_summary
 
 pytestmark = pytest.mark.skipif(os.environ.get('MOSTS_HIL_TEST') != '1',
-                                reason='opt-in: the pose margin on a 2-core machine is too thin '
-                                       'for a gate; run with MOSTS_HIL_TEST=1')
+                                reason='opt-in: a loaded or slowed 2-core machine breaks the HIL '
+                                       'loop; run with MOSTS_HIL_TEST=1')
 
 
 def _pose(bag):
