@@ -47,7 +47,7 @@ def _f(text) -> float:
 # refused and noted in the node logs; the figures then say so by themselves. On a slowed
 # machine the FIFO processes can starve the rest (a run lost its planner for 2 s).
 # The shift controller's trigger 'state' (--trigger state) is not in the profile: its
-# one bench run fell on a slowed machine and has no figures yet.
+# two bench runs fell on a slowed machine and there are no quiet figures yet.
 PROFILES = {'default': dict(control_nice=None, control_rt=0, plant_tick=None, trigger=None),
             'realtime': dict(control_nice=None, control_rt=50, plant_tick=0.001,
                              trigger=None)}
@@ -68,6 +68,9 @@ def measure(control_nice=None, control_rt=0, plant_tick=None, trigger=None) -> d
     from pathlib import Path
     from rosbags.highlevel import AnyReader
     periods, states, cmds = [], [], []
+    from scvt_msgs.msg import MissionState
+    running_types = (MissionState.SEGMENT_STRAIGHT, MissionState.SEGMENT_SWITCH_TO_PIVOT,
+                     MissionState.SEGMENT_PIVOT, MissionState.SEGMENT_SWITCH_TO_DRIVE)
     legs = {}                   # diagnostics key -> [(receive time, value)]
     running = []                # receive times of mission/state while a segment runs
     with AnyReader([Path(r.bag)]) as reader:
@@ -81,7 +84,7 @@ def measure(control_nice=None, control_rt=0, plant_tick=None, trigger=None) -> d
                         if kv.key.startswith(('state_age_', 'command_age_')):
                             legs.setdefault(kv.key, []).append((t * 1e-9, _f(kv.value)))
             elif c.topic == '/mission/state':
-                if reader.deserialize(raw, c.msgtype).segment_type in _RUNNING:
+                if reader.deserialize(raw, c.msgtype).segment_type in running_types:
                     running.append(t * 1e-9)
             elif c.topic == '/shift_controller/status':
                 m = reader.deserialize(raw, c.msgtype)
@@ -114,7 +117,6 @@ def measure(control_nice=None, control_rt=0, plant_tick=None, trigger=None) -> d
     return out
 
 
-_RUNNING = (1, 2, 3, 4)        # MissionState.SEGMENT_STRAIGHT .. SWITCH_TO_DRIVE
 
 
 def _legs(legs: dict, running: list) -> dict:

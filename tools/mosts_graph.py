@@ -50,10 +50,11 @@ class GraphOptions:
     use_sim_time: bool = False
     control_rate: float = 1000.0
     # nice value of the control path (plant, or MCU emulator + driver, and the shift
-    # controller): on a loaded machine they get the CPU first, as a robot would run them
+    # controller; the variator planner too, Graph.NICE_ONLY): on a loaded machine they
+    # get the CPU first, as a robot would run them
     # (nice/chrt). Negative values need CAP_SYS_NICE; without it they run at 0. 0 = off.
     control_nice: int = -10
-    # SCHED_FIFO priority of the same processes (1..99; 0 = off, the default): the
+    # SCHED_FIFO priority of the control path (1..99; 0 = off, the default): the
     # real-time setting of a robot's control loop. Off in the tests: a FIFO process that
     # spins would starve the rest of a 2-core machine. tools/bench_graph.py --control-rt.
     control_rt_priority: int = 0

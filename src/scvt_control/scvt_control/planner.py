@@ -960,11 +960,7 @@ class MissionRunner:
                 self._switch_seg = seg.index
                 self._waiting_since = None
                 request = 'pivot' if seg.type == 'switch_to_pivot' else 'drive'
-                if self._pos_seg is not None:
-                    prev = plan.segments[self._pos_seg]
-                    made = self.measured_rotation(prev.mode) - self._seg_meas0
-                    self.closed_run = (prev.index, prev.wheel_angle, made,
-                                       self.position_error)
+                self._record_closed_run()
             self.phase = 'switching' if self._switch_ok.get(seg.index) is None else 'running'
         else:
             self.phase = 'running'
@@ -972,11 +968,7 @@ class MissionRunner:
             # the last run or turn is not held for its residual: the mission's time (and
             # energy) is the plan's, as in the paper
             self.phase = 'done'
-            if self._pos_seg is not None:
-                prev = plan.segments[self._pos_seg]
-                self.closed_run = (prev.index, prev.wheel_angle,
-                                   self.measured_rotation(prev.mode) - self._seg_meas0,
-                                   self.position_error)
+            self._record_closed_run()
             last = plan.sample(plan.duration, prediction=False)
             return self._neutral(now, None, 'done', finished=True, seg=plan.segments[-1],
                                  success=True, message='mission complete', smp=last)
@@ -995,6 +987,15 @@ class MissionRunner:
         return RunnerOutput(self.phase, True, th, thd, thdd, seg.index, seg.type, seg.label,
                             smp.progress, smp.distance, now - self.t0, tau, smp.mode,
                             ws, wm, request)
+
+    def _record_closed_run(self) -> None:
+        """closed_run for the run or turn the feedback is on (at its switch request, or
+        the last one at the mission's end)."""
+        if self._pos_seg is None:
+            return
+        prev = self.plan.segments[self._pos_seg]
+        made = self.measured_rotation(prev.mode) - self._seg_meas0
+        self.closed_run = (prev.index, prev.wheel_angle, made, self.position_error)
 
     def _runaway(self, seg) -> bool:
         """The wheels more than max_position_error AHEAD of the plan in the direction of

@@ -609,7 +609,7 @@ def test_one_slow_reading_of_turning_wheels_is_not_settled(plan):
     requests = []
     k = 0
     while not requests and rig.now < first.t_end + 1.0:
-        o = rig.tick(1, 1e-3, on_switch=lambda r, o: requests.append(r.now))
+        rig.tick(1, 1e-3, on_switch=lambda r, o: requests.append(r.now))
         k += 1
         turning = rig.now < stop_at
         w = (0.785 if k % 2 else 0.262) if turning else 0.0

@@ -47,11 +47,11 @@ from scvt_control import vehicle as _vehicle
 from scvt_control.latency import LatencyHistogram
 from scvt_control.nodes.drain import Drain
 from scvt_control.nodes.parameters import descriptor as _descriptor
+from scvt_control.nodes.spin import run_node
 from scvt_msgs.msg import MotorState, PivotSwitchCommand, PivotSwitchState, ScvtState, ShiftCommand
 from scvt_msgs.srv import SetPlantState
 
 from ..plant import FORCE_MODELS, Plant, PlantOptions
-from scvt_control.nodes.spin import run_node
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -261,7 +261,7 @@ class PlantNode(Node):
     def _on_shift(self, msg: ShiftCommand):
         s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         if s > 0.0 and not self._paused:
-            self._command_age.add(self._clock_now() - s)
+            self._command_age.add(self._clock_of(self._due()) - s)
         try:
             self.plant.set_shift_command(int(msg.mode), float(msg.shifting_force))
         except ValueError as exc:
@@ -298,18 +298,18 @@ class PlantNode(Node):
         return response
 
     # ---------------------------------------------------------------- simulation
-    def _clock_now(self) -> float:
-        """The plant's clock now [s]: the simulated time that is due, as a stamp would
-        read it (with publish_clock: the sim time itself)."""
-        due = self._sim_ref + (time.monotonic() - self._wall_ref) * self._v['real_time_factor']
+    def _due(self) -> float:
+        """The simulated time that is due now (real_time_factor from the last reference)."""
+        return self._sim_ref + (time.monotonic() - self._wall_ref) * self._v['real_time_factor']
+
+    def _clock_of(self, t_sim: float) -> float:
+        """The stamp [s] of simulated time t_sim: itself with publish_clock, else wall time."""
         if self._v['publish_clock']:
-            return due
-        return self._wall_epoch + (due - self._sim_ref) / self._v['real_time_factor']
+            return t_sim
+        return self._wall_epoch + (t_sim - self._sim_ref) / self._v['real_time_factor']
 
     def _stamp_of(self, t_sim: float) -> TimeMsg:
-        if self._v['publish_clock']:
-            return _stamp(t_sim)
-        return _stamp(self._wall_epoch + (t_sim - self._sim_ref) / self._v['real_time_factor'])
+        return _stamp(self._clock_of(t_sim))
 
     def _tick(self):
         try:
@@ -327,7 +327,7 @@ class PlantNode(Node):
         v = self._v
         plant = self.plant
         dt = plant.options.step
-        due = self._sim_ref + (time.monotonic() - self._wall_ref) * v['real_time_factor']
+        due = self._due()
         n = int((due - plant.state.t) / dt + 1e-9)
         cap = v['max_steps_per_tick']
         if n > cap:

@@ -255,16 +255,17 @@ class ShiftController(Node):
     def _on_state(self, msg: ScvtState) -> None:
         now = self._now()
         self._stats['state_msgs'] += 1
-        s = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        if s > 0.0:
-            self._state_stamp = s
+        stamp = self._stamp(msg, 0.0)
+        if stamp > 0.0:
+            self._state_stamp = stamp
+        else:                           # unstamped: the estimator takes the receive time
+            stamp = now
         reason = self._sup.update_state(now, msg.variator_angle, msg.variator_velocity)
         if reason:
             self._stats['rejected'] += 1
             self._warn(f'scvt/state rejected: {reason}')
         try:
-            self._est.update_outputs(self._stamp(msg, now), msg.left_output_speed,
-                                     msg.right_output_speed)
+            self._est.update_outputs(stamp, msg.left_output_speed, msg.right_output_speed)
             self._est.update_angle(msg.variator_angle)
         except ValueError as exc:
             self._warn(f'scvt/state output speeds rejected: {exc}')
