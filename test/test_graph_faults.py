@@ -32,31 +32,37 @@ class Watch:
 
     def __init__(self):
         import rclpy
-        from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from diagnostic_msgs.msg import DiagnosticArray
         from scvt_msgs.msg import ScvtState, ShiftCommand, ShiftControllerStatus
         self.rclpy = rclpy
+        nice = _thread_nice(GraphOptions().control_nice)   # the DDS threads inherit it
         rclpy.init()
         self.node = rclpy.create_node('fault_watch')
         self.states, self.cmds, self.status, self.diag = [], [], [], []
+        # Deep queues: this Python process lags by up to a second on a loaded machine
+        # (DDS keeps receiving meanwhile). Its threads get the control path's nice value
+        # (the graph's nodes run at nice -10): starved behind them, it lost states and
+        # commands in CI runs and read the gaps as late HOLDs.
+        deep = QoSProfile(depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.node.create_subscription(ScvtState, 'scvt/state',
                                       lambda m: self.states.append((time.monotonic(), m)),
-                                      qos_profile_sensor_data)
-        # 5 s of 1 kHz commands: this Python process lags by up to a second on a loaded
-        # machine (DDS keeps receiving meanwhile); with 100 a CI run lost the first second
-        # of the HOLD after a kill and read it as 'FORCE commanded after the plant died'
+                                      deep)
+        # 5 s of 1 kHz commands (with 100 a CI run lost the first second of the HOLD after
+        # a kill and read it as 'FORCE commanded after the plant died')
         self.node.create_subscription(ShiftCommand, 'scvt/shift_command',
                                       lambda m: self.cmds.append((time.monotonic(), m)),
                                       QoSProfile(depth=5000,
                                                  reliability=ReliabilityPolicy.RELIABLE))
         self.node.create_subscription(ShiftControllerStatus, 'shift_controller/status',
                                       lambda m: self.status.append((time.monotonic(), m)),
-                                      qos_profile_sensor_data)
+                                      deep)
         self.node.create_subscription(DiagnosticArray, '/diagnostics',
                                       lambda m: self.diag.append((time.monotonic(), m)), 100)
         self._stop = False
         self._t = threading.Thread(target=self._spin, daemon=True)
         self._t.start()
+        _thread_nice(nice)            # this (the test's) thread as it was
 
     def _spin(self):
         while not self._stop:
@@ -67,6 +73,18 @@ class Watch:
         self._t.join(2.0)
         self.node.destroy_node()
         self.rclpy.shutdown()
+
+
+def _thread_nice(nice):
+    """Set the calling thread's nice value (Linux: per thread, inherited by the threads
+    it starts); the previous one. Not permitted: unchanged (the nodes' nice is refused
+    then too)."""
+    old = os.getpriority(os.PRIO_PROCESS, 0)
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError:
+        pass
+    return old
 
 
 def _sec(stamp):
@@ -110,22 +128,53 @@ def _wait_closed_loop(w, g, timeout=60.0):
 
 
 def _mode_runs(cmds, t0):
-    """The commands as runs of one mode: (mode, first, last stamp - t0 [s], count)."""
+    """(stamp, mode) commands as runs of one mode: [mode, first, last stamp - t0 [s], n]."""
     runs = []
-    for t, m in cmds:
-        if runs and runs[-1][0] == m.mode:
-            runs[-1][2], runs[-1][3] = t - t0, runs[-1][3] + 1
+    for t, mode in cmds:
+        if runs and runs[-1][0] == mode:
+            runs[-1][2], runs[-1][3] = round(t - t0, 4), runs[-1][3] + 1
         else:
-            runs.append([m.mode, t - t0, t - t0, 1])
+            runs.append([mode, round(t - t0, 4), round(t - t0, 4), 1])
     return runs
+
+
+def _bag_commands(bag):
+    """The recorded shift commands as (stamp, mode)."""
+    from pathlib import Path
+    from rosbags.highlevel import AnyReader
+    out = []
+    with AnyReader([Path(bag)]) as r:
+        conns = [c for c in r.connections if c.topic == '/scvt/shift_command']
+        for conn, _, raw in r.messages(connections=conns):
+            m = r.deserialize(raw, conn.msgtype)
+            out.append((_sec(m.header.stamp), int(m.mode)))
+    return out
+
+
+def _bag_states(bag):
+    """The recorded ScvtState as (stamp, variator_velocity)."""
+    from pathlib import Path
+    from rosbags.highlevel import AnyReader
+    out = []
+    with AnyReader([Path(bag)]) as r:
+        conns = [c for c in r.connections if c.topic == '/scvt/state']
+        for conn, _, raw in r.messages(connections=conns):
+            m = r.deserialize(raw, conn.msgtype)
+            out.append((_sec(m.header.stamp), float(m.variator_velocity)))
+    return out
 
 
 def test_plant_killed_controller_holds_and_reports():
     # Judged on the controller's own stamps (it stamps each command when it decides it;
-    # one machine, system clock), not on receive times here: this process watches three
-    # 1 kHz streams in Python and can fall a second behind on a loaded machine (a CI run
-    # saw the final HOLD run "last only 0.46 s" 1.5 s after the kill, in receive times).
+    # one machine, system clock), not on receive times here, and on two witnesses: this
+    # process and the bag. This process watches three 1 kHz streams in Python and can fall
+    # a second behind on a loaded machine (CI runs saw the final HOLD run "last only
+    # 0.46 s" 1.5 s after the kill in receive times, then, in stamps, no command at all
+    # from 1 ms to 1.0 s after the kill); a command either witness saw was sent.
+    from scvt_msgs.msg import ShiftCommand
+    FORCE, HOLD = ShiftCommand.MODE_FORCE, ShiftCommand.MODE_HOLD
     tmp = tempfile.mkdtemp(prefix='mosts-fault-plant-')
+    bag = os.path.join(tmp, 'bag')
     g = _start(tmp, {'plant': {'diagnostics_period': 0.1}})
     w = None
     try:
@@ -139,36 +188,47 @@ def test_plant_killed_controller_holds_and_reports():
                              _sec(w.cmds[-1][1].header.stamp) >= t_kill_wall + 1.5, 20.0)
         assert arrived, ('the controller stopped commanding when the plant died',
                          g.logs())
-        cmds = sorted(((_sec(m.header.stamp), m) for _, m in w.cmds), key=lambda c: c[0])
-        runs = _mode_runs([c for c in cmds if c[0] > t_kill_wall - 0.2], t_kill_wall)
-        # the commands end in one unbroken run of HOLD (never force while the plant is
-        # gone); its first command marks when the controller noticed
-        assert cmds[-1][1].mode == cmds[-1][1].MODE_HOLD, ('last command not HOLD', runs)
-        k = len(cmds) - 1
-        while k > 0 and cmds[k - 1][1].mode == cmds[k - 1][1].MODE_HOLD:
-            k -= 1
-        assert k > 0, 'no FORCE before the final HOLD run'
-        hold_stamp = cmds[k][0]
-        assert cmds[-1][0] - hold_stamp >= 1.0, ('FORCE commanded after the plant died '
-                                                 '(mode, from, to [s after kill], n)', runs)
-        # The HOLD comes after the plant's last measured state and at most 100 ms after
-        # the kill (a stream gap just before the kill can put it before the kill: the
-        # state was stale already).
-        latency = hold_stamp - t_kill_wall
+        watched = [(_sec(m.header.stamp), int(m.mode)) for _, m in w.cmds]
         last_stamp = max(_sec(m.header.stamp) for _, m in w.states)
-        print(f'HOLD decided {1e3 * latency:.1f} ms after the kill '
-              f'({1e3 * (hold_stamp - last_stamp):.1f} ms after the last state was measured)')
-        assert last_stamp < hold_stamp <= t_kill_wall + 0.100, runs
         stale = [m for _, m in w.status
                  if _sec(m.header.stamp) > last_stamp and m.state == m.STATE_STALE]
-        assert stale, 'STATE_STALE not reported on shift_controller/status'
+        # the controller's own step periods after the kill (a stall shows here)
+        periods = [m.loop_period for _, m in w.status if _sec(m.header.stamp) > t_kill_wall]
         for name in ('shift_controller', 'variator_planner', 'pivot_sequencer', 'recorder'):
             assert g.procs[name].alive(), f'{name} died with the plant'
     finally:
         if w is not None:
             w.close()
         g.stop()
-    assert _readable(os.path.join(tmp, 'bag')) > 1000
+    assert _readable(bag) > 1000
+    recorded = _bag_commands(bag)
+    cmds = sorted(set(watched) | set(recorded))
+    t_end = watched[-1][0] if watched else t_kill_wall
+    cmds = [c for c in cmds if c[0] <= t_end]
+    evidence = {'(mode, from, to [s after kill], n): watched':
+                _mode_runs([c for c in sorted(watched) if c[0] > t_kill_wall - 0.2],
+                           t_kill_wall),
+                'recorded': _mode_runs([c for c in sorted(recorded)
+                                        if c[0] > t_kill_wall - 0.2], t_kill_wall),
+                'longest controller step after the kill [s]': max(periods, default=None)}
+    # the commands end in one unbroken run of HOLD (never force while the plant is gone);
+    # its first command marks when the controller noticed
+    assert cmds[-1][1] == HOLD, ('last command not HOLD', evidence)
+    k = len(cmds) - 1
+    while k > 0 and cmds[k - 1][1] == HOLD:
+        k -= 1
+    assert k > 0 and cmds[k - 1][1] == FORCE, ('no FORCE before the final HOLD run', evidence)
+    hold_stamp = cmds[k][0]
+    assert cmds[-1][0] - hold_stamp >= 1.0, ('FORCE commanded after the plant died', evidence)
+    # The HOLD comes after the plant's last measured state and at most 100 ms after the
+    # kill (a stream gap just before the kill can put it before the kill: the state was
+    # stale already).
+    latency = hold_stamp - t_kill_wall
+    print(f'HOLD decided {1e3 * latency:.1f} ms after the kill '
+          f'({1e3 * (hold_stamp - last_stamp):.1f} ms after the last state was measured; '
+          f'{len(watched)} commands watched, {len(recorded)} recorded)')
+    assert last_stamp < hold_stamp <= t_kill_wall + 0.100, evidence
+    assert stale, 'STATE_STALE not reported on shift_controller/status'
 
 
 def test_controller_killed_plant_watchdog_holds():
@@ -210,24 +270,29 @@ def test_controller_killed_plant_watchdog_holds():
         d = watchdog_report()
         assert d, ('the plant never reported the watchdog HOLD', g.logs())
         t_cmd = float(d['last_shift_command_time'])
-        after = [(t, m) for t, m in w.states if _sec(m.header.stamp) > t_cmd]
-        assert after and _sec(after[-1][1].header.stamp) > t_cmd + 0.5, \
-            ('the plant stopped publishing', len(after), g.logs())
-        # first state whose variator velocity is exactly 0 (locked), and it stays locked
-        locked = [(t, m) for t, m in after if m.variator_velocity == 0.0]
-        assert locked, 'variator never locked (HOLD) after the controller died'
-        t_lock = _sec(locked[0][1].header.stamp)
-        latency = t_lock - t_cmd
-        last_cmd_rx = max(t for t, _ in w.cmds)
-        print(f'plant HOLD {1e3 * latency:.1f} ms (plant time) after its last shift command '
-              f'(here, wall: state received {1e3 * (locked[0][0] - last_cmd_rx):.1f} ms after '
-              f'the last command; achieved real-time factor {d["real_time_factor_achieved"]})')
-        assert 0.06 - 1e-9 <= latency <= 0.100, latency
-        tail = [m for t, m in after if _sec(m.header.stamp) > t_lock]
-        assert tail and all(m.variator_velocity == 0.0 for m in tail)
+        watched = [(_sec(m.header.stamp), m.variator_velocity) for _, m in w.states]
+        assert watched[-1][0] > t_cmd + 0.5, \
+            ('the plant stopped publishing', watched[-1][0] - t_cmd, g.logs())
         assert g.procs['plant'].alive()
     finally:
         if w is not None:
             w.close()
         g.stop()
-    assert _readable(os.path.join(tmp, 'bag')) > 1000
+    bag = os.path.join(tmp, 'bag')
+    assert _readable(bag) > 1000
+    # states seen here or recorded (a lagging witness loses some; see Watch)
+    recorded = _bag_states(bag)
+    after = sorted(c for c in set(watched) | set(recorded) if t_cmd < c[0] <= watched[-1][0])
+    # first state whose variator velocity is exactly 0 (locked), and it stays locked
+    k = next((i for i, c in enumerate(after) if c[1] == 0.0), None)
+    assert k is not None, 'variator never locked (HOLD) after the controller died'
+    t_lock = after[k][0]
+    latency = t_lock - t_cmd
+    before = after[k - 1][0] - t_cmd if k else None
+    print(f'plant HOLD {1e3 * latency:.1f} ms (plant time) after its last shift command '
+          f'(last moving state {before} s after it; {len(watched)} states watched, '
+          f'{len(recorded)} recorded; achieved real-time factor '
+          f'{d["real_time_factor_achieved"]})')
+    assert 0.06 - 1e-9 <= latency <= 0.100, (latency, 'last moving state', before)
+    assert all(v == 0.0 for _, v in after[k:]), 'the variator moved again after the HOLD'
+

@@ -13,7 +13,7 @@ import time
 
 import pytest
 
-from scvt_control.testing import free_domain_id, ros_env
+from scvt_control.testing import call_service, free_domain_id, ros_env
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(HERE, 'support'))
@@ -152,8 +152,22 @@ def test_nan_field_survives(node):
 def test_service_call_between_processes(node):
     from scvt_msgs.srv import SetPlantState
     cli = node.create_client(SetPlantState, 'echo/set_plant_state')
-    assert cli.wait_for_service(timeout_sec=20)
-    fut = cli.call_async(SetPlantState.Request(variator_angle=0.125, x=1.5, yaw=-0.75))
-    assert _spin_until(node, fut.done, 20)
-    resp = fut.result()
+    resp = call_service(cli, SetPlantState.Request(variator_angle=0.125, x=1.5, yaw=-0.75),
+                        lambda pred, t: _spin_until(node, pred, t), 20.0)
     assert resp.success and resp.message == '0.125 1.5 -0.75'
+
+
+def test_graph_processes_talk_udp_not_shared_memory(node, peer):
+    """The graph's processes run with the workspace's Fast DDS profile (UDP on loopback,
+    no shared-memory transport: config/fastdds_localhost_udp.xml says why), and still
+    talk to this one (the round trips above): the peer maps no Fast DDS shared memory."""
+    from scvt_control.testing import dds_profile
+    env = ros_env(DOMAIN)
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == os.environ.get(
+        'FASTRTPS_DEFAULT_PROFILES_FILE', dds_profile())
+    if env['FASTRTPS_DEFAULT_PROFILES_FILE'] != dds_profile():
+        pytest.skip('an own Fast DDS profile is set: ' + env['FASTRTPS_DEFAULT_PROFILES_FILE'])
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SYSTEM_DEFAULT'
+    assert _spin_until(node, lambda: node.count_subscribers('echo/in/ScvtState') > 0, 20)
+    maps = open(f'/proc/{peer.pid}/maps').read()
+    assert '/dev/shm/fastrtps' not in maps

@@ -83,6 +83,7 @@ def test_expected_nodes_are_declared():
 def test_config_installed_with_package(pkg):
     share = get_package_share_directory(pkg)
     assert os.path.isfile(os.path.join(share, 'config', 'mosts.yaml'))
+    assert os.path.isfile(os.path.join(share, 'config', 'fastdds_localhost_udp.xml'))
 
 
 def test_driver_does_not_depend_on_simulation_or_control():

@@ -14,6 +14,14 @@ source "$_mosts_venv/bin/activate"
 export AMENT_PREFIX_PATH="$_mosts_venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export CMAKE_PREFIX_PATH="$_mosts_venv${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# Fast DDS over UDP on the loopback interface, no shared memory (config/fastdds_localhost_udp.xml
+# says why: a killed node can stall the others' publish() for seconds). The profile only
+# applies with ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT (with LOCALHOST rmw_fastrtps
+# puts its own transports in). An own FASTRTPS_DEFAULT_PROFILES_FILE is left alone.
+if [ -z "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ]; then
+  export FASTRTPS_DEFAULT_PROFILES_FILE="$_mosts_root/config/fastdds_localhost_udp.xml"
+  export ROS_AUTOMATIC_DISCOVERY_RANGE=SYSTEM_DEFAULT
+fi
 export MOSTS_ROOT="$_mosts_root"
 mkdir -p "$_mosts_root/log"
 if [ -f "$_mosts_root/install/setup.sh" ]; then

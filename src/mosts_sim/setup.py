@@ -20,7 +20,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', _files(os.path.join(_config, '*.yaml'))),
+        ('share/' + package_name + '/config', _files(os.path.join(_config, '*.yaml'))
+         + _files(os.path.join(_config, '*.xml'))),
         ('share/' + package_name + '/config/missions',
          _files(os.path.join(_config, 'missions', '*.yaml'))),
         ('share/' + package_name + '/launch', _files('launch/*.launch.py')),

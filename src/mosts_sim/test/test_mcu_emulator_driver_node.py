@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from scvt_control.testing import NodeProcess, free_domain_id, wait_until
+from scvt_control.testing import NodeProcess, call_service, free_domain_id, wait_until
 
 DOMAIN = free_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
@@ -86,28 +86,44 @@ class Probe:
             rclpy.spin_once(self.node, timeout_sec=0.02)
         return cond()
 
-    def transition(self, tid, timeout=15.0):
+    # The lifecycle transition each one ends in (for a ChangeState whose response was
+    # lost: see call_service).
+    _GOAL = {Transition.TRANSITION_CONFIGURE: State.PRIMARY_STATE_INACTIVE,
+             Transition.TRANSITION_ACTIVATE: State.PRIMARY_STATE_ACTIVE,
+             Transition.TRANSITION_DEACTIVATE: State.PRIMARY_STATE_INACTIVE,
+             Transition.TRANSITION_CLEANUP: State.PRIMARY_STATE_UNCONFIGURED}
+
+    def transition(self, tid, timeout=20.0):
+        """ChangeState's success. Not idempotent, so not simply sent again: when no
+        response came within 4 s the node's state says whether the first request was
+        taken (the target state reached: success) before it is sent once more."""
         assert self.change.wait_for_service(timeout)
-        fut = self.change.call_async(ChangeState.Request(transition=Transition(id=tid)))
-        assert self.spin_until(fut.done, timeout)
-        return fut.result().success
+        deadline = time.monotonic() + timeout
+        fut = None
+        while True:
+            if fut is None:
+                fut = self.change.call_async(ChangeState.Request(transition=Transition(id=tid)))
+            if self.spin_until(fut.done, min(4.0, max(0.0, deadline - time.monotonic()))):
+                return fut.result().success
+            assert time.monotonic() < deadline, f'no ChangeState response in {timeout} s'
+            now = self.state()
+            if now == self._GOAL[tid]:
+                return True
+            if now < State.TRANSITION_STATE_CONFIGURING:     # not still in the transition
+                self.change.remove_pending_request(fut)
+                fut = None
 
     def set_param(self, name, value):
-        assert self.setp.wait_for_service(10.0)
         if isinstance(value, float):
             pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
         else:
             pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-        fut = self.setp.call_async(SetParameters.Request(
-            parameters=[Parameter(name=name, value=pv)]))
-        assert self.spin_until(fut.done, 10.0)
-        return fut.result().results[0]
+        r = call_service(self.setp, SetParameters.Request(
+            parameters=[Parameter(name=name, value=pv)]), self.spin_until)
+        return r.results[0]
 
     def state(self):
-        assert self.get.wait_for_service(15.0)
-        fut = self.get.call_async(GetState.Request())
-        assert self.spin_until(fut.done, 10.0)
-        return fut.result().current_state.id
+        return call_service(self.get, GetState.Request(), self.spin_until).current_state.id
 
     def destroy(self):
         for s in self.subs:

@@ -19,6 +19,7 @@ from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from scvt_control import testing  # noqa: E402
+from scvt_control.testing import call_service, wait_until  # noqa: E402
 from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand,  # noqa: E402
                            ShiftReference)
 from scvt_msgs.srv import SetPlantState  # noqa: E402
@@ -76,13 +77,7 @@ class Probe:
         return False
 
     def call(self, client, req, timeout=30.0):
-        assert client.wait_for_service(timeout_sec=timeout)
-        fut = client.call_async(req)
-        end = time.monotonic() + timeout
-        while not fut.done() and time.monotonic() < end:
-            time.sleep(0.02)
-        assert fut.done()
-        return fut.result()
+        return call_service(client, req, lambda pred, t: wait_until(pred, t, 0.02), timeout)
 
     def close(self):
         self.running = False

@@ -15,7 +15,7 @@ import time
 from typing import Iterable, Sequence
 
 __all__ = ['workspace_root', 'install_prefix', 'executable_path', 'NodeProcess',
-           'ros_env', 'free_domain_id', 'wait_until']
+           'ros_env', 'free_domain_id', 'wait_until', 'call_service']
 
 
 def workspace_root() -> str:
@@ -69,13 +69,37 @@ def free_domain_id(low: int = 100, high: int = 200) -> int:
     raise RuntimeError('no free ROS_DOMAIN_ID')
 
 
+# The graph's Fast DDS profile (unless the environment names its own): UDP on the
+# loopback interface only, no shared memory. With shared memory (Fast DDS 2.14, Jazzy) a
+# process killed while another writes to it leaves its port's interprocess mutex locked,
+# and each synchronous publish() to it waits ~1 s: the shift controller stalled 1-3 s in
+# publish() after the plant was SIGKILLed (4 runs of 31 here, twice in CI), where it must
+# command HOLD within 100 ms. The profile needs ROS_AUTOMATIC_DISCOVERY_RANGE=
+# SYSTEM_DEFAULT: with LOCALHOST rmw_fastrtps installs its own shared memory + UDP pair.
+DDS_PROFILE_NAME = 'fastdds_localhost_udp.xml'
+
+
+def dds_profile() -> str | None:
+    """The profile file: the workspace's config/ or an installed package's share."""
+    for d in (os.path.join(workspace_root(), 'config'),
+              os.path.join(install_prefix(), 'mosts_sim', 'share', 'mosts_sim', 'config')):
+        path = os.path.join(d, DDS_PROFILE_NAME)
+        if os.path.isfile(path):
+            return path
+    return None
+
+
 def ros_env(domain_id: int, extra: dict | None = None) -> dict:
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
     env['PYTHONUNBUFFERED'] = '1'
     env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
-    # Local only: tests never talk to other machines.
+    # Local only: tests never talk to other machines (the profile binds to 127.0.0.1).
+    profile = dds_profile()
+    if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE') and profile:
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = profile
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SYSTEM_DEFAULT'
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if extra:
         env.update({k: str(v) for k, v in extra.items()})
@@ -243,3 +267,29 @@ def wait_until(pred, timeout: float, period: float = 0.05) -> bool:
             return True
         time.sleep(period)
     return pred()
+
+
+def call_service(client, request, wait, timeout: float = 30.0, attempt: float = 4.0):
+    """The response of ``client`` (an rclpy Client) to ``request``, sent again when none
+    came within ``attempt`` s, until ``timeout`` s; for idempotent services only.
+
+    ``wait(pred, seconds) -> bool`` waits until ``pred()`` (spinning the client's node if
+    no executor thread does). A service's response can be lost on a loaded machine:
+    ``wait_for_service`` is true once the server's request reader has matched, and the
+    server (rmw_fastrtps) waits only 100 ms for the client's response reader to match
+    before it drops the response. A CI run lost a lifecycle get_state response that way
+    (no answer in 10 s)."""
+    deadline = time.monotonic() + timeout
+    assert client.wait_for_service(timeout_sec=timeout), \
+        f'service {client.srv_name} not available in {timeout} s'
+    tries = 0
+    while True:
+        tries += 1
+        fut = client.call_async(request)
+        left = deadline - time.monotonic()
+        if wait(fut.done, max(0.0, min(attempt, left))):
+            return fut.result()
+        client.remove_pending_request(fut)
+        if time.monotonic() >= deadline:
+            raise AssertionError(f'service {client.srv_name}: no response in {timeout} s '
+                                 f'({tries} requests)')

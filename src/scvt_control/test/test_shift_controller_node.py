@@ -26,6 +26,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # 
 from std_srvs.srv import SetBool  # noqa: E402
 
 from scvt_control import testing  # noqa: E402
+from scvt_control.testing import call_service, wait_until  # noqa: E402
 from scvt_msgs.msg import ScvtState, ShiftCommand, ShiftControllerStatus, \
     ShiftReference  # noqa: E402
 
@@ -129,14 +130,9 @@ class Probe:
                 return True
         return False
 
-    def call(self, client, request, timeout=10.0):
-        assert client.wait_for_service(timeout_sec=timeout)
-        fut = client.call_async(request)
-        deadline = time.monotonic() + timeout
-        while not fut.done() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert fut.done(), 'service call timed out'
-        return fut.result()
+    def call(self, client, request, timeout=20.0):
+        return call_service(client, request, lambda pred, t: wait_until(pred, t, 0.01),
+                            timeout)
 
     def set_double(self, name, value):
         req = SetParameters.Request()
