@@ -149,6 +149,39 @@ def test_layout_change_falls_back_to_generic(tmp_path, store):
     assert ref['header.frame_id'].tolist() == arr['header.frame_id'].tolist()
 
 
+def test_same_size_different_string_lengths_stay_bulk(tmp_path, store):
+    """Messages of one size whose strings differ in length (mission/state: 'run 1' and
+    'idle' pad to the same size) have different layouts: grouped by layout, not only by
+    size, they decode in bulk, identical to the per-message reference, without a note
+    (every make demo printed 'generic path: string or sequence lengths differ')."""
+    T = store.types['builtin_interfaces/msg/Time']
+    H = store.types['std_msgs/msg/Header']
+    M = store.types['scvt_msgs/msg/MissionState']
+    names = [('paper', 'run 1'), ('paper', 'idle'), ('paperX', 'run 12'), ('pap', 'ru')]
+    raws = [bytes(store.serialize_cdr(M(H(T(k, 0), 'base_link'), names[k % 4][0], k, 9, k % 6,
+                                        names[k % 4][1], 0.5, 0.1 * k, 0.0),
+                                      'scvt_msgs/msg/MissionState')) for k in range(40)]
+    sizes = {len(r) for r in raws[:3]}
+    assert len(sizes) == 1, 'the first three share one size (padding), with other lengths'
+    from scvt_control.bag.recorder import BagRecorder
+    rec = BagRecorder(tmp_path / 'm', typestore=store)
+    h = rec.add_topic('/mission/state', 'scvt_msgs/msg/MissionState')
+    for k, r in enumerate(raws):
+        rec.write(h, k, r)
+    rec.close()
+    dec = BagDecoder(open_bag(tmp_path / 'm'))
+    paths = ['header.stamp.sec', 'mission_name', 'segment_index', 'segment_type',
+             'segment_label', 'elapsed']
+    arr = dec.decode('/mission/state', paths)
+    assert arr.method.startswith('bulk') and arr.note == '', (arr.method, arr.note)
+    assert arr['segment_label'].tolist() == [names[k % 4][1] for k in range(40)]
+    assert arr['mission_name'].tolist() == [names[k % 4][0] for k in range(40)]
+    assert arr['segment_index'].tolist() == list(range(40))
+    ref = dec.decode('/mission/state', paths, generic=True)
+    for p in paths:
+        assert ref[p].tolist() == arr[p].tolist(), p
+
+
 def test_non_finite_samples_counted(tmp_path, store):
     from scvt_control.bag.recorder import BagRecorder
     from scvt_control.bag.synth import STAMP0_NS, bulk_serialize, _stamp

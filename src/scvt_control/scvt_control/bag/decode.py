@@ -144,42 +144,74 @@ def _verify(store, layout, rec, pieces):
     fastcdr.verify_layout(store, layout, rec, samples)
 
 
+def _u32_at(pieces, buf_id, offs, idx, off):
+    """The little-endian uint32 at byte ``off`` of each message ``idx`` (global indices)."""
+    out = np.empty(idx.size, np.uint32)
+    bid = buf_id[idx]
+    for b in np.unique(bid).tolist():
+        m = bid == b
+        pos = offs[idx[m]] + off
+        four = pieces[b].buf[pos[:, None] + np.arange(4)]
+        out[m] = np.ascontiguousarray(four).view('<u4').reshape(-1)
+    return out
+
+
 def _bulk(store, rt, paths):
-    """Bulk decode: one fixed layout, or -- when sizes differ (strings of varying
-    length) -- one layout per message size, scattered back into message order."""
+    """Bulk decode: one fixed layout, or -- when strings or sequences vary in length --
+    one layout per group of messages with the same size and length fields, scattered
+    back into message order."""
     from .storage import Piece  # noqa: PLC0415
     pieces = [p for p in rt.pieces if len(p)]
     sizes = np.concatenate([p.lengths for p in pieces])
     usizes = np.unique(sizes)
     if usizes.size == 1:
         layout = fastcdr.compile_layout(store, rt.msgtype, pieces[0].message(0))
-        rec = fastcdr.decode_fixed(layout, pieces)
-        _verify(store, layout, rec, pieces)
-        names = layout.dtype.names
-        return _columns(rec, names, names if paths is None else paths), rec.size, 'bulk'
-    if paths is None or usizes.size > MAX_LAYOUT_GROUPS:
-        raise fastcdr.LayoutError(f'{usizes.size} different message sizes')
+        try:
+            rec = fastcdr.decode_fixed(layout, pieces)
+        except fastcdr.LayoutError:
+            if paths is None:
+                raise
+            rec = None                   # same size, lengths differ: grouped below
+        if rec is not None:
+            _verify(store, layout, rec, pieces)
+            names = layout.dtype.names
+            return _columns(rec, names, names if paths is None else paths), rec.size, 'bulk'
+    if paths is None:
+        raise fastcdr.LayoutError(f'{usizes.size} different message sizes' if usizes.size > 1
+                                  else 'string or sequence lengths differ')
     buf_id = np.concatenate([np.full(len(p), k) for k, p in enumerate(pieces)])
     offs = np.concatenate([p.offsets for p in pieces])
     lts = np.concatenate([p.log_time for p in pieces])
     n = sizes.size
     cols = {}
+    groups = 0
     for size in usizes.tolist():
-        sel = np.nonzero(sizes == size)[0]
-        sub = []
-        for k in np.unique(buf_id[sel]).tolist():
-            s2 = sel[buf_id[sel] == k]
-            sub.append(Piece(pieces[k].buf, offs[s2], sizes[s2], lts[s2]))
-        layout = fastcdr.compile_layout(store, rt.msgtype, sub[0].message(0))
-        rec = fastcdr.decode_fixed(layout, sub)
-        _verify(store, layout, rec, sub)
-        order = np.concatenate([s2 for s2 in (sel[buf_id[sel] == k] for k in
-                                              np.unique(buf_id[sel]).tolist())])
-        part = _columns(rec, layout.dtype.names, paths)
-        for pth, col in part.items():
-            if pth not in cols:
-                cols[pth] = np.empty(n, dtype=object if col.dtype == object else col.dtype)
-            elif cols[pth].dtype != col.dtype and col.dtype != object:
-                cols[pth] = cols[pth].astype(np.result_type(cols[pth].dtype, col.dtype))
-            cols[pth][order] = col
-    return cols, n, f'bulk ({usizes.size} layouts)'
+        rest = np.nonzero(sizes == size)[0]
+        while rest.size:
+            groups += 1
+            if groups > MAX_LAYOUT_GROUPS:
+                raise fastcdr.LayoutError(f'more than {MAX_LAYOUT_GROUPS} layouts')
+            k0 = int(rest[0])
+            o0 = int(offs[k0])
+            first = pieces[int(buf_id[k0])].buf[o0:o0 + size].tobytes()
+            layout = fastcdr.compile_layout(store, rt.msgtype, first)
+            match = np.ones(rest.size, bool)
+            for off, expect in layout.checks:
+                match &= _u32_at(pieces, buf_id, offs, rest, off) == expect
+            sel, rest = rest[match], rest[~match]
+            sub, order = [], []
+            for k in np.unique(buf_id[sel]).tolist():
+                s2 = sel[buf_id[sel] == k]
+                sub.append(Piece(pieces[k].buf, offs[s2], sizes[s2], lts[s2]))
+                order.append(s2)
+            order = np.concatenate(order)
+            rec = fastcdr.decode_fixed(layout, sub)
+            _verify(store, layout, rec, sub)
+            part = _columns(rec, layout.dtype.names, paths)
+            for pth, col in part.items():
+                if pth not in cols:
+                    cols[pth] = np.empty(n, dtype=object if col.dtype == object else col.dtype)
+                elif cols[pth].dtype != col.dtype and col.dtype != object:
+                    cols[pth] = cols[pth].astype(np.result_type(cols[pth].dtype, col.dtype))
+                cols[pth][order] = col
+    return cols, n, f'bulk ({groups} layouts)'
