@@ -446,7 +446,7 @@ class PlantNode(Node):
 
 
 def main(args=None):
-    return run_node(PlantNode, 'plant', args)
+    return run_node(PlantNode, 'plant', args, executor_kind='events')
 
 
 if __name__ == '__main__':

@@ -271,7 +271,8 @@ class Recorder(Node):
 
 def main(args=None):
     """Record until SIGINT/SIGTERM; a bag that cannot be written ends it with code 2."""
-    return run_node(Recorder, 'recorder', args, fatal={RecorderError: 2, **STARTUP_ERRORS})
+    return run_node(Recorder, 'recorder', args, executor_kind='events',
+                    fatal={RecorderError: 2, **STARTUP_ERRORS})
 
 
 if __name__ == '__main__':

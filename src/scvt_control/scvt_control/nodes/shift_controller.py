@@ -453,7 +453,7 @@ class ShiftController(Node):
 
 def main(args=None):
     """Spin until SIGINT/SIGTERM (scvt_control.nodes.spin: signals set a flag)."""
-    return run_node(ShiftController, 'shift_controller', args)
+    return run_node(ShiftController, 'shift_controller', args, executor_kind='events')
 
 
 if __name__ == '__main__':
