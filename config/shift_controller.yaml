@@ -17,7 +17,8 @@ shift_controller:
     # (closed-loop pole |s| * period > 0.2) sets are refused with a reason.
     k1: 100.0                     # [1/s^2]
     k2: 20.0                      # [1/s]
-    # HOLD (the safe action) when scvt/state stops for longer than this [s]
+    # HOLD (the safe action) when the newest scvt/state sample is older than this [s]:
+    # by its stamp (a feed that arrives late is as stale as one that stops)
     state_timeout: 0.05
     # HOLD when a MODE_TRACK reference is older than this [s] (REGULATE never stales)
     reference_timeout: 0.1

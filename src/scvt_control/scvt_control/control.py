@@ -43,7 +43,7 @@ __all__ = [
     'Gains', 'CASE_A', 'CASE_B', 'CASES', 'gains_from_natural_frequency', 'validate_gains',
     'advance_reference', 'ControlOutput', 'ShiftControlLaw', 'SupervisorState', 'Decision', 'ShiftSupervisor',
     'paper_reference', 'PAPER_INITIAL_ANGLE', 'SimulationResult', 'simulate_shift',
-    'settling_time',
+    'settling_time', 'CLOCK_MISMATCH', 'sample_time',
 ]
 
 
@@ -279,12 +279,36 @@ def _finite(*vals) -> bool:
     return all(isinstance(v, (int, float)) and math.isfinite(v) for v in vals)
 
 
+# A stamp further than this from the node's clock is taken to be on another clock [s].
+CLOCK_MISMATCH = 10.0
+
+
+def sample_time(arrival: float, age: float,
+                mismatch: float = CLOCK_MISMATCH) -> tuple[float, bool]:
+    """When a sample was taken, on the clock of ``arrival`` (the steady clock it was taken
+    from its queue at), from its age then (node clock now - header stamp); and whether the
+    stamp is on the node's clock.
+
+    The staleness of a feed is the age of its newest *sample*, not of its newest arrival:
+    a feed that comes in late (a starved driver or plant sending a backlog) is as stale
+    as one that stopped. A HIL run on a slowed machine closed the loop on 100 ms old
+    states that kept arriving (the controller saw theta = -0.008 while it was 0.03-0.2)
+    and the unstable variator ran away (+10 rad of wheel past the plan). Age in
+    [0, mismatch]: ``arrival - age``. Slightly negative (the publisher's clock a little
+    ahead, /clock late): ``arrival``. Beyond ``mismatch`` either way, or not finite, the
+    stamp is on another clock (e.g. simulated-time stamps read without use_sim_time):
+    ``arrival``, False (the caller warns)."""
+    if not (-mismatch <= age <= mismatch):           # also NaN
+        return arrival, False
+    return arrival - max(age, 0.0), True
+
+
 class ShiftSupervisor:
     """Decides every step whether the controller may apply force or must HOLD.
 
     Pure state machine; times are seconds on any monotonic clock (ROS time works).
     HOLD while: no valid state yet or no reference yet (IDLE); state older than
-    ``state_timeout``, or (tracking) reference older than ``reference_timeout``, or
+    ``state_timeout`` (the time given to update_state: the sample's, see sample_time), or (tracking) reference older than ``reference_timeout``, or
     force inputs needed and older than ``force_timeout`` (STALE); the last state or
     reference was rejected (FAULT: NaN/inf, out of range), until a valid one arrives;
     hold requested (service). Recovers by itself when valid data returns.

@@ -85,6 +85,7 @@ class TestPlant(Node):
             ShiftReference, 'scvt/shift_reference',
             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self.lockstep = a.lockstep
+        self.stamp_lag = a.stamp_lag
         self.last_publish = 0.0
         self.last_publish_ros = 0
         if self.lockstep:
@@ -141,7 +142,8 @@ class TestPlant(Node):
             ns = int(round(t * 1e9))
             stamp = Time(sec=ns // 1000000000, nanosec=ns % 1000000000)
         else:
-            stamp = self.get_clock().now().to_msg()
+            ns = self.get_clock().now().nanoseconds - int(round(self.stamp_lag * 1e9))
+            stamp = Time(sec=ns // 1000000000, nanosec=ns % 1000000000)
         s = ScvtState()
         s.header.stamp = stamp
         s.header.frame_id = 'base_link'
@@ -214,6 +216,9 @@ def main(argv=None):
     ap.add_argument('--rate', type=float, default=1000.0)
     ap.add_argument('--lockstep', action='store_true')
     ap.add_argument('--track-paper', action='store_true')
+    ap.add_argument('--stamp-lag', type=float, default=0.0,
+                    help='real-time mode: stamp every state this much in the past [s] '
+                         '(a feed that arrives late)')
     ap.add_argument('--trace', default='')
     a, ros_args = ap.parse_known_args(argv)
     rclpy.init(args=[sys.argv[0]] + ros_args)

@@ -203,6 +203,34 @@ def test_supervisor_stale_state_holds_and_recovers():
     assert not s.decide(0.07).hold
 
 
+def test_sample_time_by_age_with_clock_mismatch_fallback():
+    st = control.sample_time
+    assert st(100.0, 0.004) == (pytest.approx(99.996), True)
+    assert st(100.0, -0.002) == (100.0, True)            # publisher clock a bit ahead
+    assert st(100.0, 5.0) == (95.0, True)
+    for age in (1.8e9, -1.8e9, math.nan, math.inf):      # stamps on another clock
+        assert st(100.0, age) == (100.0, False)
+
+
+def test_supervisor_late_arriving_samples_are_stale():
+    """A backlog that keeps arriving is as stale as a feed that stopped: given the
+    samples' own times (sample_time), the supervisor holds on 100 ms old states that
+    arrive every millisecond, and runs again on fresh ones."""
+    s = _running()
+    for k in range(1, 200):
+        now = 0.001 * k
+        t_sample, same = control.sample_time(now, 0.100)
+        assert same
+        s.update_state(t_sample, 0.3, 0.0)
+        s.update_reference(now, True, 0.4)
+        s.update_forces(now, 1.0, 1.0)
+    d = s.decide(0.199)
+    assert d.hold and d.state == SupervisorState.STALE and '100 ms' in d.reason
+    s.update_state(control.sample_time(0.2, 0.002)[0], 0.3, 0.0)
+    s.update_reference(0.2, True, 0.4)
+    assert not s.decide(0.2).hold
+
+
 def test_supervisor_stale_tracking_reference_but_not_regulation():
     s = _running()
     for t in (0.05, 0.1, 0.15):

@@ -435,6 +435,44 @@ def test_state_triggered_steps_and_watchdog_hold(ros):
     assert rc == 0 and 'Traceback' not in _log(ctrl), _log(ctrl)
 
 
+def test_late_states_are_stale_and_other_clocks_fall_back(ros):
+    """States that keep arriving but were sampled 200 ms ago (their stamps, on the node
+    clock) are stale: STALE and HOLD although the feed never stops (control.sample_time).
+    Then the lockstep plant, whose stamps are its simulated time (another clock): the
+    controller says so and judges staleness by arrival, and the loop runs."""
+    ros.state = ros.status = None
+    ctrl = _controller(['-p', 'shift_controller:force_source:=state'], name='ctrl_late')
+    plant, plog = _start_plant(['--theta0', '0.3', '--stamp-lag', '0.2'], ctrl.log_dir,
+                               lockstep=False)
+    try:
+        assert ctrl.wait_for_output('shift_controller running', 20), ctrl.output()
+        assert ros.wait(lambda pr: pr.state is not None, 20), 'no plant state'
+        ros.reference(0.5)
+        assert ros.wait(lambda pr: pr.status is not None and
+                        pr.status.state == ShiftControllerStatus.STATE_STALE, 10), ros.status
+        n0 = ros.state.header.stamp.sec + ros.state.header.stamp.nanosec * 1e-9
+        time.sleep(0.5)
+        ros.reference(0.5)
+        time.sleep(0.3)
+        with ros.lock:
+            recent = [m for t, m, _ in ros.cmds if t > time.monotonic() - 0.3]
+            n1 = ros.state.header.stamp.sec + ros.state.header.stamp.nanosec * 1e-9
+        assert n1 > n0 + 0.5, 'the feed stopped: the test needs it running'
+        assert recent and all(m == ShiftCommand.MODE_HOLD for m in recent)
+        assert ros.status.state == ShiftControllerStatus.STATE_STALE
+        assert abs(ros.state.variator_angle - 0.3) < 1e-9        # held
+        assert ctrl.wait_for_output('HOLD: scvt/state stale', 5), _log(ctrl)
+        assert _stop(plant, plog) is not None
+        plant, plog = _start_plant(['--theta0', '0.3', '--fi', '1.0', '--fo', '1.0'],
+                                   ctrl.log_dir)
+        assert ros.regulate(0.5, timeout=20), f'{ros.status}\n{_log(ctrl)}'
+        assert ctrl.wait_for_output("away from this node's clock", 5), _log(ctrl)
+    finally:
+        _stop(plant, plog)
+        rc = ctrl.stop()
+    assert rc == 0 and 'Traceback' not in _log(ctrl), _log(ctrl)
+
+
 def test_sigterm_exits_cleanly():
     ctrl = _controller(name='ctrl_sigterm')
     try:

@@ -32,7 +32,7 @@ from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand, ShiftControllerSt
 
 from .. import params as mosts_params
 from ..control import Gains, ShiftControlLaw, ShiftSupervisor, SupervisorState, \
-    advance_reference, validate_gains
+    advance_reference, sample_time, validate_gains
 from ..estimator import METHODS as ESTIMATOR_METHODS, ForceEstimator
 from ..latency import LatencyHistogram
 from .drain import Drain
@@ -52,7 +52,8 @@ NODE_PARAMETERS = {
                   '(Table 1 case A 100, case B 50)', (0.0, 1.0e6)),
     'k2': (20.0, 'velocity gain k2 = 2 zeta omega_n [1/s] (case A 20, case B 14.142)',
            (0.0, 1.0e4)),
-    'state_timeout': (0.05, 'HOLD when no valid scvt/state arrived for this long [s]',
+    'state_timeout': (0.05, 'HOLD when the newest valid scvt/state sample is older than '
+                            'this (by its stamp; unstamped: by arrival) [s]',
                       (0.002, 10.0)),
     'reference_timeout': (0.1, 'HOLD when a TRACK reference is older than this [s] '
                                '(a REGULATE target never goes stale)', (0.002, 10.0)),
@@ -256,11 +257,18 @@ class ShiftController(Node):
         now = self._now()
         self._stats['state_msgs'] += 1
         stamp = self._stamp(msg, 0.0)
+        t_sample = now
         if stamp > 0.0:
             self._state_stamp = stamp
+            # staleness by the sample's age (control.sample_time), not its arrival
+            age = self.get_clock().now().nanoseconds * 1e-9 - stamp
+            t_sample, same_clock = sample_time(now, age)
+            if not same_clock:
+                self._warn(f'scvt/state stamps {age:.3g} s away from this node\'s clock '
+                           '(simulated time without use_sim_time?): stale by arrival')
         else:                           # unstamped: the estimator takes the receive time
             stamp = now
-        reason = self._sup.update_state(now, msg.variator_angle, msg.variator_velocity)
+        reason = self._sup.update_state(t_sample, msg.variator_angle, msg.variator_velocity)
         if reason:
             self._stats['rejected'] += 1
             self._warn(f'scvt/state rejected: {reason}')
