@@ -5,13 +5,16 @@
     ros2 launch mosts_sim mosts.launch.py mission:=/path/to/mission.yaml
 
 Arguments: hardware, port, use_sim_time, params_file, mission, rate, real_time_factor,
-record, bag. The graph: hardware interface (mosts_sim/plant or mosts_driver/driver),
+record, bag, loopback_udp (default true: the graph's processes run Fast DDS over UDP on
+127.0.0.1 without shared memory, config/fastdds_localhost_udp.xml says why; false for a
+graph spread over several computers, or your own profile). The graph: hardware interface (mosts_sim/plant or mosts_driver/driver),
 scvt_control/shift_controller, variator_planner, pivot_sequencer and (record:=true)
 recorder. With mission:=<file> the mission is sent to the planner's follow_mission action
 (`ros2 action send_goal ... --feedback`) once the graph has had 5 s to come up.
 """
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, ExecuteProcess, TimerAction
+from launch.actions import (DeclareLaunchArgument, ExecuteProcess, SetEnvironmentVariable,
+                            TimerAction)
 from launch.conditions import IfCondition, UnlessCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
 from launch_ros.actions import LifecycleNode, Node
@@ -55,6 +58,15 @@ def generate_launch_description():
                               description='record the run to a rosbag2 (MCAP) bag'),
         DeclareLaunchArgument('bag', default_value='mosts_bag',
                               description='output bag directory for record:=true'),
+        DeclareLaunchArgument('loopback_udp', default_value='true',
+                              description='Fast DDS over UDP on 127.0.0.1, no shared memory '
+                                          '(config/fastdds_localhost_udp.xml)'),
+        # before any process: the profile applies with SYSTEM_DEFAULT discovery only
+        SetEnvironmentVariable('FASTRTPS_DEFAULT_PROFILES_FILE',
+                               cfg('mosts_sim', 'fastdds_localhost_udp.xml'),
+                               condition=IfCondition(LaunchConfiguration('loopback_udp'))),
+        SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SYSTEM_DEFAULT',
+                               condition=IfCondition(LaunchConfiguration('loopback_udp'))),
 
         Node(package='mosts_sim', executable='plant', name='plant', output='screen',
              condition=UnlessCondition(hardware),
