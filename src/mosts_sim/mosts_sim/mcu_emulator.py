@@ -151,8 +151,9 @@ class EmulatorOptions:
     command_timeout: float = P.COMMAND_TIMEOUT
     encoder_offset: int = 0                # counts added to every encoder (wrap tests)
     # plant steps (telemetry frames) run at most per loop when the emulator process was
-    # descheduled; the rest of the missed time is skipped: the emulated world pauses
-    # (a real MCU never stalls; a burst would run the plant open loop on the last command)
+    # descheduled; the rest of the missed time is skipped: the emulated world pauses, the
+    # MCU clock runs on (a real MCU never stalls; a burst would run the plant open loop
+    # on the last command)
     max_catch_up: int = 50
     seed: int = 1
 
@@ -369,7 +370,10 @@ class McuEmulator:
             if not self.hello_sent:
                 out += self._hello(now)       # boot complete: announce
             if now < self._stall_until:
-                self.next_telemetry = now     # MCU hung: no steps, no frames
+                # MCU hung: no steps, no frames; its timer runs on
+                if self.next_telemetry is not None and now > self.next_telemetry:
+                    self.mcu_time_us += int(round((now - self.next_telemetry) * 1e6))
+                self.next_telemetry = now
                 return bytes(out)
             self._watchdog(now)
             period = self.opt.telemetry_period
@@ -380,8 +384,13 @@ class McuEmulator:
                 self.next_telemetry += period
                 n += 1
                 if n >= self.opt.max_catch_up and self.next_telemetry <= now:
-                    # overloaded host: skip ahead (the plant does not see that time)
-                    self.skipped_time += now - self.next_telemetry + period
+                    # overloaded host: skip ahead (the plant does not see that time, the
+                    # MCU's clock does: a real MCU's timer never pauses, and the driver
+                    # maps its stamps to host time from it; a clock that fell behind
+                    # made every later state look old and stale)
+                    skipped = now - self.next_telemetry + period
+                    self.skipped_time += skipped
+                    self.mcu_time_us += int(round(skipped * 1e6))
                     self.skips += 1
                     self.next_telemetry = now + period
                 frame = self._emit(self._telemetry())

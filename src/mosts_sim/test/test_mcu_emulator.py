@@ -99,7 +99,12 @@ def test_stall_and_reset():
     e.tick(0.01)
     e.stall(0.1, now=0.01)
     assert e.tick(0.05) == b'' and e.tick(0.1) == b''
-    assert len(_frames(e.tick(0.111))) >= 1
+    frames = _frames(e.tick(0.111))
+    assert len(frames) >= 1
+    # hung, its timer ran on: the last frame is stamped as if it never hung (within a
+    # period; stopped with the hang, the clock would read ~23 ms)
+    last = [f for f in frames if hasattr(f.message, 'mcu_time_us')][-1].message
+    assert abs(last.mcu_time_us - 112000) <= 1000
     old = e.boot_id
     e.reset(boot_delay=0.5, now=0.2)
     assert e.tick(0.6) == b''
@@ -121,8 +126,10 @@ def test_a_descheduled_emulator_skips_time_beyond_max_catch_up():
     assert e.stats()['skipped_time'] == pytest.approx(0.007)
     frames = _frames(e.tick(0.011))               # on time again: one step per period
     assert len(frames) == 1 and e.plant.t == pytest.approx(t_plant + 0.001)
-    # the MCU clock is the plant's: it does not jump over the skipped time
-    assert frames[-1].message.mcu_time_us == 5000
+    # the plant paused, the MCU clock did not: it runs on with the host's, as without
+    # the gap (the frame at t = k ms carries (k + 1) ms), so the driver's stamps stay
+    # on the host clock (a clock that lagged made every later state look stale)
+    assert frames[-1].message.mcu_time_us == 12000
     big = _emu()                                   # default 50: a 30 ms gap runs in full
     big.tick(0.0)
     assert len(_frames(big.tick(0.0305))) == 30 and big.stats()['skips'] == 0
