@@ -138,30 +138,25 @@ def _mode_runs(cmds, t0):
     return runs
 
 
-def _bag_commands(bag):
-    """The recorded shift commands as (stamp, mode)."""
+def _bag_rows(bag, topic, row):
+    """``row(msg)`` of every recorded message on ``topic``."""
     from pathlib import Path
     from rosbags.highlevel import AnyReader
-    out = []
     with AnyReader([Path(bag)]) as r:
-        conns = [c for c in r.connections if c.topic == '/scvt/shift_command']
-        for conn, _, raw in r.messages(connections=conns):
-            m = r.deserialize(raw, conn.msgtype)
-            out.append((_sec(m.header.stamp), int(m.mode)))
-    return out
+        conns = [c for c in r.connections if c.topic == topic]
+        return [row(r.deserialize(raw, conn.msgtype))
+                for conn, _, raw in r.messages(connections=conns)]
+
+
+def _bag_commands(bag):
+    """The recorded shift commands as (stamp, mode)."""
+    return _bag_rows(bag, '/scvt/shift_command', lambda m: (_sec(m.header.stamp), int(m.mode)))
 
 
 def _bag_states(bag):
     """The recorded ScvtState as (stamp, variator_velocity)."""
-    from pathlib import Path
-    from rosbags.highlevel import AnyReader
-    out = []
-    with AnyReader([Path(bag)]) as r:
-        conns = [c for c in r.connections if c.topic == '/scvt/state']
-        for conn, _, raw in r.messages(connections=conns):
-            m = r.deserialize(raw, conn.msgtype)
-            out.append((_sec(m.header.stamp), float(m.variator_velocity)))
-    return out
+    return _bag_rows(bag, '/scvt/state',
+                     lambda m: (_sec(m.header.stamp), float(m.variator_velocity)))
 
 
 def test_plant_killed_controller_holds_and_reports():
