@@ -46,24 +46,39 @@ def _f(text) -> float:
 # when it is due instead of in bursts of five. Without the privilege the FIFO request is
 # refused and noted in the node logs; the figures then say so by themselves. On a slowed
 # machine the FIFO processes can starve the rest (a run lost its planner for 2 s).
-# The shift controller's trigger 'state' (--trigger state) is not in the profile: its
-# two bench runs fell on a slowed machine and there are no quiet figures yet.
-PROFILES = {'default': dict(control_nice=None, control_rt=0, plant_tick=None, trigger=None),
+# The shift controller's trigger 'state' (--trigger state) is not in the profile (two
+# runs only). executor: the single-threaded nodes' executor (MOSTS_EXECUTOR; None: each
+# node's own, the EventsExecutor for plant, controller and recorder, which costs less CPU
+# where the control path competes for it); with the control path SCHED_FIFO the
+# SingleThreadedExecutor timed better (2 alternated runs each: loop p99 1.10-1.12 against
+# 1.15-1.23 ms, command age p99 0.48-0.62 against 0.86-1.06 ms).
+PROFILES = {'default': dict(control_nice=None, control_rt=0, plant_tick=None, trigger=None,
+                            executor=None),
             'realtime': dict(control_nice=None, control_rt=50, plant_tick=0.001,
-                             trigger=None)}
+                             trigger=None, executor='single')}
 
 
-def measure(control_nice=None, control_rt=0, plant_tick=None, trigger=None) -> dict:
+def measure(control_nice=None, control_rt=0, plant_tick=None, trigger=None,
+            executor=None) -> dict:
     from e2e_support import run_mission
     d = tempfile.mkdtemp(prefix='mosts-bench-graph-')
     t0 = time.monotonic()
-    # wall clock (no /clock) so receive times and loop periods are real time
-    r = run_mission(d, hardware='sim', use_sim_time=False, timeout=150.0,
-                    control_nice=control_nice, control_rt_priority=control_rt,
-                    extra_params={**({} if plant_tick is None else
-                                     {'plant': {'tick_period': plant_tick}}),
-                                  **({} if trigger is None else
-                                     {'shift_controller': {'trigger': trigger}})})
+    old = os.environ.get('MOSTS_EXECUTOR')
+    if executor is not None:
+        os.environ['MOSTS_EXECUTOR'] = executor        # the node processes inherit it
+    try:
+        # wall clock (no /clock) so receive times and loop periods are real time
+        r = run_mission(d, hardware='sim', use_sim_time=False, timeout=150.0,
+                        control_nice=control_nice, control_rt_priority=control_rt,
+                        extra_params={**({} if plant_tick is None else
+                                         {'plant': {'tick_period': plant_tick}}),
+                                      **({} if trigger is None else
+                                         {'shift_controller': {'trigger': trigger}})})
+    finally:
+        if old is None:
+            os.environ.pop('MOSTS_EXECUTOR', None)
+        else:
+            os.environ['MOSTS_EXECUTOR'] = old
     wall = time.monotonic() - t0
     from pathlib import Path
     from rosbags.highlevel import AnyReader
@@ -113,7 +128,8 @@ def measure(control_nice=None, control_rt=0, plant_tick=None, trigger=None) -> d
         'energy_report_s': float(r.report.get('elapsed_s', float('nan'))),
     }
     out['profile'] = dict(control_nice=control_nice, control_rt_priority=control_rt,
-                          plant_tick_period=plant_tick, controller_trigger=trigger)
+                          plant_tick_period=plant_tick, controller_trigger=trigger,
+                          executor=executor)
     return out
 
 
@@ -152,11 +168,14 @@ def main(argv=None) -> int:
                     help="one custom run: the plant's timer period (config/plant.yaml: 5 ms)")
     ap.add_argument('--trigger', choices=('timer', 'state'), default=None,
                     help="one custom run: the shift controller's trigger")
+    ap.add_argument('--executor', choices=('single', 'events'), default=None,
+                    help='one custom run: executor of the single-threaded nodes')
     args = ap.parse_args(argv)
     if any(v is not None for v in (args.control_nice, args.control_rt, args.plant_tick,
-                                   args.trigger)):
+                                   args.trigger, args.executor)):
         runs = {'custom': dict(control_nice=args.control_nice, control_rt=args.control_rt or 0,
-                               plant_tick=args.plant_tick, trigger=args.trigger)}
+                               plant_tick=args.plant_tick, trigger=args.trigger,
+                               executor=args.executor)}
     else:
         runs = PROFILES if args.profile == 'both' else {args.profile: PROFILES[args.profile]}
     results = {name: measure(**kw) for name, kw in runs.items()}
