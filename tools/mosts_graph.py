@@ -50,7 +50,7 @@ class GraphOptions:
     use_sim_time: bool = False
     control_rate: float = 1000.0
     # nice value of the control path (plant, or MCU emulator + driver, and the shift
-    # controller; the variator planner too, Graph.NICE_ONLY): on a loaded machine they
+    # controller; the variator planner and the pivot sequencer too, Graph.NICE_ONLY): on a loaded machine they
     # get the CPU first, as a robot would run them
     # (nice/chrt). Negative values need CAP_SYS_NICE; without it they run at 0. 0 = off.
     control_nice: int = -10
@@ -86,8 +86,11 @@ class Graph:
     # the planner feeds the controller (reference stale after 100 ms: HOLD) and watches
     # the motor speed (stale after 0.2 s: the mission stops): at normal priority beside a
     # nice -10 control path, a slowed shared machine starved it for 100-200 ms (a CI-like
-    # run failed 'motor speed stale'). Nice only: not SCHED_FIFO (a 4-thread node).
-    NICE_ONLY = ('variator_planner',)
+    # run failed 'motor speed stale'). The pivot sequencer too: it answers the planner's
+    # switch requests and judges the wheels stopped from scvt/state (fresh within 0.5 s);
+    # at normal priority a fresh-clone run saw it answer a request 0.9 s late, refused
+    # 'no fresh output speed'. Nice only: not SCHED_FIFO (4-thread nodes).
+    NICE_ONLY = ('variator_planner', 'pivot_sequencer')
 
     def _start(self, name, package, executable, args):
         control = name in self.CONTROL_PATH
