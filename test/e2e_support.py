@@ -74,7 +74,7 @@ def energy_report(bag: str, out_dir: str) -> dict:
 def run_mission(tmp_dir: str, hardware: str = 'sim', mission: str = PAPER_MISSION,
                 extra_params: dict | None = None, during=None, timeout: float = 120.0,
                 use_sim_time: bool | None = None, control_nice: int | None = None,
-                control_rt_priority: int = 0) -> RunResult:
+                control_rt_priority: int = 0, executor: str | None = None) -> RunResult:
     """Whole graph as processes, one mission, recorded; `during(graph, runner)` is called
     every 0.1 s while the mission runs (fault injection) and may return True to stop."""
     if use_sim_time is None:        # simulation runs on the plant's /clock (as make demo)
@@ -82,7 +82,7 @@ def run_mission(tmp_dir: str, hardware: str = 'sim', mission: str = PAPER_MISSIO
     opts = GraphOptions(hardware=hardware, record=True, bag=os.path.join(tmp_dir, 'bag'),
                         use_sim_time=use_sim_time,
                         log_dir=os.path.join(tmp_dir, 'logs'), extra_params=extra_params or {},
-                        control_rt_priority=control_rt_priority,
+                        control_rt_priority=control_rt_priority, executor=executor,
                         **({} if control_nice is None else {'control_nice': control_nice}))
     graph = Graph(opts)
     os.environ['ROS_DOMAIN_ID'] = str(graph.domain_id)

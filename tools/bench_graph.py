@@ -47,7 +47,7 @@ def _f(text) -> float:
 # refused and noted in the node logs; the figures then say so by themselves. On a slowed
 # machine the FIFO processes can starve the rest (a run lost its planner for 2 s).
 # The shift controller's trigger 'state' (--trigger state) is not in the profile (two
-# runs only). executor: the single-threaded nodes' executor (MOSTS_EXECUTOR; None: each
+# runs only). executor: the single-threaded nodes' executor (GraphOptions; None: each
 # node's own, the EventsExecutor for plant, controller and recorder, which costs less CPU
 # where the control path competes for it); with the control path SCHED_FIFO the
 # SingleThreadedExecutor timed better (2 alternated runs each: loop p99 1.10-1.12 against
@@ -63,22 +63,14 @@ def measure(control_nice=None, control_rt=0, plant_tick=None, trigger=None,
     from e2e_support import run_mission
     d = tempfile.mkdtemp(prefix='mosts-bench-graph-')
     t0 = time.monotonic()
-    old = os.environ.get('MOSTS_EXECUTOR')
-    if executor is not None:
-        os.environ['MOSTS_EXECUTOR'] = executor        # the node processes inherit it
-    try:
-        # wall clock (no /clock) so receive times and loop periods are real time
-        r = run_mission(d, hardware='sim', use_sim_time=False, timeout=150.0,
-                        control_nice=control_nice, control_rt_priority=control_rt,
-                        extra_params={**({} if plant_tick is None else
-                                         {'plant': {'tick_period': plant_tick}}),
-                                      **({} if trigger is None else
-                                         {'shift_controller': {'trigger': trigger}})})
-    finally:
-        if old is None:
-            os.environ.pop('MOSTS_EXECUTOR', None)
-        else:
-            os.environ['MOSTS_EXECUTOR'] = old
+    # wall clock (no /clock) so receive times and loop periods are real time
+    r = run_mission(d, hardware='sim', use_sim_time=False, timeout=150.0,
+                    control_nice=control_nice, control_rt_priority=control_rt,
+                    executor=executor,
+                    extra_params={**({} if plant_tick is None else
+                                     {'plant': {'tick_period': plant_tick}}),
+                                  **({} if trigger is None else
+                                     {'shift_controller': {'trigger': trigger}})})
     wall = time.monotonic() - t0
     from pathlib import Path
     from rosbags.highlevel import AnyReader
@@ -131,8 +123,6 @@ def measure(control_nice=None, control_rt=0, plant_tick=None, trigger=None,
                           plant_tick_period=plant_tick, controller_trigger=trigger,
                           executor=executor)
     return out
-
-
 
 
 def _legs(legs: dict, running: list) -> dict:

@@ -50,14 +50,17 @@ class GraphOptions:
     use_sim_time: bool = False
     control_rate: float = 1000.0
     # nice value of the control path (plant, or MCU emulator + driver, and the shift
-    # controller; the variator planner and the pivot sequencer too, Graph.NICE_ONLY): on a loaded machine they
-    # get the CPU first, as a robot would run them
-    # (nice/chrt). Negative values need CAP_SYS_NICE; without it they run at 0. 0 = off.
+    # controller; the variator planner and the pivot sequencer too, Graph.NICE_ONLY): on
+    # a loaded machine they get the CPU first, as a robot would run them (nice/chrt).
+    # Negative values need CAP_SYS_NICE; without it they run at 0. 0 = off.
     control_nice: int = -10
     # SCHED_FIFO priority of the control path (1..99; 0 = off, the default): the
     # real-time setting of a robot's control loop. Off in the tests: a FIFO process that
     # spins would starve the rest of a 2-core machine. tools/bench_graph.py --control-rt.
     control_rt_priority: int = 0
+    # executor of the single-threaded nodes (scvt_control.nodes.spin.make_executor:
+    # 'single' | 'events'); None: each node's own. tools/bench_graph.py --executor.
+    executor: str | None = None
     record: bool = True
     bag: str = ''
     log_dir: str = ''
@@ -94,10 +97,15 @@ class Graph:
 
     def _start(self, name, package, executable, args):
         control = name in self.CONTROL_PATH
+        env = None
+        if self.opts.executor is not None:
+            from scvt_control.nodes.spin import EXECUTOR_ENV   # (imports rclpy)
+            env = {EXECUTOR_ENV: self.opts.executor}
         self.procs[name] = NodeProcess(
             package, executable, args, domain_id=self.domain_id, log_dir=self.log_dir,
             name=name, nice=self.opts.control_nice if control or name in self.NICE_ONLY else 0,
-            rt_priority=self.opts.control_rt_priority if control else 0)
+            rt_priority=self.opts.control_rt_priority if control else 0,
+            env=env)
         return self.procs[name]
 
     def start_hardware_interface(self):
