@@ -290,4 +290,3 @@ def test_controller_killed_plant_watchdog_holds():
           f'{d["real_time_factor_achieved"]})')
     assert 0.06 - 1e-9 <= latency <= 0.100, (latency, 'last moving state', before)
     assert all(v == 0.0 for _, v in after[k:]), 'the variator moved again after the HOLD'
-

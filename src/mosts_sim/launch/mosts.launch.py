@@ -7,10 +7,11 @@
 Arguments: hardware, port, use_sim_time, params_file, mission, rate, real_time_factor,
 record, bag, loopback_udp (default true: the graph's processes run Fast DDS over UDP on
 127.0.0.1 without shared memory, config/fastdds_localhost_udp.xml says why; false for a
-graph spread over several computers, or your own profile). The graph: hardware interface (mosts_sim/plant or mosts_driver/driver),
-scvt_control/shift_controller, variator_planner, pivot_sequencer and (record:=true)
-recorder. With mission:=<file> the mission is sent to the planner's follow_mission action
-(`ros2 action send_goal ... --feedback`) once the graph has had 5 s to come up.
+graph spread over several computers, or your own profile). The graph: hardware
+interface (mosts_sim/plant or mosts_driver/driver), scvt_control/shift_controller,
+variator_planner, pivot_sequencer and (record:=true) recorder. With mission:=<file> the
+mission is sent to the planner's follow_mission action (`ros2 action send_goal ...
+--feedback`) once the graph has had 5 s to come up.
 """
 from launch import LaunchDescription
 from launch.actions import (DeclareLaunchArgument, ExecuteProcess, SetEnvironmentVariable,

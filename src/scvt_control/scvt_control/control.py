@@ -308,8 +308,9 @@ class ShiftSupervisor:
 
     Pure state machine; times are seconds on any monotonic clock (ROS time works).
     HOLD while: no valid state yet or no reference yet (IDLE); state older than
-    ``state_timeout`` (the time given to update_state: the sample's, see sample_time), or (tracking) reference older than ``reference_timeout``, or
-    force inputs needed and older than ``force_timeout`` (STALE); the last state or
+    ``state_timeout`` (the time given to update_state: the sample's, see sample_time),
+    or (tracking) reference older than ``reference_timeout``, or force inputs needed and
+    older than ``force_timeout`` (STALE); the last state or
     reference was rejected (FAULT: NaN/inf, out of range), until a valid one arrives;
     hold requested (service). Recovers by itself when valid data returns.
     """

@@ -43,11 +43,10 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
     """Create the node, spin it until SIGINT/SIGTERM (or the context ends), clean up.
 
     ``threads`` > 1 spins a MultiThreadedExecutor with that many workers (nodes with
-    nested actions), else the executor ``executor_kind`` names (see make_executor).
-    An exception of a type in ``fatal``
-    (raised while creating the node or from a callback) is logged as FATAL in one line and
-    gives its exit code; any other exception propagates (a traceback: a bug).
-    Returns the exit code (0 after a signal).
+    nested actions), else the executor ``executor_kind`` names (see make_executor). An
+    exception of a type in ``fatal`` (raised while creating the node or from a callback)
+    is logged as FATAL in one line and gives its exit code; any other exception
+    propagates (a traceback: a bug). Returns the exit code (0 after a signal).
 
     A node with action goals that run for a while may define ``begin_shutdown()`` (called
     once on the signal: end the goals, command the safe state) and ``goals_active()``
