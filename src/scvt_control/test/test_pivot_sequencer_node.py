@@ -120,7 +120,7 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from scvt_control.testing import NodeProcess, free_domain_id, ros_env  # noqa: E402
+from scvt_control.testing import NodeProcess, free_domain_id, ros_env, send_goal  # noqa: E402
 from scvt_msgs.action import SwitchMode  # noqa: E402
 from scvt_msgs.msg import PivotState, PivotSwitchState  # noqa: E402
 
@@ -171,9 +171,8 @@ def ros():
 
 def send_switch(node, client, mode, timeout=20.0):
     assert client.wait_for_server(timeout_sec=20.0), 'switch_mode server not up'
-    fut = client.send_goal_async(SwitchMode.Goal(target_mode=mode))
-    assert spin_until(node, fut.done, 10.0)
-    gh = fut.result()
+    gh = send_goal(node, client, SwitchMode.Goal(target_mode=mode),
+                   lambda pred, t: spin_until(node, pred, t))
     if not gh.accepted:
         return None
     res = gh.get_result_async()
@@ -211,12 +210,12 @@ def test_switch_to_pivot_and_back_then_refusal(ros):
         assert r.success and 'already' in r.message
         # a second goal while one runs is rejected
         assert client.wait_for_server(timeout_sec=5.0)
-        f1 = client.send_goal_async(SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_PIVOT))
-        assert spin_until(ros, f1.done, 10.0) and f1.result().accepted
-        f2 = client.send_goal_async(SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_DRIVE))
-        assert spin_until(ros, f2.done, 10.0)
-        assert not f2.result().accepted
-        res = f1.result().get_result_async()
+        wait = lambda pred, t: spin_until(ros, pred, t)  # noqa: E731
+        g1 = send_goal(ros, client, SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_PIVOT), wait)
+        assert g1.accepted
+        g2 = send_goal(ros, client, SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_DRIVE), wait)
+        assert not g2.accepted
+        res = g1.get_result_async()
         assert spin_until(ros, res.done, 20.0) and res.result().result.success
     finally:
         ros.destroy_subscription(sub)
@@ -279,10 +278,11 @@ def test_ctrl_c_during_a_swing_switches_the_motor_off_and_aborts(ros):
         assert seq.wait_for_output('pivot_sequencer ready', 30), seq.output()
         assert wait_diagnostics_ok(ros, {'pivot_sequencer'}), log_of(seq)
         assert client.wait_for_server(timeout_sec=20.0)
-        fut = client.send_goal_async(SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_PIVOT))
-        assert spin_until(ros, fut.done, 10.0) and fut.result().accepted
+        gh = send_goal(ros, client, SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_PIVOT),
+                       lambda pred, t: spin_until(ros, pred, t))
+        assert gh.accepted
         assert spin_until(ros, lambda: cmds and cmds[-1][1] != 0, 10.0), (cmds, log_of(seq))
-        res = fut.result().get_result_async()
+        res = gh.get_result_async()
         t_sig = time.monotonic()
         seq.signal(signal.SIGINT)
         assert spin_until(ros, res.done, 10.0), ('no result after Ctrl-C', log_of(seq))

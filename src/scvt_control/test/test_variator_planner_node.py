@@ -109,7 +109,7 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from scvt_control.testing import NodeProcess, free_domain_id, ros_env  # noqa: E402
+from scvt_control.testing import NodeProcess, free_domain_id, ros_env, send_goal  # noqa: E402
 from scvt_msgs.action import FollowMission, Pivot  # noqa: E402
 from scvt_msgs.msg import MissionState, MotorState, ShiftReference  # noqa: E402
 
@@ -216,10 +216,8 @@ def graph():
 
 
 def send(node, client, text, feedback=None):
-    fut = client.send_goal_async(FollowMission.Goal(mission_yaml=text),
-                                 feedback_callback=feedback)
-    assert spin_until(node, fut.done, 10.0)
-    return fut.result()
+    return send_goal(node, client, FollowMission.Goal(mission_yaml=text),
+                     lambda pred, t: spin_until(node, pred, t), feedback_callback=feedback)
 
 
 def wait_result(node, gh, timeout):
@@ -316,9 +314,10 @@ def test_pivot_action_turns_by_the_angle_via_follow_mission(graph):
             assert spin_until(node, lambda: len(odom) > 5, 5.0)
             spin_until(node, lambda: False, 1.0)        # let the fake catch up
             yaw0 = yaw()
-            fut = pc.send_goal_async(Pivot.Goal(angle=angle))
-            assert spin_until(node, fut.done, 10.0) and fut.result().accepted
-            res = fut.result().get_result_async()
+            gh = send_goal(node, pc, Pivot.Goal(angle=angle),
+                           lambda pred, t: spin_until(node, pred, t))
+            assert gh.accepted
+            res = gh.get_result_async()
             assert spin_until(node, res.done, 30.0)
             r = res.result().result
             assert r.success, (r.message, log_of(planner))
@@ -331,8 +330,9 @@ def test_pivot_action_turns_by_the_angle_via_follow_mission(graph):
             spin_until(node, lambda: False, 1.5)
             # (a starved fake also drops some references: 10 % seen at load average 3)
             assert yaw() - yaw0 == pytest.approx(angle, rel=0.15), (yaw() - yaw0, r.angle)
-        bad = pc.send_goal_async(Pivot.Goal(angle=float('nan')))
-        assert spin_until(node, bad.done, 10.0) and not bad.result().accepted
+        bad = send_goal(node, pc, Pivot.Goal(angle=float('nan')),
+                        lambda pred, t: spin_until(node, pred, t), timeout=10.0)
+        assert not bad.accepted
     finally:
         node.destroy_subscription(sub)
         pc.destroy()
@@ -370,10 +370,12 @@ def test_follows_the_node_clock_with_sim_time(graph):
     client = ActionClient(node, FollowMission, '/simtime/follow_mission')
     t_sim = [100.0]
     wall = [time.monotonic()]
+    jumps = []            # every /clock advance [sim s]
 
     def tick():
         now = time.monotonic()
         t_sim[0] += 3.0 * (now - wall[0])
+        jumps.append(3.0 * (now - wall[0]))
         wall[0] = now
         sec = int(t_sim[0])
         stamp = Time(sec=sec, nanosec=int((t_sim[0] - sec) * 1e9))
@@ -393,9 +395,13 @@ def test_follows_the_node_clock_with_sim_time(graph):
         wall_time = time.monotonic() - w0
         sim_span = t_sim[0] - t_sent      # sim time this process saw from goal to result
         assert r.result.success, (r.result.message, log_of(sim))
-        # sim seconds; /clock comes from this (possibly starved) test process, so it
-        # advances in jumps: the last tick may land a few tenths late
-        assert 3.0 - 1e-6 <= r.result.elapsed <= 4.0, r.result.elapsed
+        # sim seconds, at most the sim time this process saw pass from sending the goal to
+        # the result. /clock comes from this (possibly starved) test process and advances
+        # in jumps, and a planner that takes its tick late reads a clock that has run on
+        # by then: no tighter upper bound holds (a fixed 4.0 s failed in CI at 4.05 s;
+        # here 3.02-3.12 s, with jumps of at most 0.04-0.09 s)
+        assert 3.0 - 1e-6 <= r.result.elapsed <= sim_span, \
+            (r.result.elapsed, sim_span, max(jumps))
         assert wall_time < 0.9 * r.result.elapsed, wall_time       # ~1 s of wall time
         # energy on the message stamps (sim time): 60 W for at least the 3 s of the plan and
         # at most the sim time that passed between sending the goal and the result (the
@@ -427,10 +433,9 @@ def test_ctrl_c_mid_mission_aborts_the_goal_and_exits_clean(graph):
     try:
         assert p.wait_for_output('variator_planner ready', 40), log_of(p)
         assert client.wait_for_server(timeout_sec=20)
-        # the client seeing the server is not the server seeing the client's response
-        # reader: a goal sent too early can lose its response ("failed to send response
-        # (timeout)" in the planner's log, seen once on a loaded machine)
-        spin_until(node, lambda: False, 2.0)
+        # (a goal sent this early can lose its response: "failed to send response
+        # (timeout)" in the planner's log, seen once on a loaded machine; send_goal
+        # finds it in the status array then)
         gh = send(node, client, 'name: long\nsegments:\n  - {type: straight, distance: 5.0, '
                                 'time: 20.0}\n', feedback=lambda f: feedback.append(f))
         assert gh.accepted
