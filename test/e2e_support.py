@@ -96,7 +96,8 @@ def run_mission(tmp_dir: str, hardware: str = 'sim', mission: str = PAPER_MISSIO
         runner = Runner()
         missing = runner.wait_graph(60.0, recorded=RECORDED_BEFORE_START)
         assert missing is None, f'graph did not come up: {missing}\n{graph.logs()}'
-        assert runner.send(mission_file=mission), 'mission refused\n' + graph.logs()
+        assert runner.send(mission_file=mission), \
+            f'mission refused ({runner.outcome.message})\n' + graph.logs()
         deadline = time.monotonic() + timeout
         while not runner.done() and time.monotonic() < deadline:
             if during is not None and during(graph, runner, extra):

@@ -82,7 +82,8 @@ def main(argv=None) -> int:
             print(graph.logs(), file=sys.stderr)
             return 1
         if not runner.send(mission_file=os.path.abspath(args.mission)):
-            print('[demo] the planner refused the mission (see its log)', file=sys.stderr)
+            why = runner.outcome.message or 'see its log'
+            print(f'[demo] the planner refused the mission ({why})', file=sys.stderr)
             print(graph.procs['variator_planner'].output()[-3000:], file=sys.stderr)
             return 1
         print(f'[demo] mission {os.path.basename(args.mission)} accepted')

@@ -18,6 +18,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from diagnostic_msgs.msg import DiagnosticArray
+from scvt_control.nodes.goal_sender import send_goal
 from scvt_msgs.action import FollowMission
 from scvt_msgs.msg import MissionState, MotorState, ScvtState
 
@@ -26,6 +27,16 @@ from scvt_msgs.msg import MissionState, MotorState, ScvtState
 # once the recorder reports messages on each (its diagnostics, 1 Hz). On a loaded machine
 # discovery can take seconds: a mission sent before lost the first metres of its account.
 RECORDED_BEFORE_START = ('/motor/state', '/scvt/state', '/odom', '/mission/state')
+
+
+def _poll(pred, seconds: float) -> bool:
+    """Wait until ``pred()`` (the executor thread spins the node)."""
+    deadline = time.monotonic() + seconds
+    while not pred():
+        if time.monotonic() >= deadline:
+            return pred()
+        time.sleep(0.02)
+    return True
 
 
 @dataclass
@@ -171,14 +182,15 @@ class Runner:
 
     def send(self, mission_file: str = '', mission_yaml: str = '', timeout: float = 10.0) -> bool:
         goal = FollowMission.Goal(mission_file=mission_file, mission_yaml=mission_yaml)
-        with self._io:
-            fut = self.node._client.send_goal_async(goal, feedback_callback=self.node._feedback)
-        deadline = time.monotonic() + timeout
-        while not fut.done() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        if not fut.done():
+        try:
+            # a lost goal response is recovered from the server's status array (a goal
+            # sent twice would be rejected: one mission at a time)
+            gh = send_goal(self.node, self.node._client, goal, _poll, timeout=timeout,
+                           attempt=min(4.0, timeout), feedback_callback=self.node._feedback,
+                           guard=lambda: self._io)
+        except TimeoutError as exc:
+            self.outcome.message = str(exc)
             return False
-        gh = fut.result()
         self.node._goal_handle = gh
         self.outcome.accepted = bool(gh.accepted)
         if gh.accepted:

@@ -295,67 +295,13 @@ def call_service(client, request, wait, timeout: float = 30.0, attempt: float = 
                                  f'({tries} requests)')
 
 
+
 def send_goal(node, client, goal, wait, timeout: float = 30.0, attempt: float = 4.0,
               feedback_callback=None):
     """The goal handle of ``goal`` sent by ``client`` (an rclpy ActionClient of ``node``),
-    also when its goal response is lost.
-
-    The goal service can lose its response as any service does (:func:`call_service`),
-    and a goal is not idempotent: sent again, a server that runs one goal at a time (the
-    planner) rejects the second. So when no response came within ``attempt`` s, the
-    server's goal status array (``<action>/_action/status``, latched) says what happened:
-    our goal id there means accepted, response lost: the handle is made from it and the
-    goal's feedback and result reach the caller as usual; not there means the request
-    was lost or the goal rejected: sent again, with a new id, until ``timeout`` s.
-    ``wait(pred, seconds) -> bool`` as for :func:`call_service`."""
-    import uuid
-    import weakref
-
-    from action_msgs.msg import GoalStatusArray
-    from rclpy.action.client import ClientGoalHandle
-    from rclpy.qos import qos_profile_action_status_default
-    from unique_identifier_msgs.msg import UUID
-
-    action_name = client._action_name        # as given to the client: resolved alike
-    seen: set[bytes] = set()
-
-    def on_status(msg):
-        seen.update(bytes(s.goal_info.goal_id.uuid) for s in msg.status_list)
-
-    sub = node.create_subscription(GoalStatusArray, f'{action_name}/_action/status',
-                                   on_status, qos_profile_action_status_default)
-    deadline = time.monotonic() + timeout
-    tries = 0
-    try:
-        assert client.wait_for_server(timeout_sec=timeout), \
-            f'action server {action_name} not available in {timeout} s'
-        while True:
-            tries += 1
-            goal_id = UUID(uuid=list(uuid.uuid4().bytes))
-            key = bytes(goal_id.uuid)
-            fut = client.send_goal_async(goal, feedback_callback=feedback_callback,
-                                         goal_uuid=goal_id)
-            left = deadline - time.monotonic()
-            if wait(lambda: fut.done() or key in seen, max(0.0, min(attempt, left))) \
-                    and not fut.done():
-                # accepted (in the status array) before its response came: give the
-                # response a moment more, then make the handle from the status
-                wait(fut.done, min(1.0, max(0.0, deadline - time.monotonic())))
-            if fut.done():
-                return fut.result()
-            if key in seen:
-                # forget the request, so that a response coming late after all is
-                # ignored (with a warning) rather than taken for a second goal of this id
-                for seq, gid in list(client._goal_sequence_number_to_goal_id.items()):
-                    if bytes(gid.uuid) == key:
-                        client._goal_sequence_number_to_goal_id.pop(seq, None)
-                        client._pending_goal_requests.pop(seq, None)
-                response = client._action_type.Impl.SendGoalService.Response(accepted=True)
-                handle = ClientGoalHandle(client, goal_id, response)
-                client._goal_handles[key] = weakref.ref(handle)
-                return handle
-            if time.monotonic() >= deadline:
-                raise AssertionError(f'action {action_name}: no goal response in {timeout} s '
-                                     f'({tries} goals sent)')
-    finally:
-        node.destroy_subscription(sub)
+    also when its goal response is lost: :func:`scvt_control.nodes.goal_sender.send_goal`,
+    for a test that spins its node itself (``wait(pred, seconds) -> bool`` as for
+    :func:`call_service`)."""
+    from scvt_control.nodes.goal_sender import send_goal as _send_goal
+    return _send_goal(node, client, goal, wait, timeout=timeout, attempt=attempt,
+                      feedback_callback=feedback_callback)

@@ -1,5 +1,6 @@
-"""scvt_control.testing.send_goal: a goal whose response is lost still gets its handle,
-feedback and result, and is not sent twice; a goal whose request is lost is sent again.
+"""send_goal (scvt_control.nodes.goal_sender, through scvt_control.testing): a goal
+whose response is lost still gets its handle, feedback and result, and is not sent
+twice; a goal whose request is lost is sent again.
 
 The loss is made here, in this process: a client wrapper that drops the goal response
 (its pending request is forgotten right after sending, so rclpy ignores the response
@@ -140,7 +141,7 @@ def test_lost_request_is_sent_again(rig):
 def test_no_server_answer_at_all_is_an_error(rig):
     node, client, _, FollowMission = rig
     lossy = LossyClient(client, 'request', count=100)
-    with pytest.raises(AssertionError, match='no goal response in 2.5 s'):
+    with pytest.raises(TimeoutError, match='no goal response in 2.5 s'):
         send_goal(node, lossy, FollowMission.Goal(), _wait,
                   timeout=2.5, attempt=1.0)
     assert lossy.sent == 3
