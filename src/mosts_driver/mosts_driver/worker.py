@@ -283,7 +283,10 @@ class LinkWorker:
                 prev = self.monitor.hello
                 if (self.monitor.state in (LinkState.OK, LinkState.STALE) and prev is not None
                         and msg.boot_id == prev.boot_id and f.version == prev.protocol_version):
-                    return    # a repeated hello of the same boot (answer to a request)
+                    # a repeated hello of the same boot (the answer to a request sent
+                    # while stale): it took a sequence number like any frame
+                    self.rx_seq.update(f.seq)
+                    return
                 err = self.monitor.on_hello(now, msg, f.version)
                 self.rx_seq.reset()
                 self.rx_seq.update(f.seq)

@@ -14,6 +14,7 @@ import time
 import pytest
 
 from mosts_driver import protocol as P
+from mosts_driver.codec import FrameEncoder
 from mosts_driver.conversion import Calibration, Geometry, TelemetryConverter
 from mosts_driver.link import LinkState
 from mosts_driver.transport import SerialTransport, TransportError, open_error_reason
@@ -326,9 +327,31 @@ def test_mcu_reset_with_late_hello_recovers_and_continues(rig_factory):
                     and rig.worker.monitor.state == LinkState.OK, 5.0)
     time.sleep(0.1)
     snap = rig.worker.snapshot()
-    assert snap['frames_lost'] == 0 and snap['reconnects'] == 0
+    assert snap['frames_lost'] == 0 and snap['reconnects'] == 0, snap
     angles = [s.input_angle for s, _ in rig.samples]
     assert all(b - a >= -1e-9 for a, b in zip(angles, angles[1:]))
+
+
+def test_a_repeated_hello_is_not_counted_as_a_lost_frame(rig_factory):
+    """The MCU answers every HELLO_REQUEST with a HELLO, which takes a sequence number.
+    A request sent while the link was stale can be answered after telemetry is back (a
+    race a loaded machine widens: a suite run beside three busy loops counted a frame
+    lost after an MCU reset); the repeated hello of the same boot must advance the
+    receive sequence like any frame."""
+    rig = rig_factory()
+    assert rig.worker.connect().ok
+    assert rig.wait(lambda: len(rig.samples) > 10)
+    _, request = FrameEncoder().encode(P.HelloRequest())
+    asked = rig.emu.rx['hello_request']         # the worker's own, while connecting
+    for _ in range(3):
+        with rig.runner._lock:               # between two telemetry frames
+            rig.runner.port.write(rig.emu.receive(request, time.monotonic()))
+        n = len(rig.samples)
+        assert rig.wait(lambda: len(rig.samples) > n + 5)
+    snap = rig.worker.snapshot()
+    assert rig.emu.rx['hello_request'] == asked + 3
+    assert snap['link_state'] == LinkState.OK.value and snap['mcu_resets'] == 0, snap
+    assert snap['frames_lost'] == 0 and snap['sequence_gaps'] == 0, snap
 
 
 def test_delayed_frames_are_not_lost(rig_factory):
