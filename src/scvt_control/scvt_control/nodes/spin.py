@@ -61,12 +61,14 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = executor = None
+    node = executor = relay = None
     rc = 0
     try:
         node = node_factory()
         executor = make_executor(threads, executor_kind)
         executor.add_node(node)
+        if threads > 1:
+            relay = ClockRelay.attach(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=poll)
         if rclpy.ok():
@@ -82,6 +84,8 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
         try:
             if executor is not None:
                 _stop_executor(executor)
+            if relay is not None:
+                relay.close()
             if node is not None:
                 node.destroy_node()
         finally:
@@ -108,7 +112,7 @@ def make_executor(threads: int = 1, kind: str = 'single'):
     were the same within the (slowed) machine's noise.
     """
     if threads > 1:
-        return MultiThreadedExecutor(num_threads=threads)
+        return WaitingMultiThreadedExecutor(num_threads=threads)
     kind = os.environ.get(EXECUTOR_ENV) or kind
     if kind not in ('single', 'events'):
         raise ValueError(f'executor kind must be single or events, got {kind!r}')
@@ -119,6 +123,137 @@ def make_executor(threads: int = 1, kind: str = 'single'):
             return SingleThreadedExecutor()
         return EventsExecutor()
     return SingleThreadedExecutor()
+
+
+class WaitingMultiThreadedExecutor(MultiThreadedExecutor):
+    """rclpy 7.1.6's MultiThreadedExecutor, except that a callback handed to a worker
+    thread is not handed out again before that worker has taken it.
+
+    The stock one keeps each new handler in its task list, and its wait
+    (``_wait_for_ready_callbacks``) yields every listed task that is not executing yet
+    before it waits: a handler still queued for a worker comes back without a wait, is
+    queued again, and the spinning thread takes the GIL from the very worker that
+    should run it (ros2/rclpy#1452; fixed upstream after Jazzy's 7.1.x, 9695271e /
+    #1547). With a 1 kHz /clock (use_sim_time) the variator planner ran its 250 Hz tick
+    at 14-197 per second with gaps of 0.1-0.86 s, the shift controller went to HOLD for
+    a stale reference 1-8 times per mission, and 2 of 8 missions ended in a runaway;
+    this executor alone: 102-190 ticks per second, gaps of at most 0.14 s, still 2 HOLDs
+    per mission (the rest of the cure is ClockRelay, below); on the wall clock 245-250
+    per second, gaps of at most 26 ms. Here a handler leaves the task list while it
+    waits for its worker; a coroutine that suspends (awaits) goes back on the list when
+    its worker lets go of it, to be resumed as before. Executors without the internals
+    this relies on behave as the stock one.
+    """
+
+    def __init__(self, num_threads: int | None = None, **kwargs):
+        super().__init__(num_threads=num_threads, **kwargs)
+        self._own_queue = hasattr(self, '_tasks') and hasattr(self, '_tasks_lock')
+
+    def _spin_once_impl(self, timeout_sec=None, wait_condition=lambda: False) -> None:
+        if not self._own_queue:
+            return super()._spin_once_impl(timeout_sec, wait_condition)
+        from rclpy.executors import (ConditionReachedException, ShutdownException,
+                                     TimeoutException)
+        try:
+            handler, entity, node = self.wait_for_ready_callbacks(
+                timeout_sec, None, wait_condition)
+        except (ExternalShutdownException, ShutdownException, TimeoutException,
+                ConditionReachedException):
+            return
+        entry = None
+        with self._tasks_lock:
+            for i, listed in enumerate(self._tasks):
+                if listed[0] is handler:
+                    entry = self._tasks.pop(i)
+                    break
+        self._executor.submit(self._run_task, handler, entry)
+        self._futures.append(handler)
+        for future in self._futures[:]:
+            if future.done():
+                self._futures.remove(future)
+                future.result()  # raise any exceptions
+
+    def _run_task(self, task, entry) -> None:
+        try:
+            task()
+        finally:
+            if entry is not None and not task.done():
+                # suspended (or taken by another worker meanwhile): listed again, and
+                # the wait is woken to hand it out
+                with self._tasks_lock:
+                    self._tasks.append(entry)
+                try:
+                    self._guard.trigger()
+                except Exception:  # noqa: BLE001 - executor shut down meanwhile
+                    pass
+
+
+class ClockRelay:
+    """/clock for a node spun by a MultiThreadedExecutor, taken on a thread of its own.
+
+    With use_sim_time, rclpy's TimeSource subscribes the node itself to /clock: at the
+    plant's 1 kHz every message is one more pass of the node's executor, which for the
+    MultiThreadedExecutor means a wait set built in Python and a thread-pool hand-off,
+    under the GIL the node's own timers need (with WaitingMultiThreadedExecutor alone
+    the planner's 250 Hz tick ran 102-190 times per second on /clock; with this relay
+    too 174-200, gaps of at most 52 ms, no stale-reference HOLD in 2 missions: a
+    ROS-time timer of 4 ms on a 1 ms /clock fires every 5 ms). Here a helper node
+    (``_<name>_clock``, hidden) in the same process takes /clock with a
+    SingleThreadedExecutor on its own thread and hands each message to the node's
+    TimeSource, whose own subscription is dropped. The
+    node's timers still wake only when due (rcl's clock-jump callback). A later
+    ``use_sim_time`` change still switches the TimeSource (this relay forwards only while
+    ROS time is active). ``attach`` returns None, and nothing changes, when the node is
+    not on sim time or rclpy lacks the TimeSource internals this uses."""
+
+    def __init__(self, node, time_source):
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        self._ts = time_source
+        self._helper = rclpy.create_node(f'_{node.get_name()}_clock',
+                                         namespace=node.get_namespace(),
+                                         context=node.context,
+                                         start_parameter_services=False)
+        self._helper.create_subscription(
+            Clock, '/clock', self._on_clock,
+            QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self._executor = SingleThreadedExecutor(context=node.context)
+        self._executor.add_node(self._helper)
+        # the node's own subscription goes, and does not come back on a use_sim_time change
+        time_source._subscribe_to_clock_topic = lambda: None
+        if time_source._clock_sub is not None:
+            node.destroy_subscription(time_source._clock_sub)
+            time_source._clock_sub = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, name='clock_relay', daemon=True)
+        self._thread.start()
+
+    @classmethod
+    def attach(cls, node) -> 'ClockRelay | None':
+        ts = getattr(node, '_time_source', None)
+        if (ts is None or not ts.ros_time_is_active or not hasattr(ts, '_clock_sub')
+                or not hasattr(ts, '_subscribe_to_clock_topic')):
+            return None
+        return cls(node, ts)
+
+    def _on_clock(self, msg) -> None:
+        if self._ts.ros_time_is_active:
+            self._ts.clock_callback(msg)
+
+    def _spin(self) -> None:
+        while not self._stop.is_set() and self._executor.context.ok():
+            try:
+                self._executor.spin_once(timeout_sec=0.1)
+            except Exception:  # noqa: BLE001 - the context ended under us (shutdown)
+                if self._stop.is_set() or not self._executor.context.ok():
+                    return
+                raise
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self._executor.shutdown(timeout_sec=1.0)
+        self._helper.destroy_node()
 
 
 def _stop_executor(executor) -> None:
