@@ -196,8 +196,10 @@ class ClockRelay:
     MultiThreadedExecutor means a wait set built in Python and a thread-pool hand-off,
     under the GIL the node's own timers need (with WaitingMultiThreadedExecutor alone
     the planner's 250 Hz tick ran 102-190 times per second on /clock; with this relay
-    too 174-200, gaps of at most 52 ms, no stale-reference HOLD in 2 missions: a
-    ROS-time timer of 4 ms on a 1 ms /clock fires every 5 ms). Here a helper node
+    too 158-200, gaps of at most 65 ms, no stale-reference HOLD in 5 missions, all
+    complete: a ROS-time timer of 4 ms on a 1 ms /clock fires every 5 ms; CPU over the
+    paper mission, planner 23-24 % and sequencer 14-15 % of a core against 34-65 % and
+    43-70 % before, 2 runs each). Here a helper node
     (``_<name>_clock``, hidden) in the same process takes /clock with a
     SingleThreadedExecutor on its own thread and hands each message to the node's
     TimeSource, whose own subscription is dropped. The
