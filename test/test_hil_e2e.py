@@ -2,12 +2,15 @@
 by the plant model) over a pseudo-terminal, compared with the pure-sim run: same final
 pose within 2 % of the path length, same energy within 5 % (issue 8).
 
-Opt-in (MOSTS_HIL_TEST=1): the targets are met on a quiet 2-core machine (fifth
-session, after the planner's closing rule: 10 of 10 missions complete, pose 0.28-1.06 %
-of the path from the sim run's, energy +0.45 to +4.15 %), but a loaded or slowed machine
-breaks the loop (0 of 4 while the shared machine ran ~60 % slower: telemetry gaps, the
-variator running away), so it cannot gate CI. See the README ("Known limits") and issue
-8's note. The assertions are the issue's targets.
+Part of `make test` since the seventh session (``MOSTS_HIL_TEST=0`` leaves it out, e.g.
+on a machine known to be too slow to emulate an MCU in real time). Before, it was
+opt-in: a loaded or slowed machine broke the loop (the README's "Known limits" has the
+history). After the fixes since (staleness by sample age, the emulator's clock, the
+planner's and sequencer's executor), on this 2-core machine: before the executor mend
+12 of 12 within the targets beside two to four busy loops at normal priority; after it
+2 of 2 alone, 2 of 2 beside one and 2 of 2 beside two busy loops at the graph's own
+priority (nice -10: about one core left), pose 0.28-0.68 % of 20 m from the sim run's,
+energy +1.1 to +2.0 %. The assertions are the issue's targets.
 """
 import math
 import os
@@ -18,9 +21,8 @@ import pytest
 from e2e_support import PAPER_MISSION, expected_pose, run_mission, uncovered_segments
 from test_mission_e2e import _bag_summary
 
-pytestmark = pytest.mark.skipif(os.environ.get('MOSTS_HIL_TEST') != '1',
-                                reason='opt-in: a loaded or slowed 2-core machine breaks the HIL '
-                                       'loop; run with MOSTS_HIL_TEST=1')
+pytestmark = pytest.mark.skipif(os.environ.get('MOSTS_HIL_TEST') == '0',
+                                reason='left out with MOSTS_HIL_TEST=0')
 
 
 def _pose(bag):
