@@ -15,7 +15,7 @@ import time
 from typing import Iterable, Sequence
 
 __all__ = ['workspace_root', 'install_prefix', 'executable_path', 'NodeProcess',
-           'ros_env', 'free_domain_id', 'wait_until', 'call_service', 'send_goal']
+           'ros_env', 'free_domain_id', 'wait_until', 'call_service']
 
 
 def workspace_root() -> str:
@@ -293,15 +293,3 @@ def call_service(client, request, wait, timeout: float = 30.0, attempt: float = 
         if time.monotonic() >= deadline:
             raise AssertionError(f'service {client.srv_name}: no response in {timeout} s '
                                  f'({tries} requests)')
-
-
-
-def send_goal(node, client, goal, wait, timeout: float = 30.0, attempt: float = 4.0,
-              feedback_callback=None):
-    """The goal handle of ``goal`` sent by ``client`` (an rclpy ActionClient of ``node``),
-    also when its goal response is lost: :func:`scvt_control.nodes.goal_sender.send_goal`,
-    for a test that spins its node itself (``wait(pred, seconds) -> bool`` as for
-    :func:`call_service`)."""
-    from scvt_control.nodes.goal_sender import send_goal as _send_goal
-    return _send_goal(node, client, goal, wait, timeout=timeout, attempt=attempt,
-                      feedback_callback=feedback_callback)

@@ -1,12 +1,29 @@
 """rclpy helpers shared by the node tests of this folder (spinning, diagnostics, logs)."""
+import threading
 import time
+from contextlib import contextmanager
 
 import rclpy
+from rclpy.executors import MultiThreadedExecutor
 
 
 def log_of(proc):
     """Everything a NodeProcess wrote so far (also after it stopped)."""
     return proc.output()
+
+
+@contextmanager
+def spinning(*nodes, threads=3):
+    """``nodes`` spun by a MultiThreadedExecutor on a background thread while the block
+    runs (the executor is yielded); shut down at its end."""
+    ex = MultiThreadedExecutor(num_threads=threads)
+    for n in nodes:
+        ex.add_node(n)
+    threading.Thread(target=ex.spin, daemon=True).start()
+    try:
+        yield ex
+    finally:
+        ex.shutdown(timeout_sec=2.0)
 
 
 def spin_until(node, cond, timeout):

@@ -140,10 +140,9 @@ class TestPlant(Node):
         if self.lockstep:
             t = self.t_sim + 1.0   # simulated time (offset: stamp 0 means 'unstamped')
             ns = int(round(t * 1e9))
-            stamp = Time(sec=ns // 1000000000, nanosec=ns % 1000000000)
         else:
             ns = self.get_clock().now().nanoseconds - int(round(self.stamp_lag * 1e9))
-            stamp = Time(sec=ns // 1000000000, nanosec=ns % 1000000000)
+        stamp = Time(sec=ns // 1000000000, nanosec=ns % 1000000000)
         s = ScvtState()
         s.header.stamp = stamp
         s.header.frame_id = 'base_link'

@@ -15,6 +15,8 @@ import pytest
 
 from scvt_control.testing import free_domain_id
 
+from ros_helpers import spinning
+
 DOMAIN = free_domain_id()
 
 
@@ -29,7 +31,6 @@ def ctx():
 def test_goals_from_worker_threads_all_get_their_response(ctx):
     from rclpy.action import ActionServer
     from rclpy.callback_groups import ReentrantCallbackGroup
-    from rclpy.executors import MultiThreadedExecutor
     from scvt_control.nodes.goal_sender import GoalSender
     from scvt_msgs.action import SwitchMode
 
@@ -45,47 +46,42 @@ def test_goals_from_worker_threads_all_get_their_response(ctx):
                           callback_group=ReentrantCallbackGroup())
     sender = GoalSender(client_node, SwitchMode, 'switch_mode')
     client = sender.client
-    ex = MultiThreadedExecutor(num_threads=3)
-    ex.add_node(server_node)
-    ex.add_node(client_node)
-    spinner = threading.Thread(target=ex.spin, daemon=True)
-    spinner.start()
     try:
-        assert client.wait_for_server(timeout_sec=10.0)
-        n = 40
-        accepted, results = [], []
-        lock = threading.Lock()
+        with spinning(server_node, client_node):
+            assert client.wait_for_server(timeout_sec=10.0)
+            n = 40
+            accepted, results = [], []
+            lock = threading.Lock()
 
-        def worker(k):
-            # like the planner: one goal at a time, waiting for its response
-            for _ in range(k):
-                got = threading.Event()
+            def worker(k):
+                # like the planner: one goal at a time, waiting for its response
+                for _ in range(k):
+                    got = threading.Event()
 
-                def on_goal(fut):
-                    gh = fut.result()
-                    with lock:
-                        accepted.append(gh.accepted)
-
-                    def on_result(rf):
+                    def on_goal(fut):
+                        gh = fut.result()
                         with lock:
-                            results.append(rf.result().result.success)
-                    gh.get_result_async().add_done_callback(on_result)
-                    got.set()
-                sender.send(SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_PIVOT), on_goal)
-                if not got.wait(5.0):
-                    return
-        threads = [threading.Thread(target=worker, args=(n // 4,)) for _ in range(4)]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join()
-        deadline = time.monotonic() + 20.0
-        while time.monotonic() < deadline and len(results) < n:
-            time.sleep(0.02)
-        assert len(accepted) == n and all(accepted), (len(accepted), n)
-        assert len(results) == n and all(results), (len(results), n)
+                            accepted.append(gh.accepted)
+
+                        def on_result(rf):
+                            with lock:
+                                results.append(rf.result().result.success)
+                        gh.get_result_async().add_done_callback(on_result)
+                        got.set()
+                    sender.send(SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_PIVOT), on_goal)
+                    if not got.wait(5.0):
+                        return
+            threads = [threading.Thread(target=worker, args=(n // 4,)) for _ in range(4)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            deadline = time.monotonic() + 20.0
+            while time.monotonic() < deadline and len(results) < n:
+                time.sleep(0.02)
+            assert len(accepted) == n and all(accepted), (len(accepted), n)
+            assert len(results) == n and all(results), (len(results), n)
     finally:
-        ex.shutdown(timeout_sec=2.0)
         server.destroy()
         client.destroy()
         server_node.destroy_node()

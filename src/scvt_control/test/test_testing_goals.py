@@ -1,17 +1,20 @@
-"""send_goal (scvt_control.nodes.goal_sender, through scvt_control.testing): a goal
-whose response is lost still gets its handle, feedback and result, and is not sent
-twice; a goal whose request is lost is sent again.
+"""scvt_control.nodes.goal_sender.send_goal: a goal whose response is lost still gets
+its handle, feedback and result, and is not sent twice; a goal whose request is lost is
+sent again.
 
 The loss is made here, in this process: a client wrapper that drops the goal response
 (its pending request is forgotten right after sending, so rclpy ignores the response
-when it comes, as if it had been dropped by rmw_fastrtps when the client's response reader has not
-matched the server's writer in time) or does not send the request at all.
+when it comes, as if rmw_fastrtps had dropped it because the client's response reader
+had not matched the server's writer in time) or does not send the request at all.
 """
 import threading
 
 import pytest
 
-from scvt_control.testing import free_domain_id, send_goal, wait_until
+from scvt_control.nodes.goal_sender import send_goal
+from scvt_control.testing import free_domain_id, wait_until
+
+from ros_helpers import spinning
 
 DOMAIN = free_domain_id()
 
@@ -51,7 +54,6 @@ def rig():
     import rclpy
     from rclpy.action import ActionClient, ActionServer, GoalResponse
     from rclpy.callback_groups import ReentrantCallbackGroup
-    from rclpy.executors import MultiThreadedExecutor
     from scvt_msgs.action import FollowMission
 
     rclpy.init()
@@ -83,15 +85,10 @@ def rig():
     server = ActionServer(server_node, FollowMission, 'follow_mission', execute_callback=execute,
                           goal_callback=on_goal, callback_group=ReentrantCallbackGroup())
     client = ActionClient(client_node, FollowMission, 'follow_mission')
-    ex = MultiThreadedExecutor(num_threads=3)
-    ex.add_node(server_node)
-    ex.add_node(client_node)
-    spinner = threading.Thread(target=ex.spin, daemon=True)
-    spinner.start()
     try:
-        yield client_node, client, state, FollowMission
+        with spinning(server_node, client_node):
+            yield client_node, client, state, FollowMission
     finally:
-        ex.shutdown(timeout_sec=2.0)
         server.destroy()
         client.destroy()
         server_node.destroy_node()

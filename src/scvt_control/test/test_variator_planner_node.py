@@ -109,7 +109,8 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from scvt_control.testing import NodeProcess, free_domain_id, ros_env, send_goal  # noqa: E402
+from scvt_control.nodes.goal_sender import send_goal  # noqa: E402
+from scvt_control.testing import NodeProcess, free_domain_id, ros_env  # noqa: E402
 from scvt_msgs.action import FollowMission, Pivot  # noqa: E402
 from scvt_msgs.msg import MissionState, MotorState, ShiftReference  # noqa: E402
 

@@ -199,11 +199,10 @@ class ClockRelay:
     too 158-200, gaps of at most 65 ms, no stale-reference HOLD in 5 missions, all
     complete: a ROS-time timer of 4 ms on a 1 ms /clock fires every 5 ms; CPU over the
     paper mission, planner 23-24 % and sequencer 14-15 % of a core against 34-65 % and
-    43-70 % before, 2 runs each). Here a helper node
-    (``_<name>_clock``, hidden) in the same process takes /clock with a
-    SingleThreadedExecutor on its own thread and hands each message to the node's
-    TimeSource, whose own subscription is dropped. The
-    node's timers still wake only when due (rcl's clock-jump callback). A later
+    43-70 % before, 2 runs each). Here a helper node (``_<name>_clock``, hidden) in the
+    same process takes /clock with a SingleThreadedExecutor on its own thread and hands
+    each message to the node's TimeSource, whose own subscription is dropped. The node's
+    timers still wake only when due (rcl's clock-jump callback). A later
     ``use_sim_time`` change still switches the TimeSource (this relay forwards only while
     ROS time is active). ``attach`` returns None, and nothing changes, when the node is
     not on sim time or rclpy lacks the TimeSource internals this uses."""
