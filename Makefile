@@ -18,15 +18,15 @@ setup:
 build: setup
 
 demo: setup
-	@$(ENV) && python tools/demo.py $(DEMO_ARGS)
+	@$(ENV) && python -m mosts_bringup.demo $(DEMO_ARGS)
 
 test: setup
 	@$(ENV) && python -m pytest -p no:cacheprovider $(PYTEST_ARGS) \
-	    src/scvt_control/test src/mosts_driver/test src/mosts_sim/test test
+	    src/*/test test
 
 test-unit: setup
 	@$(ENV) && python -m pytest -p no:cacheprovider $(PYTEST_ARGS) \
-	    src/scvt_control/test src/mosts_driver/test src/mosts_sim/test
+	    src/*/test
 
 test-integration: setup
 	@$(ENV) && python -m pytest -p no:cacheprovider $(PYTEST_ARGS) test

@@ -10,11 +10,10 @@ import time
 from dataclasses import dataclass, field
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), '..'))
-sys.path.insert(0, os.path.join(ROOT, 'tools'))
 
-from mosts_graph import Graph, GraphOptions  # noqa: E402
-from scvt_control.mission import PivotSegment, StraightSegment, load_mission  # noqa: E402
-from scvt_control.testing import executable_path  # noqa: E402
+from mosts_bringup.launcher import Graph, GraphOptions
+from mosts_bringup.process import executable_path
+from scvt_core.mission import PivotSegment, StraightSegment, load_mission
 
 PAPER_MISSION = os.path.join(ROOT, 'config', 'missions', 'paper.yaml')
 
@@ -73,8 +72,7 @@ def energy_report(bag: str, out_dir: str) -> dict:
 
 def run_mission(tmp_dir: str, hardware: str = 'sim', mission: str = PAPER_MISSION,
                 extra_params: dict | None = None, during=None, timeout: float = 120.0,
-                use_sim_time: bool | None = None, control_nice: int | None = None,
-                control_rt_priority: int = 0, executor: str | None = None) -> RunResult:
+                use_sim_time: bool | None = None, executor: str | None = None) -> RunResult:
     """Whole graph as processes, one mission, recorded; `during(graph, runner)` is called
     every 0.1 s while the mission runs (fault injection) and may return True to stop."""
     if use_sim_time is None:        # simulation runs on the plant's /clock (as make demo)
@@ -82,11 +80,10 @@ def run_mission(tmp_dir: str, hardware: str = 'sim', mission: str = PAPER_MISSIO
     opts = GraphOptions(hardware=hardware, record=True, bag=os.path.join(tmp_dir, 'bag'),
                         use_sim_time=use_sim_time,
                         log_dir=os.path.join(tmp_dir, 'logs'), extra_params=extra_params or {},
-                        control_rt_priority=control_rt_priority, executor=executor,
-                        **({} if control_nice is None else {'control_nice': control_nice}))
+                        executor=executor)
     graph = Graph(opts)
     os.environ['ROS_DOMAIN_ID'] = str(graph.domain_id)
-    from mission_client import RECORDED_BEFORE_START, Runner
+    from mosts_bringup.nodes.mission_client import RECORDED_BEFORE_START, Runner
     t0 = time.monotonic()
     runner = None
     outcome = None

@@ -13,9 +13,8 @@ import tempfile
 import threading
 import time
 
-import e2e_support  # noqa: F401  (puts tools/ on sys.path)
-from mosts_graph import Graph, GraphOptions
-from scvt_control.testing import wait_until
+from mosts_bringup.launcher import Graph, GraphOptions
+from mosts_testing import wait_until
 
 
 def _start(tmp, extra=None, use_sim_time=False):
@@ -36,7 +35,7 @@ class Watch:
         from diagnostic_msgs.msg import DiagnosticArray
         from scvt_msgs.msg import ScvtState, ShiftCommand, ShiftControllerStatus
         self.rclpy = rclpy
-        nice = _thread_nice(GraphOptions().control_nice)   # the DDS threads inherit it
+        nice = _thread_nice(0)   # the DDS threads inherit it
         rclpy.init()
         self.node = rclpy.create_node('fault_watch')
         self.states, self.cmds, self.status, self.diag = [], [], [], []

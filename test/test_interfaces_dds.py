@@ -13,17 +13,16 @@ import time
 
 import pytest
 
-from scvt_control.testing import call_service, free_domain_id, ros_env
+from mosts_testing import call_service, free_domain_id, ros_env
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, 'support'))
 
 DOMAIN = free_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
 
 import rclpy  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from echo_interfaces import all_types  # noqa: E402
+from mosts_testing.echo_interfaces import all_types  # noqa: E402
 
 
 def _fill(msg, rng):
@@ -61,7 +60,7 @@ def _equal(a, b):
 
 @pytest.fixture(scope='module')
 def peer():
-    proc = subprocess.Popen([sys.executable, os.path.join(HERE, 'support', 'echo_interfaces.py')],
+    proc = subprocess.Popen([sys.executable, '-m', 'mosts_testing.echo_interfaces'],
                             env=ros_env(DOMAIN), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, start_new_session=True)
     yield proc
@@ -161,7 +160,7 @@ def test_graph_processes_talk_udp_not_shared_memory(node, peer):
     """The graph's processes run with the workspace's Fast DDS profile (UDP on loopback,
     no shared-memory transport: config/fastdds_localhost_udp.xml says why), and still
     talk to this one (the round trips above): the peer maps no Fast DDS shared memory."""
-    from scvt_control.testing import dds_profile
+    from mosts_testing import dds_profile
     env = ros_env(DOMAIN)
     assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == os.environ.get(
         'FASTRTPS_DEFAULT_PROFILES_FILE', dds_profile())

@@ -2,20 +2,19 @@
 import importlib
 import os
 import re
-import sys
 
 import pytest
 
+from mosts_testing import interface_doc as gen
+
 ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), '..'))
-sys.path.insert(0, os.path.join(ROOT, 'tools'))
-gen = importlib.import_module('gen_interface_doc')
 
 DOC = open(os.path.join(ROOT, 'docs', 'interfaces.md'), encoding='utf-8').read()
 
 
 def test_generated_field_lists_are_current():
     assert gen.splice(DOC, gen.render()) == DOC, \
-        'docs/interfaces.md is out of date: run python tools/gen_interface_doc.py'
+        'docs/interfaces.md is out of date: run python -m mosts_testing.interface_doc'
 
 
 @pytest.mark.parametrize('kind,name,path', gen.interfaces())

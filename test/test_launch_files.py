@@ -24,7 +24,7 @@ def test_launch_file_is_consistent(path):
     compile(src, path, 'exec')
     assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description'
                for n in tree.body)
-    exes = {(p, e) for p in ('scvt_control', 'mosts_sim', 'mosts_driver')
+    exes = {(p, e) for p in ('scvt_control', 'mosts_sim', 'mosts_driver', 'mosts_analysis')
             for e, _ in console_scripts(p)}
     nodes = 0
     for call in [n for n in ast.walk(tree) if isinstance(n, ast.Call)]:
@@ -34,7 +34,7 @@ def test_launch_file_is_consistent(path):
             nodes += 1
             pkg, exe = kw['package'].value, kw['executable'].value
             assert (pkg, exe) in exes, f'{pkg}/{exe} is not an executable of this workspace'
-        if name == 'cfg':  # cfg(package, file) helper → share/<package>/config/<file>
-            pkg, fname = (a.value for a in call.args)
+        if name == 'cfg':  # cfg(file) helper → share/mosts_bringup/config/<file>
+            fname = call.args[0].value
             assert os.path.isfile(os.path.join(ROOT, 'config', fname)), f'config/{fname} missing'
     assert nodes >= 5

@@ -15,7 +15,8 @@ from ament_index_python.packages import get_package_prefix, get_package_share_di
 from catkin_pkg.package import parse_package
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), '..'))
-PY_PACKAGES = ['scvt_control', 'mosts_driver', 'mosts_sim']
+PY_PACKAGES = ['scvt_core', 'scvt_ros', 'scvt_control', 'mosts_driver', 'mosts_sim',
+               'mosts_analysis', 'mosts_bringup', 'mosts_testing']
 ALL_PACKAGES = ['scvt_msgs'] + PY_PACKAGES
 
 
@@ -72,18 +73,23 @@ def test_executable_where_ros2_run_looks(pkg, exe, target):
 def test_expected_nodes_are_declared():
     exes = {(pkg, exe) for pkg in PY_PACKAGES for exe, _ in console_scripts(pkg)}
     for want in [('scvt_control', 'shift_controller'), ('scvt_control', 'variator_planner'),
-                 ('scvt_control', 'pivot_sequencer'), ('scvt_control', 'recorder'),
-                 ('scvt_control', 'energy_report'), ('mosts_sim', 'plant'),
+                 ('scvt_control', 'pivot_sequencer'), ('mosts_analysis', 'recorder'),
+                 ('mosts_analysis', 'energy_report'), ('mosts_sim', 'plant'),
                  ('mosts_sim', 'batch_mission'), ('mosts_sim', 'mcu_emulator'),
                  ('mosts_driver', 'driver')]:
         assert want in exes
 
 
-@pytest.mark.parametrize('pkg', PY_PACKAGES)
-def test_config_installed_with_package(pkg):
-    share = get_package_share_directory(pkg)
-    assert os.path.isfile(os.path.join(share, 'config', 'mosts.yaml'))
-    assert os.path.isfile(os.path.join(share, 'config', 'fastdds_localhost_udp.xml'))
+def test_config_installed_once():
+    """Each file of config/ has one installer: the physical parameters and the missions
+    with the core, the node configuration and the DDS profile with the bringup."""
+    core = get_package_share_directory('scvt_core')
+    bringup = get_package_share_directory('mosts_bringup')
+    assert os.path.isfile(os.path.join(core, 'config', 'mosts.yaml'))
+    assert os.path.isfile(os.path.join(core, 'config', 'missions', 'paper.yaml'))
+    assert os.path.isfile(os.path.join(bringup, 'config', 'fastdds_localhost_udp.xml'))
+    assert os.path.isfile(os.path.join(bringup, 'config', 'plant.yaml'))
+    assert not os.path.exists(os.path.join(bringup, 'config', 'mosts.yaml'))
 
 
 def test_driver_does_not_depend_on_simulation_or_control():
@@ -104,16 +110,20 @@ def test_driver_does_not_depend_on_simulation_or_control():
                 assert 'from mosts_sim' not in src and 'import mosts_sim' not in src, f
 
 
-def test_cores_do_not_import_rclpy():
-    """Functional core, thin shell: only nodes/ (and testing helpers) touch rclpy."""
+def test_only_node_modules_import_rclpy():
+    """Functional core, thin shell: rclpy is imported by node modules only, i.e. the
+    modules under a package's nodes/ and the shared node layer scvt_ros (and the
+    test-only mosts_testing)."""
     for pkg in PY_PACKAGES:
+        if pkg in ('scvt_ros', 'mosts_testing'):
+            continue
         base = os.path.join(ROOT, 'src', pkg, pkg)
         for dirpath, _, files in os.walk(base):
             rel = os.path.relpath(dirpath, base)
             if rel.split(os.sep)[0] == 'nodes':
                 continue
             for f in files:
-                if not f.endswith('.py') or f.endswith('_node.py'):
+                if not f.endswith('.py'):
                     continue
                 src = open(os.path.join(dirpath, f)).read()
                 assert 'import rclpy' not in src and 'from rclpy' not in src, \

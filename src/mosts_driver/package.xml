@@ -2,27 +2,21 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>mosts_driver</name>
-  <version>0.1.0</version>
-  <description>MOSTS hardware driver: a managed node bridging the robot microcontroller (shaft encoders, variator angle, motor voltage and current, shifting actuator, pivot switch) over a COBS/CRC-16 framed serial link, with diagnostics, stale-data detection and reconnect.</description>
+  <version>0.2.0</version>
+  <description>The MOSTS hardware driver: the serial protocol, its codec and link, and the lifecycle node bridging the robot microcontroller.</description>
   <maintainer email="mosts-dev@example.com">MOSTS developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>scvt_core</exec_depend>
+  <exec_depend>scvt_ros</exec_depend>
   <exec_depend>scvt_msgs</exec_depend>
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>sensor_msgs</exec_depend>
-  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-cobs</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
-
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

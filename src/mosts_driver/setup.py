@@ -1,41 +1,26 @@
-"""ament_python package: the MOSTS hardware driver."""
-import os
-from glob import glob
-
+"""ament_python package mosts_driver: The MOSTS hardware driver: the serial protocol, its codec and link, and the lifecycle node bridging the robot microcontroller."""
 from setuptools import find_packages, setup
 
 package_name = 'mosts_driver'
-_here = os.path.dirname(os.path.abspath(__file__))
-_config = os.path.relpath(os.path.join(_here, '..', '..', 'config'), _here)
-
-
-def _files(pattern):
-    return sorted(f for f in glob(pattern) if os.path.isfile(f))
-
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=find_packages(exclude=['test']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', _files(os.path.join(_config, '*.yaml'))
-         + _files(os.path.join(_config, '*.xml'))),
-        ('share/' + package_name + '/config/missions',
-         _files(os.path.join(_config, 'missions', '*.yaml'))),
-        ('share/' + package_name + '/launch', _files('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='MOSTS developers',
     maintainer_email='mosts-dev@example.com',
-    description='Hardware driver of MOSTS: serial link to the robot microcontroller.',
+    description='The MOSTS hardware driver: the serial protocol, its codec and link, and the lifecycle node bridging the robot microcontroller.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'driver = mosts_driver.driver_node:main',
+            'driver = mosts_driver.nodes.driver:main',
         ],
     },
 )

@@ -2,33 +2,23 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>scvt_control</name>
-  <version>0.1.0</version>
-  <description>S-CVT model library (kinematics, shifting dynamics, spin loss, motor, vehicle, differential-drive baseline), the feedback-linearizing shift controller, the variator planner, the pivot-switch sequencer, the bag recorder and the offline energy account of MOSTS.</description>
+  <version>0.2.0</version>
+  <description>The deciding nodes of MOSTS: the feedback-linearizing shift controller, the variator planner and the pivot-switch sequencer.</description>
   <maintainer email="mosts-dev@example.com">MOSTS developers</maintainer>
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>scvt_core</exec_depend>
+  <exec_depend>scvt_ros</exec_depend>
   <exec_depend>scvt_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>action_msgs</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
-  <exec_depend>python3-rosbags-pip</exec_depend>
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
-
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-hypothesis</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -2,7 +2,7 @@
 """Benchmark: jitter of a 50 Hz timer in the driver's process while the MCU stalls or
 is unplugged (the I/O thread must never stall the executor).
 
-Runs the real driver node (mosts_driver.driver_node.MostsDriver, autostart) in this
+Runs the real driver node (mosts_driver.nodes.driver.MostsDriver, autostart) in this
 process against the MCU emulator (separate process, 1 kHz telemetry, simulated plant),
 adds a 50 Hz timer to the node and measures |period - 20 ms| in three phases:
 normal, emulator stalled, emulator unplugged (reconnect with backoff).
@@ -24,9 +24,9 @@ import time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
-from mosts_driver.driver_node import MostsDriver
+from mosts_driver.nodes.driver import MostsDriver
 from mosts_sim.mcu_emulator import control_request
-from scvt_control.testing import executable_path, free_domain_id, ros_env
+from mosts_testing import executable_path, free_domain_id, ros_env
 
 
 def pct(values, q):

@@ -22,7 +22,7 @@ def test_calibration_defaults_equal_driver_yaml():
 
 def test_node_defaults_equal_driver_yaml():
     pytest.importorskip('rclpy')
-    from mosts_driver.driver_node import LINK_PARAMETERS
+    from mosts_driver.nodes.driver import LINK_PARAMETERS
     sec = _section('driver.yaml', 'driver')
     for name, (default, _, _) in LINK_PARAMETERS.items():
         assert sec[name] == default, name
@@ -34,6 +34,6 @@ def test_geometry_defaults_equal_mosts_yaml():
         p = yaml.safe_load(fh)['/**']['ros__parameters']
     flat = {f'{g}.{k}': v for g, d in p.items() if isinstance(d, dict) for k, v in d.items()}
     assert Geometry.from_flat(flat) == Geometry()
-    from mosts_driver.driver_node import PHYSICAL_PARAMETERS
+    from mosts_driver.nodes.driver import PHYSICAL_PARAMETERS
     for name, (default, _) in PHYSICAL_PARAMETERS.items():
         assert flat[name] == default, name

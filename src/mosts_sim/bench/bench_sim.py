@@ -20,8 +20,8 @@ import time
 
 
 def bench_core(losses: bool, seconds: float = 2.0) -> dict:
-    from mosts_sim.plant import MODE_FORCE, Plant, PlantOptions
-    from scvt_control.params import load_parameters
+    from scvt_core.plant import MODE_FORCE, Plant, PlantOptions
+    from scvt_core.params import load_parameters
     plant = Plant(load_parameters(), PlantOptions(losses=losses))
     plant.reset(variator_angle=0.1)
     n = int(seconds / plant.options.step)
@@ -51,7 +51,7 @@ def bench_batch(losses: bool, runs: int = 7) -> dict:
 def bench_node(rtf: float, seconds: float) -> dict:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
-    from scvt_control import testing
+    import mosts_testing as testing
     did = testing.free_domain_id()
     os.environ['ROS_DOMAIN_ID'] = str(did)
     root = testing.workspace_root()

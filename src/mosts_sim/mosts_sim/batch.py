@@ -1,15 +1,15 @@
 """Batch mode: a mission through planner + shift control law + plant, in one process, no ROS.
 
-The same cores as the node graph: :func:`scvt_control.planner.plan_mission` (wheel-speed
-profile), :class:`scvt_control.planner.MotorSpeedPredictor` and
-:func:`scvt_control.planner.variator_reference` (computed-torque variator reference,
+The same cores as the node graph: :func:`scvt_core.planner.plan_mission` (wheel-speed
+profile), :class:`scvt_core.planner.MotorSpeedPredictor` and
+:func:`scvt_core.planner.variator_reference` (computed-torque variator reference,
 re-planned every step on the MEASURED motor speed, as the variator_planner node does),
-:class:`scvt_control.control.ShiftControlLaw` (eq. 23-28, case A) with the plant's contact
-forces, and :class:`mosts_sim.plant.Plant` (RK4, 1 ms). Pivot segments drive the pivot
+:class:`scvt_core.control.ShiftControlLaw` (eq. 23-28, case A) with the plant's contact
+forces, and :class:`scvt_core.plant.Plant` (RK4, 1 ms). Pivot segments drive the pivot
 switch like the pivot sequencer (to pivot / to drive during the switch periods, variator
-regulated at neutral). Energy: :func:`scvt_control.energy.integrate_energy` of the plant's
+regulated at neutral). Energy: :func:`scvt_core.energy.integrate_energy` of the plant's
 armature voltage and current; the differential-drive baseline
-(:class:`scvt_control.diffdrive.DiffDriveBaseline`) follows the same wheel-speed plan.
+(:class:`scvt_core.diffdrive.DiffDriveBaseline`) follows the same wheel-speed plan.
 
     batch_mission [--mission config/missions/paper.yaml] [--losses] [--json]
 """
@@ -25,14 +25,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scvt_control import planner as _planner
-from scvt_control.control import ShiftControlLaw, advance_reference
-from scvt_control.diffdrive import DiffDriveBaseline
-from scvt_control.energy import integrate_energy
-from scvt_control.mission import MissionError, default_missions_dir
-from scvt_control.params import MostsParams, ParameterError, load_parameters
+from scvt_core import planner as _planner
+from scvt_core.control import ShiftControlLaw, advance_reference
+from scvt_core.diffdrive import DiffDriveBaseline
+from scvt_core.energy import integrate_energy
+from scvt_core.mission import MissionError, default_missions_dir
+from scvt_core.params import MostsParams, ParameterError, load_parameters
 
-from .plant import (DIRECTION_OFF, DIRECTION_TO_DRIVE, DIRECTION_TO_PIVOT, MODE_FORCE,
+from scvt_core.plant import (DIRECTION_OFF, DIRECTION_TO_DRIVE, DIRECTION_TO_PIVOT, MODE_FORCE,
                     Plant, PlantOptions)
 
 __all__ = ['BatchResult', 'run_mission', 'main', 'PAPER_FIGURES']
@@ -96,7 +96,7 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
 
     The variator reference is re-planned at ``reference_rate`` [Hz] (the variator_planner
     node's rate, 250 Hz; None: every plant step) and moved along its derivatives in
-    between (:func:`scvt_control.control.advance_reference`), as the shift controller
+    between (:func:`scvt_core.control.advance_reference`), as the shift controller
     does with the planner's messages.
 
     The differential drive is evaluated twice: as the paper models it (its load is the
@@ -271,7 +271,7 @@ def main(argv=None) -> int:
     ap.add_argument('--no-friction', action='store_true', help='with --losses: no bearing friction')
     ap.add_argument('--no-slip', action='store_true', help='no traction limit')
     ap.add_argument('--force-model', choices=('contact', 'paper'), default='contact',
-                    help='F_i, F_o of eq. 3 in the plant (see mosts_sim.plant)')
+                    help='F_i, F_o of eq. 3 in the plant (see scvt_core.plant)')
     ap.add_argument('--step', type=float, default=1e-3, help='RK4 step [s]')
     ap.add_argument('--case', choices=('A', 'B'), default='A')
     ap.add_argument('--diffdrive-vehicle-inertia', action='store_true',

@@ -1,7 +1,7 @@
 """MCU emulator: the robot's microcontroller on a pseudo-terminal, for driver tests.
 
 Speaks the MOSTS serial protocol with the driver's own codec (mosts_driver.codec),
-drives the simulated plant (mosts_sim.plant.Plant) in real time and converts its true
+drives the simulated plant (scvt_core.plant.Plant) in real time and converts its true
 state to raw sensor codes with the driver's calibration (config/driver.yaml), so the
 driver must get the SI values back exactly.
 
@@ -54,7 +54,7 @@ class KinematicPlant:
     """Minimal stand-in with the Plant contract (constant speeds, HOLD freezes theta).
 
     For tests that need exactly known encoder motion (e.g. the int32 wrap); the
-    emulator normally runs mosts_sim.plant.Plant.
+    emulator normally runs scvt_core.plant.Plant.
     """
 
     def __init__(self, input_speed=50.0, left_speed=10.0, right_speed=10.0,
@@ -96,7 +96,7 @@ class KinematicPlant:
 
 
 class PlantAdapter:
-    """What the robot's sensors measure, from a mosts_sim.plant.Plant's true state
+    """What the robot's sensors measure, from a scvt_core.plant.Plant's true state
     (the driver's calibration turns it into codes, so no second quantisation)."""
 
     def __init__(self, plant):
@@ -135,8 +135,8 @@ class PlantAdapter:
 def make_plant(kind: str = 'sim'):
     if kind == 'kinematic':
         return KinematicPlant()
-    from mosts_sim.plant import Plant   # H-SIM's core
-    from scvt_control.params import load_parameters
+    from scvt_core.plant import Plant   # H-SIM's core
+    from scvt_core.params import load_parameters
     return PlantAdapter(Plant(load_parameters()))
 
 

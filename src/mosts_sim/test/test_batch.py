@@ -5,7 +5,7 @@ import math
 import pytest
 
 from mosts_sim import batch
-from scvt_control.params import load_parameters
+from scvt_core.params import load_parameters
 
 
 @pytest.fixture(scope='module')

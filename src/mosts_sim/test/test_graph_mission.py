@@ -24,7 +24,7 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data  # noqa: E402
 
-from scvt_control import testing  # noqa: E402
+import mosts_testing as testing  # noqa: E402
 from scvt_msgs.action import FollowMission  # noqa: E402
 
 ROOT = testing.workspace_root()

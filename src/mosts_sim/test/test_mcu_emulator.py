@@ -136,7 +136,7 @@ def test_a_descheduled_emulator_skips_time_beyond_max_catch_up():
 
 
 def test_simulated_plant_counts_match_calibration():
-    plant = make_plant('sim')          # mosts_sim.plant.Plant at its defaults
+    plant = make_plant('sim')          # scvt_core.plant.Plant at its defaults
     cal = Calibration()
     e = McuEmulator(plant, cal, EmulatorOptions(telemetry_period=0.001))
     dec = FrameDecoder()

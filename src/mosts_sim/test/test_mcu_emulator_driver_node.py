@@ -17,7 +17,7 @@ import time
 
 import pytest
 
-from scvt_control.testing import NodeProcess, call_service, free_domain_id, wait_until
+from mosts_testing import NodeProcess, call_service, free_domain_id, wait_until
 
 DOMAIN = free_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
@@ -34,7 +34,7 @@ from scvt_msgs.msg import (MotorState, PivotSwitchCommand, PivotSwitchState, Scv
                            ShiftCommand)
 from sensor_msgs.msg import JointState  # noqa: E402
 
-from mosts_driver.driver_node import MostsDriver  # noqa: E402
+from mosts_driver.nodes.driver import MostsDriver  # noqa: E402
 from mosts_sim.mcu_emulator import control_request  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.parameter import Parameter as RosParameter  # noqa: E402

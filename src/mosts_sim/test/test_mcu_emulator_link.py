@@ -21,7 +21,7 @@ from mosts_driver.transport import SerialTransport, TransportError, open_error_r
 from mosts_driver.worker import LinkWorker, WorkerConfig
 from mosts_sim.mcu_emulator import (EmulatorOptions, EmulatorRunner, KinematicPlant,
                                     McuEmulator, PtyPort)
-from scvt_control.testing import wait_until
+from mosts_testing import wait_until
 
 RATE = 250.0   # Hz: lean on the shared machine; the protocol does 1 kHz
 

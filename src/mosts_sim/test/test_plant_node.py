@@ -18,8 +18,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # 
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
-from scvt_control import testing  # noqa: E402
-from scvt_control.testing import call_service, wait_until  # noqa: E402
+import mosts_testing as testing  # noqa: E402
+from mosts_testing import call_service, wait_until  # noqa: E402
 from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand,  # noqa: E402
                            ShiftReference)
 from scvt_msgs.srv import SetPlantState  # noqa: E402

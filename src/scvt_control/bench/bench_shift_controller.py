@@ -27,9 +27,9 @@ ROOT = os.path.normpath(os.path.join(HERE, '..', '..', '..'))
 
 
 def bench_core(n: int = 20000) -> dict:
-    from scvt_control.control import ShiftControlLaw, ShiftSupervisor
-    from scvt_control.estimator import ForceEstimator
-    from scvt_control.params import load_parameters
+    from scvt_core.control import ShiftControlLaw, ShiftSupervisor
+    from scvt_core.estimator import ForceEstimator
+    from scvt_core.params import load_parameters
     p = load_parameters()
     law = ShiftControlLaw(p.scvt, lookahead=5e-4)
     sup = ShiftSupervisor(p.scvt)
@@ -63,7 +63,7 @@ def bench_node(seconds: float) -> dict:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-    from scvt_control import testing
+    import mosts_testing as testing
     from scvt_msgs.msg import ShiftControllerStatus, ShiftReference
 
     did = testing.free_domain_id()

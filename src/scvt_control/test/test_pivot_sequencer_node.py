@@ -120,12 +120,12 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from scvt_control.nodes.goal_sender import send_goal  # noqa: E402
-from scvt_control.testing import NodeProcess, free_domain_id, ros_env  # noqa: E402
+from scvt_ros.goal_sender import send_goal  # noqa: E402
+from mosts_testing import NodeProcess, free_domain_id, ros_env  # noqa: E402
 from scvt_msgs.action import SwitchMode  # noqa: E402
 from scvt_msgs.msg import PivotState, PivotSwitchState  # noqa: E402
 
-from ros_helpers import log_of, spin_until, wait_diagnostics_ok  # noqa: E402
+from mosts_testing.ros_helpers import log_of, spin_until, wait_diagnostics_ok  # noqa: E402
 
 DOMAIN = free_domain_id()
 # generous staleness: the test machine is shared and the fake switch is a Python process

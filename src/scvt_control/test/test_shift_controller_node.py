@@ -1,6 +1,6 @@
 """shift_controller node in its own process against a plant process over DDS.
 
-The plant (test/shift_test_plant.py) integrates eq. 3 with scvt_control.model in real
+The plant (test/shift_test_plant.py) integrates eq. 3 with scvt_core.model in real
 time at 1 kHz. Asserted: the variator converges to a regulated target, gains changes
 are validated at run time, NaN references are refused without reaching the actuator,
 the hold service works, and after the plant stops the controller commands HOLD and
@@ -25,8 +25,8 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
-from scvt_control import testing  # noqa: E402
-from scvt_control.testing import call_service, wait_until  # noqa: E402
+import mosts_testing as testing  # noqa: E402
+from mosts_testing import call_service, wait_until  # noqa: E402
 from scvt_msgs.msg import ScvtState, ShiftCommand, ShiftControllerStatus, \
     ShiftReference  # noqa: E402
 
@@ -149,7 +149,7 @@ class Probe:
 def _start_plant(args, log_dir, lockstep=True):
     log = open(os.path.join(log_dir, 'shift_test_plant.log'), 'wb')
     args = [*args, '--lockstep'] if lockstep else list(args)
-    proc = subprocess.Popen([sys.executable, os.path.join(HERE, 'shift_test_plant.py'), *args],
+    proc = subprocess.Popen([sys.executable, '-m', 'mosts_testing.shift_test_plant', *args],
                             stdout=log, stderr=subprocess.STDOUT,
                             env=testing.ros_env(DOMAIN), start_new_session=True)
     return proc, log
@@ -275,8 +275,8 @@ def test_paper_tracking_test_over_dds(ros):
     must follow the model's (control.simulate_shift, case A, 1 kHz sampled loop).
     The controller's delay compensation is off: in lockstep the loop delay is one to two
     steps, not the half period it assumes."""
-    from scvt_control import control
-    from scvt_control.params import load_parameters
+    from scvt_core import control
+    from scvt_core.params import load_parameters
     duration = 3.0
     # Timeouts 0.5 s here: on a loaded machine the plant process stalls > 50 ms now and
     # then; the controller then rightly HOLDs, and a HOLD (which locks the variator, its

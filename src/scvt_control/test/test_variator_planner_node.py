@@ -29,8 +29,8 @@ def fake_drive_main():
 
     from nav_msgs.msg import Odometry
 
-    from scvt_control import vehicle
-    from scvt_control.params import load_parameters
+    from scvt_core import vehicle
+    from scvt_core.params import load_parameters
     from scvt_msgs.msg import MotorState, PivotSwitchState, ScvtState, ShiftReference
 
     vp = load_parameters().vehicle
@@ -109,12 +109,12 @@ from rclpy.action import ActionClient  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from scvt_control.nodes.goal_sender import send_goal  # noqa: E402
-from scvt_control.testing import NodeProcess, free_domain_id, ros_env  # noqa: E402
+from scvt_ros.goal_sender import send_goal  # noqa: E402
+from mosts_testing import NodeProcess, free_domain_id, ros_env  # noqa: E402
 from scvt_msgs.action import FollowMission, Pivot  # noqa: E402
 from scvt_msgs.msg import MissionState, MotorState, ShiftReference  # noqa: E402
 
-from ros_helpers import log_of, spin_until, wait_diagnostics_ok  # noqa: E402
+from mosts_testing.ros_helpers import log_of, spin_until, wait_diagnostics_ok  # noqa: E402
 
 DOMAIN = free_domain_id()
 RATE = 50.0          # planner rate in the graph: light enough for the Python fakes

@@ -1,4 +1,4 @@
-"""plant: the simulated MOSTS hardware interface (thin ROS shell around mosts_sim.plant).
+"""plant: the simulated MOSTS hardware interface (thin ROS shell around scvt_core.plant).
 
 Same interface as mosts_driver/driver (docs/interfaces.md, HW rows):
 
@@ -41,17 +41,17 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from mosts_driver.conversion import PivotStateLatch
-from scvt_control import params as mosts_params
-from scvt_control import spin_loss as _spin_loss
-from scvt_control import vehicle as _vehicle
-from scvt_control.latency import LatencyHistogram
-from scvt_control.nodes.drain import Drain
-from scvt_control.nodes.parameters import descriptor as _descriptor
-from scvt_control.nodes.spin import run_node
+from scvt_core import params as mosts_params
+from scvt_core import spin_loss as _spin_loss
+from scvt_core import vehicle as _vehicle
+from scvt_core.latency import LatencyHistogram
+from scvt_ros.drain import Drain
+from scvt_ros.parameters import descriptor as _descriptor
+from scvt_ros.spin import run_node
 from scvt_msgs.msg import MotorState, PivotSwitchCommand, PivotSwitchState, ScvtState, ShiftCommand
 from scvt_msgs.srv import SetPlantState
 
-from ..plant import FORCE_MODELS, Plant, PlantOptions
+from scvt_core.plant import FORCE_MODELS, Plant, PlantOptions
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -80,7 +80,7 @@ NODE_PARAMETERS = {
     'traction_limit': (True, 'contacts slip above T_max = r mu_s N', None),
     'spin_form': ('polar', "spin moment form: 'polar' or 'axis'", _spin_loss.FORMS),
     'load_model': ('paper', "wheel load: 'paper' (2.5215 Nm) or 'rolling'", _vehicle.LOAD_MODELS),
-    'force_model': ('contact', "F_i, F_o of eq. 3: 'contact' or 'paper' (see mosts_sim.plant)",
+    'force_model': ('contact', "F_i, F_o of eq. 3: 'contact' or 'paper' (see scvt_core.plant)",
                     FORCE_MODELS),
     'voltage': (-1.0, 'armature voltage [V]; < 0: motor.rated_voltage', (-1.0, 48.0)),
     'command_timeout': (0.2, 'HOLD when no shift command for this long [s, sim]', (0.001, 10.0)),

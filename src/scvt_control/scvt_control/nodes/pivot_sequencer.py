@@ -1,6 +1,6 @@
 """pivot_sequencer: swings the pivot switch (paper §5.1) and turns the robot in place.
 
-Thin ROS shell around scvt_control.sequencer.PivotSequencer (the state machine, pure).
+Thin ROS shell around scvt_core.sequencer.PivotSequencer (the state machine, pure).
 
 Subscribes  scvt/state (ScvtState, sensor data): output speeds (wheels stopped?)
             pivot_switch/state (PivotSwitchState, sensor data): mode, current, end stop
@@ -35,13 +35,13 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from scvt_msgs.action import FollowMission, Pivot, SwitchMode
 from scvt_msgs.msg import PivotState, PivotSwitchCommand, PivotSwitchState, ScvtState
 
-from .. import params as mosts_params
-from ..mission import MissionError, one_pivot_mission
-from ..sequencer import PivotSequencer, SeqState, SequencerConfig, SwitchFeedback
-from .drain import DRAINED_SENSOR_QOS, LATEST_SENSOR_QOS, Drain
-from .goal_sender import GoalSender
-from .parameters import descriptor
-from .spin import run_node
+from scvt_core import params as mosts_params
+from scvt_core.mission import MissionError, one_pivot_mission
+from scvt_core.sequencer import PivotSequencer, SeqState, SequencerConfig, SwitchFeedback
+from scvt_ros.drain import DRAINED_SENSOR_QOS, LATEST_SENSOR_QOS, Drain
+from scvt_ros.goal_sender import GoalSender
+from scvt_ros.parameters import descriptor
+from scvt_ros.spin import run_node
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -493,7 +493,7 @@ class PivotSequencerNode(Node):
             with self._lock:
                 self._pivot_goal_active = False
 
-    # -- shutdown (scvt_control.nodes.spin) ----------------------------------------------
+    # -- shutdown (scvt_ros.spin) ----------------------------------------------
     def begin_shutdown(self) -> None:
         """Ctrl-C: switch motor OFF, running goals end (aborted: 'shutting down')."""
         self._stopping.set()

@@ -1,7 +1,7 @@
 """shift_controller: the S-CVT shift control loop (feedback linearization, eqs. 23-28).
 
-Thin ROS shell around scvt_control.control (ShiftControlLaw, ShiftSupervisor) and
-scvt_control.estimator (ForceEstimator). Fixed-rate loop (steady-clock timer, default
+Thin ROS shell around scvt_core.control (ShiftControlLaw, ShiftSupervisor) and
+scvt_core.estimator (ForceEstimator). Fixed-rate loop (steady-clock timer, default
 1 kHz): every tick it commands ``scvt/shift_command`` (FORCE with a saturated F_s, or
 HOLD — the safe action) and publishes ``shift_controller/status``.
 
@@ -30,14 +30,14 @@ from std_srvs.srv import SetBool
 from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand, ShiftControllerStatus, \
     ShiftReference
 
-from .. import params as mosts_params
-from ..control import Gains, ShiftControlLaw, ShiftSupervisor, SupervisorState, \
+from scvt_core import params as mosts_params
+from scvt_core.control import Gains, ShiftControlLaw, ShiftSupervisor, SupervisorState, \
     advance_reference, sample_time, validate_gains
-from ..estimator import METHODS as ESTIMATOR_METHODS, ForceEstimator
-from ..latency import LatencyHistogram
-from .drain import Drain
-from .parameters import descriptor as _descriptor
-from .spin import run_node
+from scvt_core.estimator import METHODS as ESTIMATOR_METHODS, ForceEstimator
+from scvt_core.latency import LatencyHistogram
+from scvt_ros.drain import Drain
+from scvt_ros.parameters import descriptor as _descriptor
+from scvt_ros.spin import run_node
 
 FORCE_SOURCES = ('estimate', 'state')
 
@@ -460,7 +460,7 @@ class ShiftController(Node):
 
 
 def main(args=None):
-    """Spin until SIGINT/SIGTERM (scvt_control.nodes.spin: signals set a flag)."""
+    """Spin until SIGINT/SIGTERM (scvt_ros.spin: signals set a flag)."""
     return run_node(ShiftController, 'shift_controller', args, executor_kind='events')
 
 

@@ -1,6 +1,6 @@
 """variator_planner: follows a mission by planning the variator angle (paper §5.3).
 
-Thin ROS shell around scvt_control.mission / scvt_control.planner (pure): the mission is
+Thin ROS shell around scvt_core.mission / scvt_core.planner (pure): the mission is
 planned (plan_mission: wheel-speed profile with sine ramps, limits checked), then run by
 a MissionRunner on the node clock (use_sim_time works): every tick theta_d, theta_dot_d,
 theta_ddot_d are re-planned from the MEASURED motor speed (eq. 1 inverted, computed-torque
@@ -13,7 +13,7 @@ Publishes   scvt/shift_reference (ShiftReference, reliable depth 10): MODE_TRACK
             mission/state (MissionState, reliable transient-local depth 1): on change, 10 Hz
             /diagnostics (1 Hz)
 Action      follow_mission (scvt_msgs/FollowMission, server): feedback segment, progress,
-            distance, energy (E = integral |e_a i_a| dt over motor/state, scvt_control.energy);
+            distance, energy (E = integral |e_a i_a| dt over motor/state, scvt_core.energy);
             cancel ramps the wheels to a stop (sine-shaped) and ends at neutral; a second
             goal while one runs is rejected.
 Client      switch_mode (scvt_msgs/SwitchMode) of the pivot_sequencer, at each switch period.
@@ -38,15 +38,15 @@ from scvt_msgs.action import FollowMission, SwitchMode
 from scvt_msgs.msg import MissionState, MotorState, PivotState, ScvtState, ShiftReference
 from sensor_msgs.msg import JointState
 
-from .. import params as mosts_params
-from ..energy import integrate_energy
-from ..mission import MissionError, default_missions_dir, load_mission
-from ..planner import MissionRunner, MotorSpeedPredictor, plan_mission
-from .drain import DRAINED_SENSOR_QOS, LATEST_SENSOR_QOS, Drain
-from .goal_sender import GoalSender
+from scvt_core import params as mosts_params
+from scvt_core.energy import integrate_energy
+from scvt_core.mission import MissionError, default_missions_dir, load_mission
+from scvt_core.planner import MissionRunner, MotorSpeedPredictor, plan_mission
+from scvt_ros.drain import DRAINED_SENSOR_QOS, LATEST_SENSOR_QOS, Drain
+from scvt_ros.goal_sender import GoalSender
 from .pivot_sequencer import (LATCHED, RELIABLE, check_numbers, declare_node_parameters,
                               declare_physical)
-from .spin import run_node
+from scvt_ros.spin import run_node
 
 SPEED_SOURCES = ('motor', 'scvt')
 LOAD_MODELS = ('paper', 'rolling')
@@ -99,7 +99,7 @@ NODE_PARAMETERS = {
     'missions_dir': ('', 'directory for relative mission_file names (default: '
                          'config/missions)', None),
     'energy_max_gap': (0.05, 'motor/state gaps longer than this are not bridged in the '
-                             'energy integral [s] (scvt_control.energy)', (0.001, 10.0)),
+                             'energy integral [s] (scvt_core.energy)', (0.001, 10.0)),
     'diagnostics_period': (1.0, 'period of /diagnostics [s]', (0.1, 60.0)),
 }
 
@@ -290,7 +290,7 @@ class VariatorPlanner(Node):
 
     # -- energy ------------------------------------------------------------------------
     def _update_energy(self) -> float:
-        """Integrate the buffered motor/state samples (one rule: scvt_control.energy)."""
+        """Integrate the buffered motor/state samples (one rule: scvt_core.energy)."""
         with self._lock:
             buf, self._energy_buf = self._energy_buf, []
             if not buf:
@@ -584,7 +584,7 @@ class VariatorPlanner(Node):
                 self._goal_reserved = False
                 self._timer.timer_period_ns = int(1e9 / self._idle_rate)
 
-    # -- shutdown (scvt_control.nodes.spin) ----------------------------------------------
+    # -- shutdown (scvt_ros.spin) ----------------------------------------------
     def begin_shutdown(self) -> None:
         """Ctrl-C: a running mission ends now (aborted: 'shutting down')."""
         if self._runner is not None:

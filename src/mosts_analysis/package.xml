@@ -1,0 +1,25 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>mosts_analysis</name>
+  <version>0.2.0</version>
+  <description>Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the energy account against the paper, figures, and the recorder node.</description>
+  <maintainer email="mosts-dev@example.com">MOSTS developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>scvt_core</exec_depend>
+  <exec_depend>scvt_ros</exec_depend>
+  <exec_depend>scvt_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-zstandard</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

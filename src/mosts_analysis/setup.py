@@ -1,0 +1,30 @@
+"""ament_python package mosts_analysis: Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the energy account against the paper, figures, and the recorder node."""
+from setuptools import find_packages, setup
+
+package_name = 'mosts_analysis'
+
+setup(
+    name=package_name,
+    version='0.2.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='MOSTS developers',
+    maintainer_email='mosts-dev@example.com',
+    description='Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the energy account against the paper, figures, and the recorder node.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'recorder = mosts_analysis.nodes.recorder:main',
+            'energy_report = mosts_analysis.bag.energy_report:main',
+            'bag_salvage = mosts_analysis.bag.salvage:main',
+            'plot_shift_tracking = mosts_analysis.plots.shift_tracking:main',
+            'plot_plan = mosts_analysis.plots.plan:main',
+        ],
+    },
+)

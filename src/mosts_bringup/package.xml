@@ -1,0 +1,22 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>mosts_bringup</name>
+  <version>0.2.0</version>
+  <description>Bringup of the MOSTS graph: the launch file, the node configuration, the graph description and the launcher that make demo uses.</description>
+  <maintainer email="mosts-dev@example.com">MOSTS developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>scvt_core</exec_depend>
+  <exec_depend>scvt_control</exec_depend>
+  <exec_depend>mosts_sim</exec_depend>
+  <exec_depend>mosts_driver</exec_depend>
+  <exec_depend>mosts_analysis</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
