@@ -36,6 +36,7 @@
       output_contact_radius: 0.020    # r_o [m]
       normal_force: 981.0             # N (= P of the Hertz contact) [N], paper example
       mu_static: 0.10                 # mu_s [-], paper example
+      spin_mu_static: 0.10            # static friction of the spin law (eq. 4 at rest) [-]
       # Kinetic friction at the spinning contact patches. Chosen to reproduce the paper's
       # Fig. 8 (total spin moment ~0.076 Nm max / 0.072 Nm mean over the six contacts at
       # 3000 rpm): mu_k = 0.035 gives a mean of 0.074 Nm, and ~4.3 A of spin-loss current

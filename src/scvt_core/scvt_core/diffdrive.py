@@ -60,7 +60,7 @@ class DiffDriveBaseline:
             raise ValueError(f'gear_efficiency must be in (0, 1], got {gear_efficiency!r}')
         if load_model not in vehicle.LOAD_MODELS:
             raise ValueError(f'unknown load model {load_model!r}')
-        self.params = params or MostsParams()
+        self.params = params or MostsParams.default()
         self.gear_ratio = float(gear_ratio)
         self.gear_efficiency = float(gear_efficiency)
         self.friction = bool(friction)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from .params import MotorParams
+from .params import MotorParams, load_parameters
 
 __all__ = ['MotorModel', 'RPM_PER_RAD_S', 'rad_s_to_rpm', 'rpm_to_rad_s']
 
@@ -33,7 +33,7 @@ class MotorModel:
     """Brushed DC motor with the constants of ``MotorParams``."""
 
     def __init__(self, motor_params: MotorParams | None = None):
-        self.p = motor_params or MotorParams()
+        self.p = motor_params or load_parameters().motor
         p = self.p
         self.K_t = p.torque_constant
         self.K_b = p.back_emf_constant

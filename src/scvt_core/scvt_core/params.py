@@ -1,200 +1,238 @@
-"""Physical parameters of MOSTS, loaded from the one parameter file (config/mosts.yaml).
+"""Physical parameters of MOSTS: declared here once, valued in config/mosts.yaml.
 
-Pure Python (no rclpy). The file is a ROS 2 parameter file whose wildcard section
-``/**: ros__parameters:`` holds nested groups (``scvt``, ``motor``, ``vehicle``,
-``pivot``); nodes receive the same values as dotted ROS parameters
-(``scvt.sphere_radius`` ...), the cores receive them as frozen dataclasses.
+Pure Python (no rclpy). Each parameter is declared once, as a field of a frozen dataclass
+with its unit, range and meaning (:data:`SPEC`); its value lives in one place, the
+parameter file ``config/mosts.yaml``, with the source or reasoning of each choice. The
+file is a ROS 2 parameter file whose wildcard section ``/**: ros__parameters:`` holds the
+groups ``scvt``, ``motor``, ``vehicle``, ``pivot``: every node takes it with
+``--params-file`` and declares the same dotted names (``scvt.sphere_radius`` ...) from
+:func:`parameter_spec`; the cores get the values as :class:`MostsParams`
+(:func:`load_parameters`).
 """
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import yaml
 
 __all__ = [
     'ScvtParams', 'MotorParams', 'VehicleParams', 'PivotParams', 'MostsParams',
-    'ParameterError', 'default_config_path', 'load_parameters', 'flatten', 'from_flat',
+    'ParameterError', 'ParameterSpec', 'default_config_path', 'load_parameters', 'flatten',
+    'from_flat', 'parameter_spec', 'GROUPS',
 ]
+
+_INF = math.inf
 
 
 class ParameterError(ValueError):
     """A parameter file or value is invalid; the message names the parameter."""
 
 
-def _positive(name, v):
-    if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-        raise ParameterError(f'{name} must be a finite number > 0, got {v!r}')
+def _p(unit: str, doc: str, lo: float = 0.0, hi: float = _INF, closed: bool = False):
+    """Field of a parameter group: its unit, meaning and range. ``closed``: ``lo`` is
+    allowed (>=), else excluded (>); ``hi`` is always excluded unless infinite."""
+    return field(metadata={'unit': unit, 'doc': doc, 'range': (lo, hi), 'closed': closed})
 
 
-def _nonneg(name, v):
-    if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-        raise ParameterError(f'{name} must be a finite number >= 0, got {v!r}')
-
-
-def _finite(name, v):
-    if not (isinstance(v, (int, float)) and math.isfinite(v)):
-        raise ParameterError(f'{name} must be a finite number, got {v!r}')
+def _check_group(obj, group: str) -> None:
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        lo, hi = f.metadata['range']
+        name = f'{group}.{f.name}'
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ParameterError(f'{name} must be a finite number, got {v!r}')
+        low_ok = v >= lo if f.metadata['closed'] else v > lo
+        if not (low_ok and v < hi):
+            op = '>=' if f.metadata['closed'] else '>'
+            top = '' if hi == _INF else f' and < {hi:g}'
+            raise ParameterError(f'{name} must be {op} {lo:g}{top} [{f.metadata["unit"]}], '
+                                 f'got {v!r}')
 
 
 @dataclass(frozen=True)
 class ScvtParams:
-    sphere_radius: float = 0.030
-    sphere_inertia: float = 3.20e-4
-    variator_mass: float = 0.12
-    variator_inertia: float = 1.2e-5
-    actuator_inertia: float = 1.0e-6
-    eccentric_distance: float = 0.010
-    input_contact_radius: float = 0.020
-    output_contact_radius: float = 0.020
-    normal_force: float = 981.0
-    mu_static: float = 0.10
-    mu_kinetic: float = 0.035
-    stribeck_velocity: float = 0.01
-    youngs_modulus: float = 206.0e9
-    variator_angle_min: float = -1.1345
-    variator_angle_max: float = 1.1345
-    shifting_force_max: float = 5.0
-    variator_rate_max: float = 6.0
+    sphere_radius: float = _p('m', 'R, sphere radius')
+    sphere_inertia: float = _p('kg m^2', 'I_s, sphere inertia')
+    variator_mass: float = _p('kg', 'm, variator mass')
+    variator_inertia: float = _p('kg m^2', 'I_v, variator inertia')
+    actuator_inertia: float = _p('kg m^2', 'I_a, shifting-actuator shaft and rod inertia')
+    eccentric_distance: float = _p('m', 'eps, actuator shaft to variator centre')
+    input_contact_radius: float = _p('m', 'r_i, input-disc contact radius')
+    output_contact_radius: float = _p('m', 'r_o, output-disc contact radius')
+    normal_force: float = _p('N', 'N = P, normal force of each contact spring')
+    mu_static: float = _p('-', 'mu_s, static friction of the traction limit T_max = r mu_s N')
+    spin_mu_static: float = _p('-', 'static friction of the spin-moment law (eq. 4 at rest)')
+    mu_kinetic: float = _p('-', 'mu_k, kinetic friction of the spinning contact patches')
+    stribeck_velocity: float = _p('m/s', 'V_str, Stribeck velocity of eq. 4')
+    youngs_modulus: float = _p('Pa', 'E, elastic modulus of sphere and discs (Hertz)')
+    variator_angle_min: float = _p('rad', 'lower end of the variator range', -math.pi / 2, 0.0)
+    variator_angle_max: float = _p('rad', 'upper end of the variator range', 0.0, math.pi / 2)
+    shifting_force_max: float = _p('N', '|F_s| limit of the shifting actuator')
+    variator_rate_max: float = _p('rad/s', '|theta_dot| limit of the shifting actuator')
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name == 'variator_angle_min':
-                _finite('scvt.' + f.name, v)
-            else:
-                _positive('scvt.' + f.name, v)
-        if not self.variator_angle_min < 0 < self.variator_angle_max < math.pi / 2:
-            raise ParameterError(
-                'scvt.variator_angle_min < 0 < scvt.variator_angle_max < pi/2 required, got '
-                f'{self.variator_angle_min}, {self.variator_angle_max}')
-        if self.mu_kinetic > self.mu_static:
-            raise ParameterError('scvt.mu_kinetic must not exceed scvt.mu_static')
+        _check_group(self, 'scvt')
+        if self.mu_kinetic > self.mu_static or self.mu_kinetic > self.spin_mu_static:
+            raise ParameterError('scvt.mu_kinetic must not exceed scvt.mu_static nor '
+                                 'scvt.spin_mu_static')
 
 
 @dataclass(frozen=True)
 class MotorParams:
-    torque_constant: float = 0.0164
-    back_emf_constant: float = 0.0164
-    armature_resistance: float = 0.1174
-    armature_inductance: float = 1.0e-4
-    rated_voltage: float = 12.0
-    equivalent_inertia: float = 0.01
-    friction_torque: float = 0.0
-    rotor_inertia: float = 1.42e-5
+    torque_constant: float = _p('Nm/A', 'K_t')
+    back_emf_constant: float = _p('V s/rad', 'K_b')
+    armature_resistance: float = _p('ohm', 'R_a')
+    armature_inductance: float = _p('H', 'L_a')
+    rated_voltage: float = _p('V', 'supply voltage held at the armature')
+    equivalent_inertia: float = _p('kg m^2', 'J_eq at the motor shaft (motor + S-CVT input)')
+    friction_torque: float = _p('Nm', 'bearing and brush friction at the input shaft (losses)',
+                                closed=True)
+    rotor_inertia: float = _p('kg m^2', 'rotor inertia of each differential-drive motor')
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            (_nonneg if f.name == 'friction_torque' else _positive)('motor.' + f.name, v)
+        _check_group(self, 'motor')
 
 
 @dataclass(frozen=True)
 class VehicleParams:
-    mass: float = 50.0
-    wheel_radius: float = 0.080
-    track_width: float = 0.40
-    wheel_gear_ratio: float = 4.0
-    load_torque: float = 2.5215
-    rolling_resistance: float = 0.015
-    road_grade: float = 0.0
-    gravity: float = 9.81
-    yaw_inertia: float = 1.69
+    mass: float = _p('kg', 'vehicle and payload')
+    wheel_radius: float = _p('m', 'r_w')
+    track_width: float = _p('m', 'b, distance between the wheels')
+    wheel_gear_ratio: float = _p('-', 'G, output-shaft speed / wheel speed')
+    load_torque: float = _p('Nm', 'load at the wheels, both together, opposing motion',
+                            closed=True)
+    rolling_resistance: float = _p('-', 'rolling-resistance coefficient (load model rolling)',
+                                   closed=True)
+    road_grade: float = _p('rad', 'road grade', -math.pi / 2, math.pi / 2)
+    gravity: float = _p('m/s^2', 'g')
+    yaw_inertia: float = _p('kg m^2', 'I_z about the centre')
 
     def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name == 'road_grade':
-                _finite('vehicle.road_grade', v)
-                if abs(v) >= math.pi / 2:
-                    raise ParameterError('vehicle.road_grade must be within (-pi/2, pi/2)')
-            elif f.name in ('load_torque', 'rolling_resistance'):
-                _nonneg('vehicle.' + f.name, v)
-            else:
-                _positive('vehicle.' + f.name, v)
+        _check_group(self, 'vehicle')
 
 
 @dataclass(frozen=True)
 class PivotParams:
-    switch_time: float = 2.0
-    running_current: float = 0.6
-    stall_current: float = 3.0
-    current_limit: float = 1.5
+    switch_time: float = _p('s', 'swing of the pivot switch, end stop to end stop')
+    running_current: float = _p('A', 'switch-motor current while it swings')
+    stall_current: float = _p('A', 'switch-motor current against an end stop')
+    current_limit: float = _p('A', 'preset current limit that detects the end stop')
 
     def __post_init__(self):
-        for f in fields(self):
-            _positive('pivot.' + f.name, getattr(self, f.name))
+        _check_group(self, 'pivot')
         if not self.running_current < self.current_limit < self.stall_current:
             raise ParameterError(
                 'pivot.running_current < pivot.current_limit < pivot.stall_current required')
 
 
-_GROUPS = {'scvt': ScvtParams, 'motor': MotorParams, 'vehicle': VehicleParams,
-           'pivot': PivotParams}
+GROUPS = {'scvt': ScvtParams, 'motor': MotorParams, 'vehicle': VehicleParams,
+          'pivot': PivotParams}
 
 
 @dataclass(frozen=True)
 class MostsParams:
-    scvt: ScvtParams = field(default_factory=ScvtParams)
-    motor: MotorParams = field(default_factory=MotorParams)
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
-    pivot: PivotParams = field(default_factory=PivotParams)
+    scvt: ScvtParams
+    motor: MotorParams
+    vehicle: VehicleParams
+    pivot: PivotParams
+
+    @classmethod
+    def default(cls) -> 'MostsParams':
+        """The values of config/mosts.yaml (:func:`load_parameters`)."""
+        return load_parameters()
 
     def replace(self, **groups: Mapping[str, Any]) -> 'MostsParams':
         """Copy with some values changed: ``p.replace(motor={'rated_voltage': 11.0})``."""
         kw = {}
         for g, changes in groups.items():
-            if g not in _GROUPS:
+            if g not in GROUPS:
                 raise ParameterError(f'unknown parameter group {g!r}')
-            kw[g] = dataclasses.replace(getattr(self, g), **dict(changes))
+            try:
+                kw[g] = dataclasses.replace(getattr(self, g), **dict(changes))
+            except TypeError as exc:
+                raise ParameterError(f'{g}: {exc}') from exc
         return dataclasses.replace(self, **kw)
 
 
+class ParameterSpec(NamedTuple):
+    """One physical parameter as a node declares it."""
+    name: str            # dotted: 'scvt.sphere_radius'
+    default: float       # from config/mosts.yaml
+    description: str     # meaning [unit]
+    range: tuple         # (lo, hi), finite ends for the ROS descriptor
+
+
+def parameter_spec(params: 'MostsParams | None' = None) -> list:
+    """Every physical parameter with its default (``params``, else config/mosts.yaml),
+    description and range: what each node declares (``scvt_ros.parameters``)."""
+    params = params or load_parameters()
+    out = []
+    for g, cls in GROUPS.items():
+        for f in fields(cls):
+            lo, hi = f.metadata['range']
+            out.append(ParameterSpec(
+                f'{g}.{f.name}', float(getattr(getattr(params, g), f.name)),
+                f"{f.metadata['doc']} [{f.metadata['unit']}] (config/mosts.yaml)",
+                (lo, 1.0e12 if hi == _INF else hi)))
+    return out
+
+
 def default_config_path() -> str:
-    """config/mosts.yaml: $MOSTS_CONFIG, else the source tree, else the installed share."""
+    """config/mosts.yaml: $MOSTS_CONFIG, else the source tree, else the installed share
+    of scvt_core."""
     env = os.environ.get('MOSTS_CONFIG')
     if env:
         return env
     here = os.path.dirname(os.path.realpath(__file__))
-    for cand in (os.path.join(here, '..', '..', '..', 'config', 'mosts.yaml'),):
-        if os.path.isfile(cand):
-            return os.path.normpath(cand)
+    source = os.path.normpath(os.path.join(here, '..', '..', '..', 'config', 'mosts.yaml'))
+    if os.path.isfile(source):
+        return source
     try:
         from ament_index_python.packages import get_package_share_directory
         return os.path.join(get_package_share_directory('scvt_core'), 'config', 'mosts.yaml')
-    except Exception:  # noqa: BLE001 - no ament index: fall back to defaults' location
-        return os.path.normpath(os.path.join(here, '..', '..', '..', 'config', 'mosts.yaml'))
+    except (ImportError, LookupError, ValueError):
+        return source
 
 
 def flatten(params: MostsParams) -> dict:
     """Dotted names -> values, the form ROS parameters take (``scvt.sphere_radius``)."""
     out = {}
-    for g in _GROUPS:
+    for g in GROUPS:
         for k, v in dataclasses.asdict(getattr(params, g)).items():
             out[f'{g}.{k}'] = float(v)
     return out
 
 
 def from_flat(values: Mapping[str, Any], base: MostsParams | None = None) -> MostsParams:
-    """Build from dotted names (e.g. a node's parameters); unknown names are refused."""
-    base = base or MostsParams()
+    """Build from dotted names (e.g. a node's parameters), over ``base`` (default the
+    file's values) for the names not given; unknown names are refused."""
     groups: dict = {}
     for name, v in values.items():
         g, _, k = name.partition('.')
-        if g not in _GROUPS or k not in {f.name for f in fields(_GROUPS[g])}:
+        if g not in GROUPS or k not in {f.name for f in fields(GROUPS[g])}:
             raise ParameterError(f'unknown physical parameter {name!r}')
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ParameterError(f'{name} must be a number, got {v!r}')
         groups.setdefault(g, {})[k] = float(v)
+    complete = all(len(groups.get(g, ())) == len(fields(cls)) for g, cls in GROUPS.items())
+    if complete and base is None:
+        return MostsParams(**{g: cls(**groups[g]) for g, cls in GROUPS.items()})
+    base = base or load_parameters()
     return base.replace(**groups) if groups else base
 
 
 def load_parameters(path: str | None = None) -> MostsParams:
-    """Read the physical parameters from a ROS 2 parameter file (default config/mosts.yaml)."""
-    path = path or default_config_path()
+    """The physical parameters of a ROS 2 parameter file (default config/mosts.yaml)."""
+    return _load(os.path.realpath(path or default_config_path()))
+
+
+@functools.lru_cache(maxsize=8)
+def _load(path: str) -> MostsParams:
     try:
         with open(path, 'r', encoding='utf-8') as fh:
             doc = yaml.safe_load(fh)
@@ -210,15 +248,24 @@ def load_parameters(path: str | None = None) -> MostsParams:
             section = doc[key].get('ros__parameters')
     if not isinstance(section, dict):
         raise ParameterError(f"parameter file {path}: no '/**: ros__parameters:' section")
-    flat = {}
-    for g, values in section.items():
-        if g not in _GROUPS:
-            continue  # other wildcard parameters (use_sim_time, ...) are not physical
+    groups = {}
+    for g, cls in GROUPS.items():
+        values = section.get(g)
         if not isinstance(values, dict):
-            raise ParameterError(f'parameter file {path}: {g} must be a mapping')
+            raise ParameterError(f'parameter file {path}: group {g} missing or not a mapping')
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - names)
+        missing = sorted(names - set(values))
+        if unknown or missing:
+            raise ParameterError(f'parameter file {path}: {g}: ' + '; '.join(
+                x for x in (f'unknown {unknown}' if unknown else '',
+                            f'missing {missing}' if missing else '') if x))
         for k, v in values.items():
-            flat[f'{g}.{k}'] = v
-    try:
-        return from_flat(flat)
-    except ParameterError as exc:
-        raise ParameterError(f'parameter file {path}: {exc}') from exc
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ParameterError(f'parameter file {path}: {g}.{k} must be a number, '
+                                     f'got {v!r}')
+        try:
+            groups[g] = cls(**{k: float(v) for k, v in values.items()})
+        except ParameterError as exc:
+            raise ParameterError(f'parameter file {path}: {exc}') from exc
+    return MostsParams(**groups)

@@ -573,7 +573,7 @@ def plan_mission(mission: Mission | str, params: MostsParams | None = None,
     """
     if isinstance(mission, str):
         mission = load_mission(mission)
-    params = params or MostsParams()
+    params = params or MostsParams.default()
     vp, lim = params.vehicle, mission.limits
     r_w = vp.wheel_radius
     a_lim = {}

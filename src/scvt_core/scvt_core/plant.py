@@ -338,7 +338,7 @@ class Plant:
     """The simulated robot. ``step()`` advances one RK4 step of ``options.step``."""
 
     def __init__(self, params: MostsParams | None = None, options: PlantOptions | None = None):
-        self.params = params or MostsParams()
+        self.params = params or MostsParams.default()
         self.options = options or PlantOptions()
         self._setup()
         self.reset()

@@ -60,7 +60,7 @@ def hertz_approach(normal_force, sphere_radius, youngs_modulus):
 
 def friction_coefficient(dv, p: ScvtParams):
     """Eq. 4 coefficient µ(ΔV) (magnitude; the force opposes ΔV)."""
-    return p.mu_kinetic + (p.mu_static - p.mu_kinetic) * np.exp(-(np.asarray(dv) / p.stribeck_velocity) ** 2)
+    return p.mu_kinetic + (p.spin_mu_static - p.mu_kinetic) * np.exp(-(np.asarray(dv) / p.stribeck_velocity) ** 2)
 
 
 def contact_pressure(r, normal_force, c):
@@ -107,7 +107,7 @@ class SpinConstants(NamedTuple):
     and geometry constants."""
     c: float            # Hertz contact radius [m]
     mu_kinetic: float
-    dmu: float          # mu_static - mu_kinetic
+    dmu: float          # spin_mu_static - mu_kinetic
     stribeck_velocity: float
     polar_k: float      # 3 pi / 16 P c (polar form)
     axis_k: float       # 3/4 P c mu_k (axis form)
@@ -124,7 +124,7 @@ def spin_constants(p: ScvtParams) -> SpinConstants:
     recomputing the Hertz radius for every contact of every RK4 stage costs more than
     the closed form)."""
     c, P = _c(p), p.normal_force
-    dmu = p.mu_static - p.mu_kinetic
+    dmu = p.spin_mu_static - p.mu_kinetic
     return SpinConstants(
         c=c, mu_kinetic=p.mu_kinetic, dmu=dmu,
         stribeck_velocity=p.stribeck_velocity,

@@ -15,7 +15,7 @@ forces = st.floats(-50.0, 50.0, allow_nan=False)
 
 
 def test_yaml_and_defaults_agree():
-    assert P == ScvtParams()
+    assert P == load_parameters().scvt
 
 
 def test_speed_ratio_neutral_forward_reverse():

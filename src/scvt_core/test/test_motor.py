@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -17,7 +18,7 @@ def test_no_load_speed_is_about_6990_rpm(motor):
     print(f'no-load speed {rpm:.1f} rpm (paper: about 7000 rpm)')
     assert 6980 < rpm < 7000
     # with friction the no-load speed is lower, and the current there is friction / K_t
-    fm = MotorModel(MotorParams(friction_torque=0.066))
+    fm = MotorModel(dataclasses.replace(load_parameters().motor, friction_torque=0.066))
     w_f = fm.no_load_speed(12.0, friction=True)
     assert w_f < fm.no_load_speed(12.0)
     assert math.isclose(fm.steady_state_current(12.0, w_f) * fm.K_t, 0.066, rel_tol=1e-9)
@@ -45,7 +46,7 @@ def test_steady_state_speed_inverts_torque(motor):
 
 
 def test_transient_reaches_no_load_speed():
-    m = MotorModel(MotorParams(friction_torque=0.0))
+    m = MotorModel(dataclasses.replace(load_parameters().motor, friction_torque=0.0))
     i = w = 0.0
     dt = 2e-4
     for _ in range(int(45.0 / dt)):

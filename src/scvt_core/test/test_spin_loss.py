@@ -33,7 +33,7 @@ def test_closed_form_matches_integral(p, form, w):
 
 def test_constant_mu_limit(p):
     for mu in (0.05, 0.1):
-        q = dataclasses.replace(p, mu_static=mu, mu_kinetic=mu)
+        q = dataclasses.replace(p, mu_static=mu, spin_mu_static=mu, mu_kinetic=mu)
         c = sl.hertz_radius(q.normal_force, q.sphere_radius, q.youngs_modulus)
         for w in (1.0, 500.0):
             assert sl.spin_moment(w, q) == pytest.approx(3 * math.pi / 16 * mu * q.normal_force * c, rel=1e-12)

@@ -1,25 +1,107 @@
-"""ROS parameter descriptors for the nodes of this workspace (one definition).
+"""Declaring a node's parameters from one table, with ranges, choices and a reason for
+every refusal. The physical parameters come from their one declaration,
+scvt_core.params.parameter_spec (values from config/mosts.yaml)."""
+from __future__ import annotations
 
-Used by shift_controller, pivot_sequencer, variator_planner and mosts_sim's plant.
-"""
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping
+
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                ParameterType)
+                                ParameterType, SetParametersResult)
+
+from scvt_core import params as mosts_params
+
+__all__ = ['Param', 'descriptor', 'declare', 'declare_physical', 'check', 'watch']
 
 
-def descriptor(name, default, description, rng=None) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=name, description=description)
-    if isinstance(default, bool):
+@dataclass(frozen=True)
+class Param:
+    """One node parameter: its default, meaning, and either a numeric (lo, hi) range or
+    the string choices. ``read_only``: fixed at start."""
+    default: Any
+    description: str
+    range: tuple | None = None
+    choices: tuple | None = None
+    read_only: bool = False
+
+
+def descriptor(name: str, p: Param) -> ParameterDescriptor:
+    d = ParameterDescriptor(name=name, description=p.description, read_only=p.read_only)
+    v = p.default
+    if isinstance(v, bool):
         d.type = ParameterType.PARAMETER_BOOL
-    elif isinstance(default, float):
+    elif isinstance(v, float):
         d.type = ParameterType.PARAMETER_DOUBLE
-        if rng is not None:
-            d.floating_point_range = [FloatingPointRange(from_value=float(rng[0]),
-                                                         to_value=float(rng[1]), step=0.0)]
-    elif isinstance(default, int):
+        if p.range is not None:
+            d.floating_point_range = [FloatingPointRange(
+                from_value=float(p.range[0]), to_value=float(p.range[1]), step=0.0)]
+    elif isinstance(v, int):
         d.type = ParameterType.PARAMETER_INTEGER
-        if rng is not None:
-            d.integer_range = [IntegerRange(from_value=int(rng[0]), to_value=int(rng[1]),
-                                            step=1)]
+        if p.range is not None:
+            d.integer_range = [IntegerRange(from_value=int(p.range[0]),
+                                            to_value=int(p.range[1]), step=1)]
+    elif isinstance(v, (list, tuple)):
+        d.type = ParameterType.PARAMETER_STRING_ARRAY
     else:
         d.type = ParameterType.PARAMETER_STRING
+        if p.choices:
+            d.additional_constraints = 'one of: ' + ', '.join(p.choices)
     return d
+
+
+def check(table: Mapping[str, Param], values: Mapping[str, Any]) -> str | None:
+    """The reason a set of values is refused (not finite, out of range, not a choice),
+    or None."""
+    for name, p in table.items():
+        if name not in values:
+            continue
+        x = values[name]
+        if isinstance(p.default, bool):
+            if not isinstance(x, bool):
+                return f'{name} must be true or false, got {x!r}'
+        elif isinstance(p.default, (int, float)):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                return f'{name} must be a finite number, got {x!r}'
+            if p.range is not None and not p.range[0] <= x <= p.range[1]:
+                return f'{name} must be within [{p.range[0]:g}, {p.range[1]:g}], got {x:g}'
+        elif isinstance(p.default, str) and p.choices and x not in p.choices:
+            return f'{name} must be one of {", ".join(p.choices)}, got {x!r}'
+    return None
+
+
+def declare(node, table: Mapping[str, Param]) -> dict:
+    """Declare every parameter of ``table``; the values, or ValueError(reason)."""
+    for name, p in table.items():
+        node.declare_parameter(name, p.default, descriptor(name, p))
+    values = {name: node.get_parameter(name).value for name in table}
+    reason = check(table, values)
+    if reason:
+        raise ValueError(f'invalid parameters: {reason}')
+    return values
+
+
+def declare_physical(node) -> dict:
+    """Declare the physical parameters (dotted names, ranges of their declaration,
+    defaults from config/mosts.yaml); the table, for :func:`watch` and ``values``."""
+    table = {s.name: Param(s.default, s.description, s.range)
+             for s in mosts_params.parameter_spec()}
+    declare(node, table)
+    return table
+
+
+def watch(node, table: Mapping[str, Param],
+          apply: Callable[[dict], str | None]) -> None:
+    """Refuse or take parameter changes: the new values (all of ``table``, changes
+    merged) are checked, then ``apply(values)`` builds from them and returns a reason to
+    refuse, or None."""
+    def on_set(changes):
+        values = {name: node.get_parameter(name).value for name in table}
+        for c in changes:
+            if c.name in values:
+                values[c.name] = c.value
+        reason = check(table, values) or apply(values)
+        if reason:
+            node.get_logger().warning(f'parameter change refused: {reason}')
+        return SetParametersResult(successful=not reason, reason=reason or '')
+    node.add_on_set_parameters_callback(on_set)

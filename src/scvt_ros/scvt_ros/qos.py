@@ -1,0 +1,25 @@
+"""rclpy QoS profiles of the graph contract (scvt_core.interfaces): one owner per QoS."""
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from scvt_core import interfaces
+
+__all__ = ['profile', 'of']
+
+_RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
+                'best_effort': ReliabilityPolicy.BEST_EFFORT}
+_DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
+               'transient_local': DurabilityPolicy.TRANSIENT_LOCAL}
+
+
+def profile(q: interfaces.QoS, depth: int | None = None) -> QoSProfile:
+    """The QoSProfile of a contract QoS (``depth`` overrides its depth)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth or q.depth,
+                      reliability=_RELIABILITY[q.reliability],
+                      durability=_DURABILITY[q.durability])
+
+
+def of(topic: interfaces.Topic, depth: int | None = None) -> QoSProfile:
+    """The QoSProfile of a topic of the contract."""
+    return profile(topic.qos, depth)
