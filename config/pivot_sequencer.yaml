@@ -1,8 +1,8 @@
 # pivot_sequencer node parameters (physical parameters come from config/mosts.yaml:
-#   pivot_sequencer --ros-args --params-file config/mosts.yaml \
-#                   --params-file config/pivot_sequencer.yaml)
-# Output speeds are the S-CVT output shafts' (scvt/state left/right_output_speed).
-pivot_sequencer:
+#   pivot_sequencer --ros-args --params-file mosts.yaml --params-file pivot_sequencer.yaml)
+# Output speeds are the S-CVT output shafts' (the joint_states wheel speeds times
+# vehicle.wheel_gear_ratio).
+/**/pivot_sequencer:
   ros__parameters:
     # The wheels count as stopped below 0.5 rad/s at the output shaft (0.125 rad/s at
     # the wheel with the 4:1 gear, 10 mm/s at the rim) for stop_settle_time.
@@ -22,11 +22,7 @@ pivot_sequencer:
     # inrush current at start can cross the limit, and the device still holds the
     # previous end stop's flag for 0.1 s (mosts_sim plant: end_stop_hold).
     end_stop_blanking: 0.2        # [s]
-    feedback_timeout: 0.5         # scvt/state, pivot_switch/state stale after [s]
-    command_rate: 20.0            # pivot_switch/command re-send rate [Hz]
-    step_rate: 100.0              # state machine rate [Hz]
-    state_rate: 10.0              # pivot_sequencer/state re-publish rate [Hz]
+    feedback_timeout: 0.5         # joint_states, pivot_switch/state stale after [s]
     # The `pivot` action turns at up to 0.6 m/s at the rim (7.5 rad/s at the wheel).
     pivot_max_speed: 0.6          # [m/s]
     server_timeout: 5.0           # wait for follow_mission [s]
-    diagnostics_period: 1.0       # [s]

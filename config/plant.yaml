@@ -1,16 +1,17 @@
-# plant node parameters (mosts_sim). Physical parameters come from config/mosts.yaml:
-#   plant --ros-args --params-file config/mosts.yaml --params-file config/plant.yaml
-plant:
+# plant node parameters (mosts_sim). The physical parameters come from mosts.yaml:
+#   plant --ros-args --params-file mosts.yaml --params-file plant.yaml
+# The section is /**/plant, so the file also applies with the graph in a namespace.
+/**/plant:
   ros__parameters:
     step: 0.001                  # RK4 step [s] (the paper's integrator; L/R = 0.85 ms)
     real_time_factor: 1.0        # sim seconds per wall second; > 1 faster, < 1 slower
-    tick_period: 0.005           # wall period of the integration timer [s]: 5 steps/tick
+    # wall period of the integration timer [s]: scvt/state and motor/state go out once
+    # per tick, at the shift loop's 250 Hz (scvt_core.interfaces.CONTROL_RATE)
+    tick_period: 0.004
     # cap per tick: a starved process slows the simulation down (falls behind real time,
     # see /diagnostics) instead of integrating a long batch on one stale shift command
     max_steps_per_tick: 20
     publish_clock: false         # true: /clock = sim time, stamps in sim time (use_sim_time)
-    state_decimation: 1          # scvt/state, motor/state every N steps (1 = 1 kHz)
-    slow_rate: 100.0             # odom, joint_states, pivot_switch/state [Hz, sim time]
     diagnostics_period: 1.0      # [s]
     losses: false                # false = the paper's ideal simulation
     spin_loss: true              # with losses: spin loss at the six contacts
@@ -18,11 +19,6 @@ plant:
     traction_limit: true         # contacts slip above T_max = r mu_s N
     spin_form: polar             # 'polar' (exact) or 'axis' (paper's per-axis form)
     load_model: paper            # 'paper' (2.5215 Nm at the wheels) or 'rolling'
-    # F_i, F_o in eq. 3: 'contact' (the forces the contacts carry, what the estimator
-    # estimates) or 'paper' (motor torque and load as given forces; the eq. 14 saddle).
-    # With 'contact' the sphere load F_i cos(theta) - F_o sin(theta) is ~0 while the
-    # contacts stick; the shift controller then needs force_source: state here (its
-    # estimate, delayed across processes, does not cancel to 0 and the loop runs away).
     force_model: contact
     voltage: -1.0                # armature voltage [V]; < 0: motor.rated_voltage (12 V)
     command_timeout: 0.2         # shift-command watchdog -> HOLD [s]
@@ -34,5 +30,6 @@ plant:
     angle_noise: 0.0
     pivot_current_noise: 0.0
     seed: 0
-    frame_id: base_link
-    odom_frame: odom
+    base_frame_id: base_link
+    odom_frame_id: odom
+    publish_tf: true             # odom -> base_link on /tf

@@ -13,7 +13,7 @@ ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), '..'))
 
 from mosts_bringup.launcher import Graph, GraphOptions
 from mosts_bringup.process import executable_path
-from scvt_core.mission import PivotSegment, StraightSegment, load_mission
+from scvt_core.planning.mission import PivotSegment, StraightSegment, load_mission
 
 PAPER_MISSION = os.path.join(ROOT, 'config', 'missions', 'paper.yaml')
 

@@ -43,9 +43,16 @@ fi
 set +u
 source "$ROOT/tools/env.sh"
 set -u
+# tf2_msgs (for /tf) has no PyPI wheel: build the workspace's copy of its TFMessage only
+# when no tf2_msgs is installed outside this workspace (never shadow a system install).
+TF2_PREFIX="$(python -c "from ament_index_python.packages import get_package_prefix as p; print(p('tf2_msgs'))" 2>/dev/null)" || TF2_PREFIX=""
+BASES=("$ROOT/src")
+case "$TF2_PREFIX" in
+  ""|"$ROOT/install"*) BASES+=("$ROOT/tools/interfaces") ;;
+esac
 echo "[setup] colcon build"
 t0=$(date +%s)
-colcon --log-base "$ROOT/log" build --symlink-install --base-paths "$ROOT/src" --build-base "$ROOT/build" \
+colcon --log-base "$ROOT/log" build --symlink-install --base-paths "${BASES[@]}" --build-base "$ROOT/build" \
   --install-base "$ROOT/install" \
   > "$ROOT/log/colcon-build.out" 2>&1 || { tail -60 "$ROOT/log/colcon-build.out"; echo "[setup] colcon build failed" >&2; exit 1; }
 echo "[setup] built in $(( $(date +%s) - t0 )) s"

@@ -31,6 +31,8 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
+            'robot_description = mosts_bringup.description:main',
+            'demo = mosts_bringup.demo:main',
         ],
     },
 )

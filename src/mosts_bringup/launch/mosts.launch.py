@@ -1,101 +1,71 @@
 """The MOSTS node graph: simulated plant (default) or the hardware driver, one switch.
 
-    ros2 launch mosts_sim mosts.launch.py                       # simulation
-    ros2 launch mosts_sim mosts.launch.py hardware:=true port:=/dev/ttyACM0
-    ros2 launch mosts_sim mosts.launch.py mission:=/path/to/mission.yaml
+    ros2 launch mosts_bringup mosts.launch.py                       # simulation
+    ros2 launch mosts_bringup mosts.launch.py hardware:=true port:=/dev/ttyACM0
+    ros2 launch mosts_bringup mosts.launch.py record:=true mission:=<mission.yaml>
 
-Arguments: hardware, port, use_sim_time, params_file, mission, rate, real_time_factor,
-record, bag, loopback_udp (default true: the graph's processes run Fast DDS over UDP on
-127.0.0.1 without shared memory, config/fastdds_localhost_udp.xml says why; false for a
-graph spread over several computers, or your own profile). The graph: hardware
-interface (mosts_sim/plant or mosts_driver/driver), scvt_control/shift_controller,
-variator_planner, pivot_sequencer and (record:=true) recorder. With mission:=<file> the
-mission is sent to the planner's follow_mission action (`ros2 action send_goal ...
---feedback`) once the graph has had 5 s to come up.
+The arguments, the nodes and their parameters come from mosts_bringup.graph, which the
+launcher of `make demo` builds the same graph from. Every node gets its name and the
+namespace, the physical parameters, its own file, then the launch arguments' overrides
+(filed by launch_ros under the node's full name: they win over the files). An unknown
+argument or an invalid namespace stops the launch with the reason. robot_state_publisher
+starts with the robot description when that package is installed.
 """
+import os
+
+from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import (DeclareLaunchArgument, ExecuteProcess, SetEnvironmentVariable,
-                            TimerAction)
-from launch.conditions import IfCondition, UnlessCondition
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
+from launch.actions import (DeclareLaunchArgument, ExecuteProcess, OpaqueFunction,
+                            SetEnvironmentVariable, TimerAction)
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import LifecycleNode, Node
-from launch_ros.substitutions import FindPackageShare
+from mosts_bringup import graph
+from mosts_bringup.description import urdf
+from scvt_core.params import load_parameters
+
+
+def _share(package):
+    return get_package_share_directory(package)
+
+
+def _setup(context):
+    args = graph.resolve({k: v for k, v in context.launch_configurations.items()
+                          if not k.startswith('_')})
+    files = graph.Files(share=_share, physical=args['params_file'])
+    actions = []
+    for spec, overrides in graph.nodes_for(args):
+        kind = LifecycleNode if spec.lifecycle else Node
+        actions.append(kind(package=spec.package, executable=spec.executable, name=spec.name,
+                            namespace=args['namespace'], output='screen',
+                            parameters=[*files.of(spec), overrides]))
+    try:
+        _share('robot_state_publisher')
+        description = urdf(load_parameters(files.physical_file()))
+        actions.append(Node(package='robot_state_publisher', executable='robot_state_publisher',
+                            name='robot_state_publisher', namespace=args['namespace'],
+                            output='screen', parameters=[{'robot_description': description}]))
+    except PackageNotFoundError:
+        pass
+    if args['mission']:
+        ns = args['namespace'].rstrip('/')
+        actions.append(TimerAction(period=5.0, actions=[ExecuteProcess(
+            cmd=['ros2', 'action', 'send_goal', '--feedback', f'{ns}/follow_mission',
+                 'scvt_msgs/action/FollowMission', f'{{mission_file: "{args["mission"]}"}}'],
+            output='screen')]))
+    return actions
 
 
 def generate_launch_description():
-    hardware = LaunchConfiguration('hardware')
-    use_sim_time = LaunchConfiguration('use_sim_time')
-    params_file = LaunchConfiguration('params_file')
-    mission = LaunchConfiguration('mission')
-    rate = LaunchConfiguration('rate')
-    rtf = LaunchConfiguration('real_time_factor')
-    record = LaunchConfiguration('record')
-    bag = LaunchConfiguration('bag')
-    port = LaunchConfiguration('port')
-
-    def cfg(name):
-        return PathJoinSubstitution([FindPackageShare('mosts_bringup'), 'config', name])
-
-    # On hardware there is no /clock: simulated time only makes sense with the plant.
-    sim_time_hw = {'use_sim_time': PythonExpression(["'", use_sim_time, "' == 'true' and '",
-                                                      hardware, "' != 'true'"])}
-
+    loopback = IfCondition(LaunchConfiguration('loopback_udp'))
+    profile = os.path.join(_share('mosts_bringup'), 'config', 'fastdds_localhost_udp.xml')
     return LaunchDescription([
-        DeclareLaunchArgument('hardware', default_value='false',
-                              description='true: mosts_driver on the serial port; false: simulated plant'),
-        DeclareLaunchArgument('port', default_value='/dev/ttyACM0',
-                              description='serial port of the robot microcontroller (hardware:=true)'),
-        DeclareLaunchArgument('use_sim_time', default_value='false',
-                              description='follow /clock published by the plant (simulation only)'),
-        DeclareLaunchArgument('params_file', default_value=PathJoinSubstitution([FindPackageShare('scvt_core'), 'config', 'mosts.yaml']),
-                              description='physical parameters (ROS 2 parameter file, /** section)'),
-        DeclareLaunchArgument('mission', default_value='',
-                              description='mission YAML to start once the graph is up (empty: none)'),
-        DeclareLaunchArgument('rate', default_value='1000.0',
-                              description='shift-controller loop rate [Hz]'),
-        DeclareLaunchArgument('real_time_factor', default_value='1.0',
-                              description='simulation speed as a multiple of real time'),
-        DeclareLaunchArgument('record', default_value='false',
-                              description='record the run to a rosbag2 (MCAP) bag'),
-        DeclareLaunchArgument('bag', default_value='mosts_bag',
-                              description='output bag directory for record:=true'),
-        DeclareLaunchArgument('loopback_udp', default_value='true',
-                              description='Fast DDS over UDP on 127.0.0.1, no shared memory '
-                                          '(config/fastdds_localhost_udp.xml)'),
+        *[DeclareLaunchArgument(name, default_value=a.default, description=a.description,
+                                **({'choices': list(a.choices)} if a.choices else {}))
+          for name, a in graph.ARGUMENTS.items()],
         # before any process: the profile applies with SYSTEM_DEFAULT discovery only
-        SetEnvironmentVariable('FASTRTPS_DEFAULT_PROFILES_FILE',
-                               cfg('fastdds_localhost_udp.xml'),
-                               condition=IfCondition(LaunchConfiguration('loopback_udp'))),
+        SetEnvironmentVariable('FASTRTPS_DEFAULT_PROFILES_FILE', profile, condition=loopback),
         SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SYSTEM_DEFAULT',
-                               condition=IfCondition(LaunchConfiguration('loopback_udp'))),
-
-        Node(package='mosts_sim', executable='plant', name='plant', output='screen',
-             condition=UnlessCondition(hardware),
-             parameters=[params_file, cfg('plant.yaml'),
-                         {'use_sim_time': False, 'publish_clock': use_sim_time,
-                          'real_time_factor': rtf}]),
-        LifecycleNode(package='mosts_driver', executable='driver', name='driver',
-                      namespace='', output='screen', condition=IfCondition(hardware),
-                      parameters=[params_file, cfg('driver.yaml'),
-                                  {'port': port, 'autostart': True}]),
-
-        Node(package='scvt_control', executable='shift_controller', name='shift_controller',
-             output='screen',
-             parameters=[params_file, cfg('shift_controller.yaml'),
-                         sim_time_hw, {'rate': rate}]),
-        Node(package='scvt_control', executable='pivot_sequencer', name='pivot_sequencer',
-             output='screen',
-             parameters=[params_file, cfg('pivot_sequencer.yaml'), sim_time_hw]),
-        Node(package='scvt_control', executable='variator_planner', name='variator_planner',
-             output='screen',
-             parameters=[params_file, cfg('variator_planner.yaml'), sim_time_hw]),
-        Node(package='mosts_analysis', executable='recorder', name='recorder', output='screen',
-             condition=IfCondition(record),
-             parameters=[cfg('recorder.yaml'), sim_time_hw, {'output': bag}]),
-        TimerAction(period=5.0, condition=IfCondition(PythonExpression(["'", mission, "' != ''"])),
-                    actions=[ExecuteProcess(
-                        cmd=['ros2', 'action', 'send_goal', '--feedback', '/follow_mission',
-                             'scvt_msgs/action/FollowMission',
-                             ['{mission_file: "', mission, '"}']],
-                        output='screen')]),
+                               condition=loopback),
+        OpaqueFunction(function=_setup),
     ])

@@ -94,7 +94,7 @@ def main(argv=None) -> int:
                 runner.cancel()
                 deadline = time.monotonic() + 15
                 while not runner.done() and time.monotonic() < deadline:
-                    time.sleep(0.05)
+                    runner.spin(0.05)
                 rc = 130
                 break
             dead = graph.dead()
@@ -115,7 +115,7 @@ def main(argv=None) -> int:
                         f't={p.elapsed:6.2f} s  d={p.distance:6.2f} m  E={p.energy:7.1f} J')
                 print(('\r' + line) if tty else line, end='' if tty else '\n', flush=True)
                 last_print = now
-            time.sleep(0.1)
+            runner.spin(0.1)
         outcome = runner.result()
         if tty:
             print()

@@ -5,7 +5,11 @@ import math
 import pytest
 
 from mosts_sim import batch
+from scvt_core.interfaces import REFERENCE_RATE
 from scvt_core.params import load_parameters
+from scvt_core.planning import Fault, MissionResult
+from scvt_core.plant import PlantOptions
+from scvt_core.sequencer import SequencerConfig
 
 
 @pytest.fixture(scope='module')
@@ -27,6 +31,12 @@ def test_paper_mission_ideal(ideal):
     assert r.distance == pytest.approx(20.0, abs=0.2)
     assert math.hypot(r.final_pose[0] - r.planned_pose[0], r.final_pose[1] - r.planned_pose[1]) < 0.6
     assert abs(r.energy_terms['residual']) < 0.005 * r.energy
+    # through the runner and the sequencer: four switches, each confirmed by the plant's
+    # swing (a little later than the plan's 2 s periods), the pose closed on the plan
+    assert r.result == MissionResult.SUCCEEDED and r.fault is None, r.message
+    assert r.switch_attempts == 4
+    assert 22.0 < r.duration < 23.0 and r.planned_duration == pytest.approx(22.0)
+    assert r.pose_error < 0.1 and abs(math.degrees(r.final_pose[2])) < 0.5
 
 
 def test_losses_raise_energy(ideal):
@@ -52,9 +62,50 @@ def test_cli_json_and_errors(capsys, tmp_path):
 
 
 def test_batch_reference_at_the_planner_rate_matches_every_step():
-    """The batch mode re-plans the reference at the planner node's 250 Hz and moves it
-    along its derivatives in between; the mission comes out as with a 1 kHz re-plan."""
-    a, b = batch.run_mission(reference_rate=None), batch.run_mission(reference_rate=250.0)
+    """The batch mode re-plans the reference at the planner node's rate (100 Hz) and
+    moves it along its derivatives in between; the mission comes out as with a re-plan at
+    every 1 ms plant step."""
+    a, b = batch.run_mission(reference_rate=None), batch.run_mission()
+    assert b.reference_rate == REFERENCE_RATE and a.reference_rate is None
     assert b.energy == pytest.approx(a.energy, rel=1e-3)
     assert math.hypot(b.final_pose[0] - a.final_pose[0], b.final_pose[1] - a.final_pose[1]) < 0.05
     assert b.max_tracking_error < 2e-3
+
+
+def test_the_paper_force_model_closes_the_pose_too():
+    """With the paper's F_i, F_o the variator lags its reference (the vehicle's inertia
+    a disturbance to the law): each run ends short and is closed in the switch period
+    after it, so the mission is late but ends on the planned pose."""
+    r = batch.run_mission(options=PlantOptions(force_model='paper'))
+    print(batch._format(r))
+    assert r.result == MissionResult.SUCCEEDED, r.message
+    assert r.pose_error < 0.15 and abs(math.degrees(r.final_pose[2])) < 0.5
+    assert r.duration > r.planned_duration + 1.0
+    assert abs(r.energy_terms['residual']) < 0.005 * r.energy
+
+
+def test_rates_and_command_delay():
+    """The law at 1 kHz or with a 4 ms command delay: the same mission, a little more
+    tracking error with the delay; rates that are not whole plant steps are refused."""
+    base = batch.run_mission(control_rate=1000.0)
+    late = batch.run_mission(control_rate=1000.0, command_delay=0.004)
+    assert base.control_rate == 1000.0 and late.command_delay == 0.004
+    for r in (base, late):
+        assert r.result == MissionResult.SUCCEEDED and r.pose_error < 0.1, r.message
+    assert late.max_tracking_error > base.max_tracking_error
+    assert late.energy == pytest.approx(base.energy, rel=0.01)
+    with pytest.raises(ValueError, match='control_rate 300 Hz'):
+        batch.run_mission(control_rate=300.0)
+    with pytest.raises(ValueError, match='command_delay'):
+        batch.run_mission(command_delay=0.0015)
+    with pytest.raises(ValueError, match='reference_rate'):
+        batch.run_mission(reference_rate=-1.0)
+
+
+def test_a_switch_fault_of_the_sequencer_fails_the_mission():
+    """The sequencer's own bound on the swing (0.5 s, shorter than the 2 s swing) faults
+    the first switch: the runner fails the mission with its detail, at once."""
+    r = batch.run_mission(sequencer_config=SequencerConfig(switch_timeout=0.5))
+    assert r.result == MissionResult.FAILED and r.fault == Fault.SWITCH_FAULT
+    assert 'no end stop within 0.5 s' in r.message
+    assert r.duration < 5.0 and r.switch_attempts == 1

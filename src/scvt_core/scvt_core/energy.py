@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ['EnergyResult', 'integrate_energy', 'absolute_power', 'RULE']
+__all__ = ['EnergyResult', 'integrate_energy', 'absolute_power', 'RULE', 'EnergyMeter']
 
 RULE = 'trapezoid on |e*i| over sample stamps; intervals > max_gap not bridged'
 
@@ -78,3 +78,35 @@ def integrate_energy(t, voltage, current, max_gap: float = 0.05) -> EnergyResult
     gaps = [(float(t[k]), float(t[k + 1])) for k in gap_idx]
     return EnergyResult(energy, float(np.sum(dt[ok])), int(t.size), gaps=gaps,
                         non_monotonic=non_monotonic, non_finite=non_finite)
+
+
+class EnergyMeter:
+    """E = ∫|e·i| dt sample by sample, by the same rule as :func:`integrate_energy`
+    (trapezoid over the stamps; a gap longer than ``max_gap`` or a stamp that does not
+    increase is not bridged; non-finite samples are dropped)."""
+
+    def __init__(self, max_gap: float = 0.05):
+        if not (np.isfinite(max_gap) and max_gap > 0):
+            raise ValueError('max_gap must be a finite number > 0')
+        self.max_gap = float(max_gap)
+        self.reset()
+
+    def reset(self) -> None:
+        self.energy = 0.0
+        self.gaps = 0
+        self._last = None            # (t, |e i|)
+
+    def add(self, t: float, voltage: float, current: float) -> None:
+        p = abs(voltage * current)
+        if not (np.isfinite(t) and np.isfinite(p)):
+            return
+        last = self._last
+        if last is not None:
+            dt = t - last[0]
+            if dt <= 0.0:
+                return
+            if dt <= self.max_gap:
+                self.energy += 0.5 * (p + last[1]) * dt
+            else:
+                self.gaps += 1
+        self._last = (t, p)

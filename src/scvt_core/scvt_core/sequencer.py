@@ -181,8 +181,14 @@ class PivotSequencer:
             return None
         return max(abs(self._wheels[1]), abs(self._wheels[2]))
 
-    def _switch_fresh(self, now: float) -> bool:
+    def switch_fresh(self, now: float) -> bool:
+        """A pivot_switch/state younger than feedback_timeout has been seen."""
         return self._switch is not None and now - self._switch.stamp <= self.config.feedback_timeout
+
+    @property
+    def last_switch(self) -> Optional[SwitchFeedback]:
+        """The newest pivot_switch/state taken (None before the first)."""
+        return self._switch
 
     # ---- commands --------------------------------------------------------------------
     def request(self, target: str, now: float) -> Decision:
@@ -206,7 +212,7 @@ class PivotSequencer:
             return Decision(False, f'wheels turn at {speed:.2f} rad/s, above the '
                                    f'{self.config.refuse_speed:.2f} rad/s switching threshold: '
                                    'bring the output to neutral first')
-        if not self._switch_fresh(now):
+        if not self.switch_fresh(now):
             return Decision(False, 'no fresh pivot_switch/state within '
                                    f'{self.config.feedback_timeout:.2f} s')
         self._job = _Job(target=target, origin=self.state, t_request=now)
@@ -232,7 +238,7 @@ class PivotSequencer:
         job = self._job
         fb = self._switch
         if self.state in (SeqState.DRIVE, SeqState.PIVOT) and fb is not None \
-                and self._switch_fresh(now):
+                and self.switch_fresh(now):
             other = SeqState.PIVOT if self.state == SeqState.DRIVE else SeqState.DRIVE
             if fb.mode == _SWITCH_MODE_OF[other] and not fb.motor_on:
                 self._set(other, f'switch reports {other.name}')
@@ -242,7 +248,7 @@ class PivotSequencer:
                 if job.t_stopped_since is None:
                     job.t_stopped_since = now
                 if now - job.t_stopped_since >= c.stop_settle_time:
-                    if not self._switch_fresh(now):
+                    if not self.switch_fresh(now):
                         self._finish(now, False, 'no fresh pivot_switch/state: switch not '
                                                  'started', job.origin)
                     else:
@@ -278,7 +284,7 @@ class PivotSequencer:
             return self._fault(now, f'wheels turned at {speed:.2f} rad/s during the switch')
         if speed is None:
             return self._fault(now, 'output speed (scvt/state) stale during the switch')
-        if not self._switch_fresh(now):
+        if not self.switch_fresh(now):
             return self._fault(now, f'no pivot_switch/state for more than '
                                     f'{c.feedback_timeout:.2f} s during the switch')
         target_mode = SWITCH_MODE_PIVOT if job.target == 'pivot' else SWITCH_MODE_DRIVE

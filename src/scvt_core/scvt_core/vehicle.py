@@ -19,7 +19,7 @@ import math
 
 from .params import VehicleParams
 
-__all__ = ['wheel_speeds_to_twist', 'twist_to_wheel_speeds', 'pivot_wheel_angle',
+__all__ = ['wrap_angle', 'yaw_of_quaternion', 'quaternion_of_yaw', 'wheel_speeds_to_twist', 'twist_to_wheel_speeds', 'pivot_wheel_angle',
            'pivot_heading_change', 'integrate_pose', 'load_torque', 'grade_torque',
            'rolling_torque', 'wheel_inertia', 'output_to_wheel_speed',
            'wheel_to_output_speed', 'wheel_speeds_from_output', 'LOAD_MODELS',
@@ -27,6 +27,21 @@ __all__ = ['wheel_speeds_to_twist', 'twist_to_wheel_speeds', 'pivot_wheel_angle'
 
 LOAD_MODELS = ('paper', 'rolling')
 _cos, _sin, _atan2 = math.cos, math.sin, math.atan2
+
+
+def wrap_angle(a: float) -> float:
+    """An angle in (-pi, pi] [rad]."""
+    return _atan2(_sin(a), _cos(a))
+
+
+def yaw_of_quaternion(x: float, y: float, z: float, w: float) -> float:
+    """Yaw [rad] of an orientation quaternion (REP 103: about +z)."""
+    return _atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def quaternion_of_yaw(yaw: float) -> tuple:
+    """(x, y, z, w) of a rotation by ``yaw`` about +z."""
+    return 0.0, 0.0, _sin(0.5 * yaw), _cos(0.5 * yaw)
 
 
 def wheel_speeds_to_twist(omega_left, omega_right, vp: VehicleParams):

@@ -4,7 +4,7 @@ import math
 import pytest
 
 from scvt_core import model, vehicle
-from scvt_core.estimator import FilteredDerivative, ForceEstimator
+from scvt_core.control import FilteredDerivative, ForceEstimator
 from scvt_core.params import load_parameters
 
 PARAMS = load_parameters()

@@ -4,9 +4,9 @@ import os
 
 import pytest
 
-from scvt_core.mission import (Mission, MissionError, PivotSegment, StraightSegment,
-                                  WaitSegment, default_missions_dir, load_mission,
-                                  mission_to_yaml, one_pivot_mission)
+from scvt_core.planning.mission import (EntryType, Mission, MissionError, PivotSegment,
+                                       StraightSegment, WaitSegment, default_missions_dir,
+                                       load_mission, mission_to_yaml, one_pivot_mission)
 
 MISSIONS = default_missions_dir()
 PAPER = os.path.join(MISSIONS, 'paper.yaml')
@@ -45,6 +45,7 @@ def test_text_and_types():
     assert isinstance(a, StraightSegment) and a.time == 3.0 and a.label == 'straight 1'
     assert isinstance(b, PivotSegment) and b.angle == pytest.approx(-math.pi / 4)
     assert isinstance(c, WaitSegment)
+    assert [s.type for s in m.segments] == [EntryType.STRAIGHT, EntryType.PIVOT, EntryType.WAIT]
 
 
 def test_round_trip():
@@ -74,6 +75,7 @@ def test_one_pivot_mission():
     ('name: t\nsegments:\n  - {type: straight, distance: 1, time: 2, speed: 3}\n',
      "segments[0] (straight 'straight 1')", 'unknown key(s) speed'),
     ('name: t\nsegments:\n  - {type: jump, distance: 1}\n', 'segments[0]', "'type'"),
+    ('name: t\nsegments:\n  - {type: [straight], distance: 1}\n', 'segments[0]', "'type'"),
     ('name: t\nsegments:\n  - {type: straight, distance: 1}\n', 'segments[0]', "'time'"),
     ('name: t\nsegments:\n  - {type: straight, time: 1}\n', 'segments[0]', "'distance' is required"),
     ('name: t\nsegments:\n  - {type: straight, distance: 1, time: 2, ramp_time: 1.5}\n',

@@ -1,42 +1,32 @@
-"""Send a mission to the variator planner's `follow_mission` action and follow it.
+"""Send a mission to the variator planner's follow_mission action and follow it.
 
-A small rclpy client (used by tools/demo.py and the end-to-end tests): waits for the
-graph to be up (action server, sensor stream), sends the goal, reports feedback, and
-cancels on request. On a stock ROS install the same is
-`ros2 action send_goal /follow_mission scvt_msgs/action/FollowMission "{mission_file: ...}" --feedback`.
+A small rclpy client (``make demo``, the end-to-end tests, the benchmarks): waits for
+the graph to be up (the action server, the hardware state, and the recorder when the
+run is recorded), sends the goal, reports feedback, cancels on request. It spins its own
+executor from the caller's thread (:meth:`Runner.spin`). On a stock ROS install the same
+is ``ros2 action send_goal /follow_mission scvt_msgs/action/FollowMission
+"{mission_file: ...}" --feedback``.
 """
 from __future__ import annotations
 
-import threading
 import time
 from dataclasses import dataclass, field
 
 import rclpy
-from rclpy.action import ActionClient
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-
 from diagnostic_msgs.msg import DiagnosticArray
-from scvt_ros.goal_sender import send_goal
-from scvt_msgs.action import FollowMission
-from scvt_msgs.msg import MissionState, MotorState, ScvtState
+from rclpy.action import ActionClient
+from rclpy.node import Node
 
+from scvt_core import interfaces as graph
+from scvt_msgs.action import FollowMission
+from scvt_msgs.msg import MissionState, MotorState
+from scvt_ros.qos import of
+from scvt_ros.spin import make_executor
 
 # What the bag must hold from the start (energy, pose, segments): the goal goes out only
-# once the recorder reports messages on each (its diagnostics, 1 Hz). On a loaded machine
-# discovery can take seconds: a mission sent before lost the first metres of its account.
-RECORDED_BEFORE_START = ('/motor/state', '/scvt/state', '/odom', '/mission/state')
-
-
-def _poll(pred, seconds: float) -> bool:
-    """Wait until ``pred()`` (the executor thread spins the node)."""
-    deadline = time.monotonic() + seconds
-    while not pred():
-        if time.monotonic() >= deadline:
-            return pred()
-        time.sleep(0.02)
-    return True
+# once the recorder reports messages on each (its diagnostics). On a loaded machine
+# discovery can take seconds: a mission sent earlier would lose its first metres.
+RECORDED_BEFORE_START = ('motor/state', 'scvt/state', 'odom', 'mission/state')
 
 
 @dataclass
@@ -65,167 +55,128 @@ class Outcome:
 
 
 class MissionClient(Node):
-    def __init__(self):
-        super().__init__('mosts_mission_client')
-        self._client = ActionClient(self, FollowMission, 'follow_mission')
+    def __init__(self, namespace: str = ''):
+        super().__init__('mosts_mission_client', namespace=namespace)
+        self.client = ActionClient(self, FollowMission, 'follow_mission')
         self.progress = Progress()
-        self.state_count = 0
         self.motor_count = 0
-        self.mission_states: list[MissionState] = []
-        # the 1 kHz streams (and the recorder's diagnostics) only prove the graph is up
-        # (wait_graph), then they go: counting them cost this process a quarter of a
-        # core, next to the control path
-        self._stream_subs = [
-            self.create_subscription(ScvtState, 'scvt/state', self._on_state,
-                                     qos_profile_sensor_data),
-            self.create_subscription(MotorState, 'motor/state', self._on_motor,
-                                     qos_profile_sensor_data)]
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.create_subscription(MissionState, 'mission/state', self.mission_states.append, latched)
-        self.recorded: dict[str, int] = {}      # the recorder's message count per topic
-        self._stream_subs.append(self.create_subscription(
-            DiagnosticArray, '/diagnostics', self._on_diagnostics, 10))
-        self._goal_handle = None
-        self._lock = threading.Lock()
+        self.mission_states: list = []
+        self.recorded: dict = {}            # the recorder's message count per topic
+        self.create_subscription(MissionState, graph.MISSION_STATE.name,
+                                 self.mission_states.append, of(graph.MISSION_STATE))
+        self._streams = [
+            self.create_subscription(MotorState, graph.MOTOR_STATE.name, self._on_motor,
+                                     of(graph.MOTOR_STATE)),
+            self.create_subscription(DiagnosticArray, graph.DIAGNOSTICS.name,
+                                     self._on_diagnostics, of(graph.DIAGNOSTICS))]
 
-    def _on_state(self, msg):
-        self.state_count += 1
-
-    def _on_motor(self, msg):
+    def _on_motor(self, _msg) -> None:
         self.motor_count += 1
 
-    def _on_diagnostics(self, arr):
+    def _on_diagnostics(self, arr) -> None:
         for st in arr.status:
             if st.name == 'recorder: bag':
-                self.recorded = {kv.key: int(kv.value) for kv in st.values
-                                 if kv.key.startswith('/') and kv.value.isdigit()}
+                self.recorded = {kv.key.lstrip('/'): int(kv.value) for kv in st.values
+                                 if kv.value.isdigit()}
 
     def recording(self, topics) -> bool:
-        rec = self.recorded
-        return all(rec.get(t, 0) > 0 for t in topics)
+        return all(self.recorded.get(t.lstrip('/'), 0) > 0 for t in topics)
 
-    def drop_streams(self):
-        for sub in self._stream_subs:
+    def drop_streams(self) -> None:
+        """The graph is up: stop counting its streams (CPU next to the control path)."""
+        for sub in self._streams:
             self.destroy_subscription(sub)
-        self._stream_subs = []
+        self._streams = []
 
-    def server_ready(self) -> bool:
-        return self._client.server_is_ready()
-
-    def _feedback(self, fb_msg):
-        fb = fb_msg.feedback
-        with self._lock:
-            p = self.progress
-            p.segment_index, p.segment_count = fb.segment_index, fb.segment_count
-            p.segment_label, p.segment_progress = fb.segment_label, fb.segment_progress
-            p.elapsed, p.distance, p.energy = fb.elapsed, fb.distance, fb.energy
-            p.feedback_count += 1
-
-    def cancel(self):
-        gh = self._goal_handle
-        if gh is not None:
-            return gh.cancel_goal_async()
-        return None
+    def on_feedback(self, msg) -> None:
+        fb, p = msg.feedback, self.progress
+        p.segment_index, p.segment_count = fb.segment_index, fb.segment_count
+        p.segment_label, p.segment_progress = fb.segment_label, fb.segment_progress
+        p.elapsed, p.distance, p.energy = fb.elapsed, fb.distance, fb.energy
+        p.feedback_count += 1
 
 
 class Runner:
-    """Owns rclpy in a background executor thread; the caller polls."""
+    """The client and its executor; every call spins it from the caller's thread."""
 
-    def __init__(self):
+    def __init__(self, namespace: str = ''):
         rclpy.init()
-        self.node = MissionClient()
-        self.executor = SingleThreadedExecutor()
+        self.node = MissionClient(namespace)
+        self.executor = make_executor()
         self.executor.add_node(self.node)
-        self._io = threading.Lock()
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._stop = False
-        self._thread.start()
         self.outcome = Outcome()
-        self._result_future = None
+        self._goal_handle = self._result = None
 
-    def _spin(self):
-        # rclpy's send_goal_async / get_result_async / cancel_goal_async register the
-        # response's future only after sending: the executor must not run in between
-        # (an immediate response would be dropped), hence self._io around both
-        while not self._stop and rclpy.ok():
-            try:
-                with self._io:
-                    self.executor.spin_once(timeout_sec=0.01)
-            except Exception:  # noqa: BLE001 - shutting down
-                if self._stop:
-                    return
-                raise
+    def spin(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=min(0.05, max(0.0, deadline - time.monotonic())))
+
+    def spin_until(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() >= deadline:
+                return predicate()
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
 
     def wait_graph(self, timeout: float, recorded: tuple = ()) -> str | None:
         """None when ready, else what is missing. ``recorded``: topics the recorder must
         have messages of first (RECORDED_BEFORE_START when the run is recorded)."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if (self.node.server_ready() and self.node.state_count > 10
-                    and self.node.motor_count > 10 and self.node.recording(recorded)):
-                with self._io:
-                    self.node.drop_streams()
-                return None
-            time.sleep(0.1)
+        n = self.node
+        if self.spin_until(lambda: n.client.server_is_ready() and n.motor_count > 10
+                           and n.recording(recorded), timeout):
+            n.drop_streams()
+            return None
         missing = []
-        if not self.node.recording(recorded):
-            missing.append('recorder not yet recording ' + ', '.join(
-                t for t in recorded if self.node.recorded.get(t, 0) == 0))
-        if not self.node.server_ready():
-            missing.append('follow_mission action server')
-        if self.node.state_count <= 10:
-            missing.append('scvt/state stream')
-        if self.node.motor_count <= 10:
-            missing.append('motor/state stream')
+        if not n.recording(recorded):
+            missing.append('the recorder recording ' + ', '.join(
+                t for t in recorded if n.recorded.get(t, 0) == 0))
+        if not n.client.server_is_ready():
+            missing.append('the follow_mission action server')
+        if n.motor_count <= 10:
+            missing.append('motor/state')
         return ', '.join(missing)
 
     def send(self, mission_file: str = '', mission_yaml: str = '', timeout: float = 10.0) -> bool:
         goal = FollowMission.Goal(mission_file=mission_file, mission_yaml=mission_yaml)
-        try:
-            # a lost goal response is recovered from the server's status array (a goal
-            # sent twice would be rejected: one mission at a time)
-            gh = send_goal(self.node, self.node._client, goal, _poll, timeout=timeout,
-                           attempt=min(4.0, timeout), feedback_callback=self.node._feedback,
-                           guard=lambda: self._io)
-        except TimeoutError as exc:
-            self.outcome.message = str(exc)
+        fut = self.node.client.send_goal_async(goal, feedback_callback=self.node.on_feedback)
+        if not self.spin_until(fut.done, timeout):
+            self.outcome.message = f'no answer from follow_mission within {timeout:g} s'
             return False
-        self.node._goal_handle = gh
+        gh = fut.result()
+        self._goal_handle = gh
         self.outcome.accepted = bool(gh.accepted)
         if gh.accepted:
-            with self._io:
-                self._result_future = gh.get_result_async()
+            self._result = gh.get_result_async()
+        else:
+            self.outcome.message = 'goal rejected (a mission runs?)'
         return self.outcome.accepted
 
     def done(self) -> bool:
-        return self._result_future is not None and self._result_future.done()
+        self.executor.spin_once(timeout_sec=0.0)
+        return self._result is not None and self._result.done()
 
     def result(self) -> Outcome:
-        if self.done():
-            res = self._result_future.result()
+        o = self.outcome
+        if self._result is not None and self._result.done():
+            res = self._result.result()
             r = res.result
-            o = self.outcome
             o.finished, o.status = True, res.status
             o.success, o.message = r.success, r.message
             o.elapsed, o.distance, o.energy = r.elapsed, r.distance, r.energy
-        self.outcome.mission_states = list(self.node.mission_states)
-        return self.outcome
+        o.mission_states = list(self.node.mission_states)
+        return o
 
     def cancel(self, timeout: float = 10.0) -> bool:
-        with self._io:
-            fut = self.node.cancel()
-        if fut is None:
+        if self._goal_handle is None:
             return False
-        deadline = time.monotonic() + timeout
-        while not fut.done() and time.monotonic() < deadline:
-            time.sleep(0.02)
-        return fut.done()
+        fut = self._goal_handle.cancel_goal_async()
+        return self.spin_until(fut.done, timeout)
 
-    def close(self):
-        self._stop = True
-        self._thread.join(timeout=2.0)
+    def close(self) -> None:
         try:
+            self.executor.shutdown()
             self.node.destroy_node()
         finally:
             rclpy.try_shutdown()

@@ -36,20 +36,29 @@ switch back to drive (switch_time). Every number must be finite; unknown keys, w
 types, non-positive distances or times are refused with a :class:`MissionError` that
 names the entry (``segments[2] (pivot 'pivot 1')``) and the reason. Whether the timings
 are reachable with the motor, the ratio range and the traction limit is checked when the
-plan is made (:func:`scvt_core.planner.plan_mission`), which raises the same error.
+plan is made (:func:`scvt_core.planning.plan.plan_mission`), which raises the same error.
+The kind of an entry is an :class:`EntryType`.
 """
 from __future__ import annotations
 
 import math
 import os
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from enum import StrEnum
+from typing import Any, ClassVar, Mapping
 
 import yaml
 
-__all__ = ['MissionError', 'MissionLimits', 'StraightSegment', 'PivotSegment', 'WaitSegment',
-           'Mission', 'load_mission', 'parse_mission', 'mission_to_yaml', 'one_pivot_mission',
-           'default_missions_dir', 'SEGMENT_TYPES']
+__all__ = ['MissionError', 'MissionLimits', 'EntryType', 'StraightSegment', 'PivotSegment',
+           'WaitSegment', 'Mission', 'load_mission', 'parse_mission', 'mission_to_yaml',
+           'one_pivot_mission', 'default_missions_dir', 'SEGMENT_TYPES']
+
+
+class EntryType(StrEnum):
+    """The ``type`` of a mission entry (its value is the YAML spelling)."""
+    STRAIGHT = 'straight'
+    PIVOT = 'pivot'
+    WAIT = 'wait'
 
 
 class MissionError(ValueError):
@@ -90,7 +99,7 @@ class StraightSegment:
     max_speed: float | None = None    # [m/s]
     ramp_time: float | None = None    # [s]
     reverse: bool = False
-    type: str = 'straight'
+    type: ClassVar[EntryType] = EntryType.STRAIGHT
 
 
 @dataclass(frozen=True)
@@ -101,7 +110,7 @@ class PivotSegment:
     max_speed: float | None = None    # rim speed [m/s]
     ramp_time: float | None = None    # [s]
     switch_time: float | None = None  # [s] each switch period; None = pivot.switch_time
-    type: str = 'pivot'
+    type: ClassVar[EntryType] = EntryType.PIVOT
 
     @property
     def direction(self) -> str:
@@ -112,10 +121,11 @@ class PivotSegment:
 class WaitSegment:
     label: str
     time: float                       # [s]
-    type: str = 'wait'
+    type: ClassVar[EntryType] = EntryType.WAIT
 
 
-SEGMENT_TYPES = {'straight': StraightSegment, 'pivot': PivotSegment, 'wait': WaitSegment}
+SEGMENT_TYPES = {EntryType.STRAIGHT: StraightSegment, EntryType.PIVOT: PivotSegment,
+                 EntryType.WAIT: WaitSegment}
 
 
 @dataclass(frozen=True)
@@ -138,10 +148,11 @@ def _is_number(v) -> bool:
 
 _TOP_KEYS = {'name', 'description', 'duration', 'limits', 'segments'}
 _KEYS = {
-    'straight': {'type', 'label', 'distance', 'time', 'max_speed', 'ramp_time', 'reverse'},
-    'pivot': {'type', 'label', 'angle', 'angle_deg', 'direction', 'time', 'max_speed',
-              'ramp_time', 'switch_time'},
-    'wait': {'type', 'label', 'time'},
+    EntryType.STRAIGHT: {'type', 'label', 'distance', 'time', 'max_speed', 'ramp_time',
+                         'reverse'},
+    EntryType.PIVOT: {'type', 'label', 'angle', 'angle_deg', 'direction', 'time', 'max_speed',
+                      'ramp_time', 'switch_time'},
+    EntryType.WAIT: {'type', 'label', 'time'},
 }
 
 
@@ -173,15 +184,16 @@ def _parse_segment(i: int, d: Any):
     if not isinstance(d, Mapping):
         raise MissionError(f'must be a mapping with a type, got {type(d).__name__}', entry)
     typ = d.get('type')
-    if typ not in SEGMENT_TYPES:
+    if not isinstance(typ, str) or typ not in SEGMENT_TYPES:
         raise MissionError(f"'type' must be one of {', '.join(SEGMENT_TYPES)}, got {typ!r}",
                            entry)
+    typ = EntryType(typ)
     label = d.get('label', f'{typ} {i + 1}')
     if not isinstance(label, str) or not label.strip():
         raise MissionError(f"'label' must be a non-empty string, got {label!r}", entry)
     entry = f"segments[{i}] ({typ} '{label}')"
     _check_keys(d, _KEYS[typ], entry)
-    if typ == 'wait':
+    if typ == EntryType.WAIT:
         return WaitSegment(label=label, time=_number(d, 'time', entry, required=True))
     t = _number(d, 'time', entry)
     vmax = _number(d, 'max_speed', entry)
@@ -192,7 +204,7 @@ def _parse_segment(i: int, d: Any):
     if ramp is not None and t is not None and ramp > 0.5 * t:
         raise MissionError(f"'ramp_time' {ramp} s is more than half of 'time' {t} s "
                            '(two ramps must fit)', entry)
-    if typ == 'straight':
+    if typ == EntryType.STRAIGHT:
         rev = d.get('reverse', False)
         if not isinstance(rev, bool):
             raise MissionError(f"'reverse' must be true or false, got {rev!r}", entry)
@@ -274,7 +286,7 @@ def mission_to_yaml(mission: Mission) -> str:
     """YAML text that :func:`load_mission` reads back into an equal mission."""
     segs = []
     for s in mission.segments:
-        d: dict = {'type': s.type, 'label': s.label}
+        d: dict = {'type': s.type.value, 'label': s.label}
         if isinstance(s, StraightSegment):
             d['distance'] = s.distance
             if s.reverse:
@@ -320,8 +332,8 @@ def one_pivot_mission(angle: float, max_speed: float = 0.6, time: float | None =
 
 def default_missions_dir() -> str:
     """config/missions of the source tree (else the installed share)."""
-    here = os.path.dirname(os.path.realpath(__file__))
-    cand = os.path.normpath(os.path.join(here, '..', '..', '..', 'config', 'missions'))
+    here = os.path.dirname(os.path.realpath(__file__))      # src/scvt_core/scvt_core/planning
+    cand = os.path.normpath(os.path.join(here, '..', '..', '..', '..', 'config', 'missions'))
     if os.path.isdir(cand):
         return cand
     try:

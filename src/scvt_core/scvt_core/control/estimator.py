@@ -31,9 +31,9 @@ from __future__ import annotations
 import math
 from typing import NamedTuple, Optional
 
-from . import model, vehicle
-from .motor import MotorModel
-from .params import MostsParams
+from .. import model, vehicle
+from ..motor import MotorModel
+from ..params import MostsParams
 
 __all__ = ['ForceEstimate', 'ForceEstimator', 'FilteredDerivative']
 

@@ -1,0 +1,60 @@
+"""mosts_bringup.graph: the launch arguments and the node list both front ends use."""
+import pytest
+
+from mosts_bringup import graph
+
+
+def _names(args):
+    return [spec.name for spec, _ in graph.nodes_for(graph.resolve(args))]
+
+
+def test_sim_and_hardware_are_one_switch():
+    sim, hw = _names({}), _names({'hardware': 'true'})
+    assert 'plant' in sim and 'driver' not in sim
+    assert 'driver' in hw and 'plant' not in hw
+    assert set(sim) - {'plant'} == set(hw) - {'driver'}
+
+
+def test_sim_time_only_with_the_plant():
+    a = graph.resolve({'use_sim_time': 'true'})
+    ov = dict((s.name, o) for s, o in graph.nodes_for(a))
+    assert ov['plant']['publish_clock'] is True and ov['plant']['use_sim_time'] is False
+    assert ov['shift_controller']['use_sim_time'] is True
+    hw = dict((s.name, o) for s, o in graph.nodes_for(graph.resolve(
+        {'use_sim_time': 'true', 'hardware': 'true'})))
+    assert hw['shift_controller']['use_sim_time'] is False     # no /clock on hardware
+
+
+def test_overrides_carry_the_arguments():
+    a = graph.resolve({'rate': '500', 'real_time_factor': '2', 'port': '/dev/x',
+                       'hardware': 'true', 'record': 'true', 'bag': 'b'})
+    ov = dict((s.name, o) for s, o in graph.nodes_for(a))
+    assert ov['shift_controller']['rate'] == 500.0
+    assert ov['driver']['port'] == '/dev/x' and ov['driver']['autostart'] is True
+    assert ov['recorder']['output'] == 'b'
+
+
+@pytest.mark.parametrize('given,why', [
+    ({'no_such_arg': '1'}, 'unknown launch argument'),
+    ({'hardware': 'maybe'}, 'must be one of'),
+    ({'namespace': 'robot/1x'}, 'not a valid name'),
+    ({'namespace': 'a//b'}, 'not a valid name'),
+    ({'namespace': 'a/'}, 'must not end'),
+    ({'rate': 'fast'}, 'is not a number'),
+    ({'rate': '1e9'}, 'outside'),
+])
+def test_bad_arguments_are_refused_with_a_reason(given, why):
+    with pytest.raises(graph.GraphError, match=why):
+        graph.nodes_for(graph.resolve(given))
+
+
+def test_namespace_is_absolute_and_the_overrides_go_under_the_full_name():
+    a = graph.resolve({'namespace': 'robot1'})
+    assert a['namespace'] == '/robot1'
+    spec = next(s for s in graph.NODES if s.name == 'plant')
+    doc = graph.override_document(a['namespace'], spec, {'x': 1})
+    assert list(doc) == ['/robot1/plant']
+    argv = graph.launch_ros_argv(spec, a['namespace'], ['m.yaml', 'p.yaml'], 'o.yaml')
+    assert argv[:5] == ['--ros-args', '-r', '__node:=plant', '-r', '__ns:=/robot1']
+    assert argv[5:] == ['--params-file', 'm.yaml', '--params-file', 'p.yaml',
+                        '--params-file', 'o.yaml']

@@ -1,0 +1,73 @@
+"""The simulated plant on a wall clock: which steps are due, and when a command applies.
+
+Pure Python (no rclpy). The plant node integrates, at each timer tick, the simulated
+time that is due at ``real_time_factor``; a command that arrived between two ticks
+takes effect from the step at its arrival time, not at the next tick, as the robot's
+microcontroller applies a command when it comes (the tick only batches the arithmetic).
+A tick integrates at most ``max_steps`` steps: a starved plant falls behind real time
+(the achieved factor is reported) instead of catching up in a burst on stale commands.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Callable
+
+__all__ = ['RealTimeStepper']
+
+
+class RealTimeStepper:
+    """Simulated time against the wall clock, and the commands waiting for their step."""
+
+    def __init__(self, sim_time: float, wall_time: float, real_time_factor: float = 1.0,
+                 max_steps: int = 20):
+        self._pending: deque = deque()       # (wall arrival time, apply)
+        self.lagged_steps = 0
+        self.retime(sim_time, wall_time, real_time_factor, max_steps)
+
+    def retime(self, sim_time: float, wall_time: float, real_time_factor: float | None = None,
+               max_steps: int | None = None) -> None:
+        """Restart the wall/sim reference (start, pause, a rate change, falling behind)."""
+        if real_time_factor is not None:
+            if not (math.isfinite(real_time_factor) and real_time_factor > 0):
+                raise ValueError(f'real_time_factor must be finite and > 0, got '
+                                 f'{real_time_factor!r}')
+            self.real_time_factor = float(real_time_factor)
+        if max_steps is not None:
+            if max_steps < 1:
+                raise ValueError('max_steps must be >= 1')
+            self.max_steps = int(max_steps)
+        self._sim_ref, self._wall_ref = float(sim_time), float(wall_time)
+
+    def sim_time_at(self, wall_time: float) -> float:
+        """The simulated time due at ``wall_time``."""
+        return self._sim_ref + (wall_time - self._wall_ref) * self.real_time_factor
+
+    def wall_time_at(self, sim_time: float) -> float:
+        return self._wall_ref + (sim_time - self._sim_ref) / self.real_time_factor
+
+    def command(self, wall_time: float, apply: Callable[[], None]) -> None:
+        """A command that arrived at ``wall_time``: ``apply()`` runs before the first step
+        that starts at or after its simulated arrival time."""
+        self._pending.append((float(wall_time), apply))
+
+    def advance(self, t: float, step: float, wall_now: float,
+                do_step: Callable[[], float]) -> int:
+        """Integrate from simulated time ``t`` up to what is due at ``wall_now`` with
+        ``do_step()`` (one step of ``step`` s; returns the new simulated time), applying
+        each waiting command before the first step that starts at or after its arrival.
+        Returns the number of steps taken."""
+        n = int((self.sim_time_at(wall_now) - t) / step + 1e-9)
+        if n > self.max_steps:
+            self.lagged_steps += n - self.max_steps
+            n = self.max_steps
+            # fall behind rather than catch up later in a burst
+            self.retime(t + n * step, wall_now)
+        pending = self._pending
+        for _ in range(n):
+            if pending:
+                wall_t = self.wall_time_at(t) + 1e-9
+                while pending and pending[0][0] <= wall_t:
+                    pending.popleft()[1]()
+            t = do_step()
+        return n

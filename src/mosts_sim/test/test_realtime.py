@@ -1,0 +1,47 @@
+"""mosts_sim.realtime: steps due on the wall clock, commands applied at their arrival."""
+import pytest
+
+from mosts_sim.realtime import RealTimeStepper
+
+
+class Sim:
+    def __init__(self):
+        self.t = 0.0
+        self.force = 0.0
+        self.log = []
+
+    def step(self):
+        self.log.append((round(self.t, 6), self.force))
+        self.t += 0.001
+        return self.t
+
+
+def test_due_steps_follow_the_wall_clock_and_the_factor():
+    sim = Sim()
+    rt = RealTimeStepper(0.0, 10.0, real_time_factor=2.0, max_steps=100)
+    assert rt.advance(sim.t, 0.001, 10.004, sim.step) == 8     # 4 ms wall = 8 ms sim
+    assert rt.advance(sim.t, 0.001, 10.004, sim.step) == 0
+
+
+def test_a_command_applies_from_the_step_at_its_arrival_not_the_next_tick():
+    sim = Sim()
+    rt = RealTimeStepper(0.0, 0.0, max_steps=100)
+    rt.command(0.0021, lambda: setattr(sim, 'force', 1.0))     # between two ticks
+    rt.advance(sim.t, 0.001, 0.004, sim.step)
+    assert [f for _, f in sim.log] == [0.0, 0.0, 0.0, 1.0]     # from the step at 3 ms
+
+
+def test_a_starved_plant_falls_behind_and_late_commands_still_apply():
+    sim = Sim()
+    rt = RealTimeStepper(0.0, 0.0, max_steps=20)
+    rt.command(0.05, lambda: setattr(sim, 'force', 2.0))
+    assert rt.advance(sim.t, 0.001, 0.1, sim.step) == 20       # 100 ms due, 20 taken
+    assert rt.lagged_steps == 80
+    assert sim.force == 2.0                                    # arrived before 'now'
+    # the reference restarted: the next tick integrates what is due from now on
+    assert rt.advance(sim.t, 0.001, 0.104, sim.step) == 4
+
+
+def test_bad_factor_is_refused():
+    with pytest.raises(ValueError):
+        RealTimeStepper(0.0, 0.0, real_time_factor=0.0)

@@ -1,0 +1,11 @@
+# tf2_msgs/TFMessage for an environment without tf2_msgs (the PyPI wheels of ROS 2 Jazzy
+# have none): the same definition as the upstream package, so it interoperates with it.
+# tools/setup.sh builds it only when no tf2_msgs is installed; a system install wins.
+cmake_minimum_required(VERSION 3.8)
+project(tf2_msgs)
+find_package(ament_cmake REQUIRED)
+find_package(rosidl_default_generators REQUIRED)
+find_package(geometry_msgs REQUIRED)
+rosidl_generate_interfaces(${PROJECT_NAME} "msg/TFMessage.msg" DEPENDENCIES geometry_msgs)
+ament_export_dependencies(rosidl_default_runtime)
+ament_package()
