@@ -19,7 +19,10 @@
     traction_limit: true         # contacts slip above T_max = r mu_s N
     spin_form: polar             # 'polar' (exact) or 'axis' (paper's per-axis form)
     load_model: paper            # 'paper' (2.5215 Nm at the wheels) or 'rolling'
-    force_model: contact
+    # 'paper': F_i, F_o as the paper's given forces, so the open loop is the saddle of
+    # eq. 14 the shift controller exists for; 'contact': the forces the contacts carry
+    # (docs/fidelity.md compares them)
+    force_model: paper
     voltage: -1.0                # armature voltage [V]; < 0: motor.rated_voltage (12 V)
     command_timeout: 0.2         # shift-command watchdog -> HOLD [s]
     pivot_command_timeout: 0.2   # pivot motor off without commands [s]

@@ -1,22 +1,10 @@
-# recorder node (scvt_control/recorder): what to record and how.
-recorder:
+# recorder node (mosts_analysis): how to record. What to record is the graph contract's
+# list (scvt_core.interfaces.recorded_topics: everything the energy account and the
+# paper's figures need); `topics` here or on the command line replaces it.
+/**/recorder:
   ros__parameters:
-    # output (bag directory to create; default bags/mosts_<UTC time> in the working
-    # directory) is per run, so it is NOT set here: a node-specific entry of a params
-    # file takes precedence over a command-line `-p output:=...` (wildcard) in rcl.
-    # Everything the energy account (energy_report) and the paper's figures need.
-    topics:
-      - scvt/state
-      - motor/state
-      - pivot_switch/state
-      - odom
-      - joint_states
-      - scvt/shift_command
-      - scvt/shift_reference
-      - shift_controller/status
-      - mission/state
-      - pivot_sequencer/state
-      - /diagnostics
+    # output (the bag directory to create; default bags/mosts_<UTC time> in the working
+    # directory) is per run: the launch file's `bag` argument sets it.
     all_topics: false
     # MCAP with zstd chunk compression (Foxglove, PlotJuggler, mcap, rosbags read it);
     # sqlite3 is the alternative (no storage compression in rosbags' writer).
@@ -25,7 +13,7 @@ recorder:
     # A SIGKILL loses at most this much: the pending chunk is written every period.
     # 1 s keeps chunks at ~0.1-0.5 MiB at the graph's rates (good compression).
     flush_period: 1.0
-    # Keep-last depth per subscription: 1 s of a 1 kHz stream, so flushing a chunk
-    # (a few ms) never overflows the queue.
-    queue_depth: 1000
+    # Keep-last depth per subscription: 1 s of the 250 Hz streams, so writing a chunk
+    # (a few ms) never overflows a queue.
+    queue_depth: 250
     discovery_period: 0.1

@@ -26,8 +26,11 @@
     # hardware interface publishes NaN and the controller falls back to the estimate.
     force_source: state
     # The command acts from when the hardware takes it until the next one: predict
-    # state and reference over the state's age and half a period.
+    # state and reference over the state's age, the command's way to the hardware and
+    # half a period (the paper force model's saddle makes an uncompensated delay cost
+    # stability: docs/architecture.md).
     delay_compensation: true
+    command_latency: 0.001        # [s] decision -> hardware, measured 0.5-1 ms here
     angle_margin: 0.0             # keep the reference inside the variator range [rad]
     estimator:
       # 'kinematic': |F| from the measurements, direction from the measured variator
@@ -38,5 +41,6 @@
       accel_filter_tau: 0.005     # speed-derivative low-pass [s]
       motor_friction: true        # subtract motor.friction_torque (false: ideal plant)
       load_model: paper           # 'paper' (2.5215 Nm) or 'rolling'
+    status_rate: 50.0             # ~/status [Hz] (and at each change of state)
     diagnostics_period: 1.0       # [s]
     log_throttle: 1.0             # [s] between repeated warnings

@@ -3,7 +3,7 @@
 <package format="3">
   <name>mosts_analysis</name>
   <version>0.2.0</version>
-  <description>Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the energy account against the paper, figures, and the recorder node.</description>
+  <description>Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the per-mission energy account against the paper, figures, and the recorder node.</description>
   <maintainer email="mosts-dev@example.com">MOSTS developers</maintainer>
   <license>Apache-2.0</license>
 
@@ -13,6 +13,10 @@
   <exec_depend>scvt_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>

@@ -1,4 +1,4 @@
-"""ament_python package mosts_analysis: Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the energy account against the paper, figures, and the recorder node."""
+"""ament_python package mosts_analysis: Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the per-mission energy account against the paper, figures, and the recorder node."""
 from setuptools import find_packages, setup
 
 package_name = 'mosts_analysis'
@@ -15,16 +15,17 @@ setup(
     zip_safe=True,
     maintainer='MOSTS developers',
     maintainer_email='mosts-dev@example.com',
-    description='Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the energy account against the paper, figures, and the recorder node.',
+    description='Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the per-mission energy account against the paper, figures, and the recorder node.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'recorder = mosts_analysis.nodes.recorder:main',
-            'energy_report = mosts_analysis.bag.energy_report:main',
+            'energy_report = mosts_analysis.energy_report:main',
             'bag_salvage = mosts_analysis.bag.salvage:main',
             'plot_shift_tracking = mosts_analysis.plots.shift_tracking:main',
             'plot_plan = mosts_analysis.plots.plan:main',
+            'plot_spin_loss = mosts_analysis.plots.spin_loss:main',
         ],
     },
 )

@@ -22,7 +22,7 @@ setup(
         'console_scripts': [
             'plant = mosts_sim.nodes.plant:main',
             'batch_mission = mosts_sim.batch:main',
-            'mcu_emulator = mosts_sim.mcu_emulator:main',
+            'mcu_emulator = mosts_sim.mcu.cli:main',
         ],
     },
 )

@@ -2,12 +2,13 @@
 """Throughput of the offline energy account (not a test: prints figures).
 
 Generates a synthetic MOSTS bag of >= 1 M messages (1 kHz motor/state and scvt/state,
-100 Hz odom, 10 Hz mission/state) in a temporary directory, then times:
+100 Hz odom, 50 Hz joint_states, 10 Hz mission/state) in a temporary directory, then
+times:
   - open (scan MCAP, decompress chunks, index)    - bulk decode + account (fast path)
   - the same with every message through the library deserializer (generic path)
 and checks that both give the same energy (1e-9 relative).
 
-    python src/scvt_control/bench/bench_energy_report.py [--seconds 480] [--storage mcap]
+    python src/mosts_analysis/bench/bench_energy_report.py [--seconds 480] [--storage mcap]
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ def main():
     args = ap.parse_args()
     out = {'storage': args.storage}
 
-    from mosts_analysis.bag.energy_report import report
+    from mosts_analysis.energy_report import report
     from mosts_analysis.bag.storage import open_bag
     from mosts_analysis.bag.synth import SyntheticRun, write_synthetic_bag
 

@@ -6,7 +6,7 @@ import pytest
 
 from mosts_analysis.bag import fastcdr
 from mosts_analysis.bag.decode import BagDecoder
-from mosts_analysis.bag.energy_report import report
+from mosts_analysis.energy_report import report
 from mosts_analysis.bag.storage import Piece, open_bag
 from mosts_analysis.bag.synth import SyntheticRun, write_synthetic_bag
 from mosts_analysis.bag.types import make_typestore
@@ -132,7 +132,7 @@ def test_layout_change_falls_back_to_generic(tmp_path, store):
     lay = fastcdr.compile_layout(store, 'scvt_msgs/msg/MotorState', raws[0])
     with pytest.raises(fastcdr.LayoutError):
         fastcdr.decode_fixed(lay, _pieces(raws))
-    from mosts_analysis.bag.recorder import BagRecorder
+    from mosts_analysis.bag.writer import BagRecorder
     rec = BagRecorder(tmp_path / 'b', typestore=store)
     h = rec.add_topic('/motor/state', 'scvt_msgs/msg/MotorState')
     for k, r in enumerate(raws):
@@ -153,7 +153,7 @@ def test_same_size_different_string_lengths_stay_bulk(tmp_path, store):
     """Messages of one size whose strings differ in length (mission/state: 'run 1' and
     'idle' pad to the same size) have different layouts: grouped by layout, not only by
     size, they decode in bulk, identical to the per-message reference, without a note
-    (every make demo printed 'generic path: string or sequence lengths differ')."""
+    (no 'generic path: string or sequence lengths differ' in the report)."""
     T = store.types['builtin_interfaces/msg/Time']
     H = store.types['std_msgs/msg/Header']
     M = store.types['scvt_msgs/msg/MissionState']
@@ -163,7 +163,7 @@ def test_same_size_different_string_lengths_stay_bulk(tmp_path, store):
                                       'scvt_msgs/msg/MissionState')) for k in range(40)]
     sizes = {len(r) for r in raws[:3]}
     assert len(sizes) == 1, 'the first three share one size (padding), with other lengths'
-    from mosts_analysis.bag.recorder import BagRecorder
+    from mosts_analysis.bag.writer import BagRecorder
     rec = BagRecorder(tmp_path / 'm', typestore=store)
     h = rec.add_topic('/mission/state', 'scvt_msgs/msg/MissionState')
     for k, r in enumerate(raws):
@@ -183,7 +183,7 @@ def test_same_size_different_string_lengths_stay_bulk(tmp_path, store):
 
 
 def test_non_finite_samples_counted(tmp_path, store):
-    from mosts_analysis.bag.recorder import BagRecorder
+    from mosts_analysis.bag.writer import BagRecorder
     from mosts_analysis.bag.synth import STAMP0_NS, bulk_serialize, _stamp
     M = store.types['scvt_msgs/msg/MotorState']
     n = 1001

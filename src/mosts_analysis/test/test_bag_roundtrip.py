@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mosts_analysis.bag.recorder import PINNED_ROSBAGS, BagRecorder, check_rosbags_internals
+from mosts_analysis.bag.writer import PINNED_ROSBAGS, BagRecorder, check_rosbags_internals
 from mosts_analysis.bag.salvage import main as salvage_main, salvage
 from mosts_analysis.bag.storage import open_bag
 from mosts_analysis.bag.synth import SyntheticRun, write_synthetic_bag
@@ -95,7 +95,7 @@ def test_type_hashes_match_the_ros_build(store):
 
 _CRASH = textwrap.dedent('''
     import os, signal, sys
-    from mosts_analysis.bag.recorder import BagRecorder
+    from mosts_analysis.bag.writer import BagRecorder
     from mosts_analysis.bag.types import make_typestore
     store = make_typestore()
     M = store.types['scvt_msgs/msg/MotorState']

@@ -6,7 +6,7 @@ import shutil
 import numpy as np
 import pytest
 
-from mosts_analysis.bag.energy_report import main as energy_main, report
+from mosts_analysis.energy_report import main as energy_main, report
 from mosts_analysis.bag.storage import open_bag
 from mosts_analysis.bag.synth import STAMP0_NS, SyntheticRun, bulk_serialize, _stamp, write_synthetic_bag
 from mosts_analysis.bag.types import make_typestore
@@ -133,16 +133,31 @@ def test_ros2_bag_record_layout_is_accounted(tmp_path, store, capsys):
 def test_json_and_figures(tmp_path, store, capsys):
     write_synthetic_bag(tmp_path / 'b', SyntheticRun(duration=3.0, segment_times=(0, 1, 2)),
                         store=store)
-    rc = energy_main([str(tmp_path / 'b'), '--json', '--plots', str(tmp_path / 'fig')])
+    rc = energy_main([str(tmp_path / 'b'), '--json', '--figures', str(tmp_path / 'fig')])
     assert rc == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc['energy'] > 0 and len(doc['segments']) == 3
     assert doc['paper_table3']['diffdrive_simulation'] == 1389.61
+    from mosts_analysis.figures import FIGURES
     pngs = sorted(os.listdir(tmp_path / 'fig'))
-    assert len(pngs) == 6 and all(p.endswith('.png') for p in pngs)
+    assert pngs == sorted(FIGURES) and len(pngs) == 9
+    assert sorted(os.path.basename(f) for f in doc['figures']) == pngs
     for p in pngs:
         with open(tmp_path / 'fig' / p, 'rb') as fh:
             assert fh.read(8) == b'\x89PNG\r\n\x1a\n'
+
+
+def test_figures_of_a_bag_with_motor_state_only(tmp_path, store, capsys):
+    """--plots (the older name of --figures) writes every figure also for a bag that
+    holds nothing but motor/state: the missing data is said on the figure."""
+    write_synthetic_bag(tmp_path / 'm', SyntheticRun(duration=2.0), with_scvt=False,
+                        with_odom=False, with_mission=False, with_joints=False, store=store)
+    rc = energy_main([str(tmp_path / 'm'), '--plots', str(tmp_path / 'fig')])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    from mosts_analysis.figures import FIGURES
+    assert sorted(os.listdir(tmp_path / 'fig')) == sorted(FIGURES)
+    assert 'figures: 9 written' in out and 'no mission/state in the bag' in out
 
 
 def _cli(args, capsys):
@@ -172,7 +187,7 @@ def test_bad_inputs_give_clear_errors(tmp_path, store, capsys):
     rc, err = _cli([tmp_path / 'badmeta'], capsys)
     assert rc == 2 and 'metadata' in err
     # an empty (closed) bag
-    from mosts_analysis.bag.recorder import BagRecorder
+    from mosts_analysis.bag.writer import BagRecorder
     rec = BagRecorder(tmp_path / 'empty', typestore=store)
     rec.add_topic('/motor/state', 'scvt_msgs/msg/MotorState')
     rec.close()
@@ -266,7 +281,7 @@ def test_old_sqlite3_layout_without_definitions(tmp_path, store):
 
 
 def test_progress_bar_only_when_enabled(capsys):
-    from mosts_analysis.bag.energy_report import Progress
+    from mosts_analysis.energy_report import Progress
     p = Progress(100, enabled=True)
     p(50)
     p(50)

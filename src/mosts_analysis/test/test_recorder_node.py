@@ -1,24 +1,34 @@
-"""The recorder node as a process: no message lost at 1 kHz, latched topics, clean
-close on SIGINT/SIGTERM, bounded loss on SIGKILL, salvage of the remains."""
+"""The recorder node as a process: one node in the graph, every message of the graph's
+recorded topics at their contract rates, the contract's QoS, clean close on SIGTERM,
+bounded loss on SIGKILL and salvage of the remains, parameters validated."""
+import json
 import os
 import random
 import signal
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
-from mosts_testing import NodeProcess, free_domain_id
+from mosts_testing import NodeProcess, free_domain_id, ros_env
 
 DOMAIN = free_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 rclpy = pytest.importorskip('rclpy')
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
-from scvt_msgs.msg import MissionState, MotorState, ScvtState, ShiftCommand  # noqa: E402
+from scvt_msgs.msg import MissionState, MotorState  # noqa: E402
+from scvt_core import interfaces  # noqa: E402
+from scvt_ros import qos  # noqa: E402
 
 from mosts_analysis.bag.storage import open_bag  # noqa: E402
+
+STREAM = Path(__file__).resolve().parents[1] / 'bench' / 'contract_stream.py'
+RATE = 250.0                        # motor/state in the contract
+assert interfaces.MOTOR_STATE.rate == f'{RATE:g} Hz'
 
 
 @pytest.fixture(scope='module')
@@ -31,88 +41,110 @@ def node():
 
 
 def _start(tmp_path, name, *params, node_name='recorder'):
-    args = ['--ros-args', '-r', f'recorder:__node:={node_name}', '-p', f'output:={tmp_path / name}',
+    # as `ros2 launch` names a node: the process-wide __node remap
+    args = ['--ros-args', '-r', f'__node:={node_name}', '-p', f'output:={tmp_path / name}',
             *sum((['-p', p] for p in params), [])]
-    return NodeProcess('mosts_analysis', 'recorder', args, domain_id=DOMAIN, log_dir=str(tmp_path),
-                       name=name)
+    return NodeProcess('mosts_analysis', 'recorder', args, domain_id=DOMAIN,
+                       log_dir=str(tmp_path), name=name)
 
 
-def _out(proc):
-    with open(proc.log_path, 'rb') as fh:
-        return fh.read().decode('utf8', 'replace')
-
-
-def _wait_subscribed(node, pub, proc, topic='/motor/state', timeout=60.0):
-    """Until THIS recorder process says it subscribed (a subscription count alone could
-    come from another process) and the publisher sees it."""
-    t0 = time.monotonic()
-    while f'subscribed to {topic} ' not in _out(proc) or pub.get_subscription_count() == 0:
-        assert proc.alive(), _out(proc)
-        assert time.monotonic() - t0 < timeout, 'recorder did not subscribe'
+def _spin_until(node, pred, timeout, proc=None):
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if proc is not None:
+            assert proc.alive(), proc.output()
+        assert time.monotonic() < deadline, 'timed out'
         rclpy.spin_once(node, timeout_sec=0.05)
-    time.sleep(0.3)
 
 
-def _publish(node, pub, n, rate=1000.0, stop_at=None):
-    t0 = time.monotonic()
-    msg = MotorState()
-    msg.header.frame_id = 'base_link'
-    for k in range(n):
-        msg.header.stamp = node.get_clock().now().to_msg()
-        msg.armature_voltage = 12.0
-        msg.armature_current = float(k)
-        msg.speed = 700.0
-        pub.publish(msg)
-        if stop_at is not None and time.monotonic() - t0 >= stop_at:
-            return k + 1
-        d = t0 + (k + 1) / rate - time.monotonic()
-        if d > 0:
-            time.sleep(d)
-    return n
+def _recorder_subs(node, topic):
+    return [i for i in node.get_subscriptions_info_by_topic(topic) if i.node_name == 'recorder']
 
 
-def test_records_every_message_at_1khz(node, tmp_path):
-    latched = node.create_publisher(MissionState, 'mission/state', QoSProfile(
-        depth=1, reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    m = MissionState()
-    m.mission_name = 'latched-before-start'
-    latched.publish(m)
-    pub = node.create_publisher(MotorState, 'motor/state',
-                                QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+def _others(node):
+    return sorted((n, ns) for n, ns in node.get_node_names_and_namespaces()
+                  if n != node.get_name())
+
+
+def test_one_node_records_every_message_at_the_contract_rates(node, tmp_path):
+    latched = node.create_publisher(MissionState, interfaces.MISSION_STATE.name,
+                                    qos.of(interfaces.MISSION_STATE))
+    latched.publish(MissionState(mission_name='latched-before-start'))
     proc = _start(tmp_path, 'full')
     try:
-        _wait_subscribed(node, pub, proc)
-        n = _publish(node, pub, 5000)
+        assert proc.wait_for_output('recording to', timeout=60), proc.output()
+        # `ros2 node list`: the recorder is one node, and the only one of its process
+        _spin_until(node, lambda: _others(node), 30, proc)
         time.sleep(1.0)
+        rclpy.spin_once(node, timeout_sec=0.1)
+        assert _others(node) == [('recorder', '/')]
+        # each subscription with the QoS of its topic in the contract
+        for t, want in (('/scvt/state', interfaces.SCVT_STATE),
+                        ('/mission/state', interfaces.MISSION_STATE),
+                        ('/odom', interfaces.ODOM)):
+            _spin_until(node, lambda: _recorder_subs(node, t), 30, proc)
+            (info,) = _recorder_subs(node, t)
+            prof = qos.of(want)
+            assert (info.qos_profile.reliability, info.qos_profile.durability) == \
+                (prof.reliability, prof.durability), t
+        stream = subprocess.run(
+            [sys.executable, str(STREAM), '--seconds', '4', '--wait-subscribers', '60',
+             '--json'], capture_output=True, text=True, env=ros_env(DOMAIN), timeout=120)
+        assert stream.returncode == 0, stream.stderr
+        doc = json.loads(stream.stdout.splitlines()[-1])
+        time.sleep(0.5)
+        proc.signal(signal.SIGTERM)
+        proc.proc.wait(30)
     finally:
         rc = proc.stop()
-        node.destroy_publisher(pub)
         node.destroy_publisher(latched)
-    out = _out(proc)
+    out = proc.output()
     assert rc == 0, out
     assert 'Traceback' not in out
     bag = open_bag(tmp_path / 'full')
     assert not bag.issues, bag.issues
-    assert bag.topics['/motor/state'].count == n == 5000
-    assert bag.topics['/mission/state'].count >= 1          # latched sample arrived
+    published = doc['published']
+    assert published['/motor/state'] >= 0.8 * RATE * 4
+    got = {t: bag.topics[t].count if t in bag.topics else 0 for t in published}
+    own = got.pop('/diagnostics') - published.pop('/diagnostics')
+    assert own >= 1                  # the stream's and the recorder's own diagnostics
+    # latched: the test's message from before the start, then the stream's
+    assert got.pop('/mission/state') == published.pop('/mission/state') + 1
+    assert got == published
     from rosbags.highlevel import AnyReader
     with AnyReader([tmp_path / 'full']) as reader:
         conns = [c for c in reader.connections if c.topic == '/motor/state']
         cur = [reader.deserialize(r, c.msgtype).armature_current
                for c, _t, r in reader.messages(connections=conns)]
-    assert cur == [float(k) for k in range(5000)]             # in order, none lost
+    assert cur == [float(k) for k in range(len(cur))]           # in order, none lost
 
 
-def test_sigkill_loses_at_most_the_flush_period_and_salvage_restores(node, tmp_path, capsys):
+def _publish(node, pub, rate, stop_at):
+    t0 = time.monotonic()
+    msg = MotorState()
+    k = 0
+    while time.monotonic() - t0 < stop_at:
+        msg.header.stamp = node.get_clock().now().to_msg()
+        msg.armature_current = float(k)
+        pub.publish(msg)
+        k += 1
+        d = t0 + k / rate - time.monotonic()
+        if d > 0:
+            time.sleep(d)
+    return k
+
+
+def test_sigkill_loses_at_most_the_flush_period_and_salvage_restores(node, tmp_path):
     flush = 0.5
-    pub = node.create_publisher(MotorState, 'motor/state',
-                                QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+    pub = node.create_publisher(MotorState, interfaces.MOTOR_STATE.name,
+                                qos.of(interfaces.MOTOR_STATE))
     proc = _start(tmp_path, 'killed', f'flush_period:={flush}')
     try:
-        _wait_subscribed(node, pub, proc)
+        assert proc.wait_for_output('recording to', timeout=60), proc.output()
+        _spin_until(node, lambda: pub.get_subscription_count() > 0, 60, proc)
+        time.sleep(0.5)
         kill_after = random.uniform(1.5, 3.0)
-        n_before_kill = _publish(node, pub, 100000, stop_at=kill_after)
+        n_before_kill = _publish(node, pub, RATE, kill_after)
         proc.signal(signal.SIGKILL)
         proc.proc.wait(10)
     finally:
@@ -124,9 +156,10 @@ def test_sigkill_loses_at_most_the_flush_period_and_salvage_restores(node, tmp_p
     got = bag.topics['/motor/state'].count if '/motor/state' in bag.topics else 0
     lost = n_before_kill - got
     print(f'SIGKILL after {kill_after:.2f} s: published {n_before_kill}, on disk {got}, '
-          f'lost {lost} (= {lost / 1000.0:.3f} s at 1 kHz; flush period {flush} s)')
+          f'lost {lost} (= {lost / RATE:.3f} s at {RATE:g} Hz; flush period {flush} s)')
+    assert got > 0
     # bound: one flush period plus scheduling slack of this loaded test machine
-    assert lost <= (flush + 0.3) * 1000
+    assert lost <= (flush + 0.3) * RATE
     from mosts_analysis.bag.salvage import main as salvage_main
     assert salvage_main([str(tmp_path / 'killed'), '-o', str(tmp_path / 'restored')]) == 0
     from rosbags.highlevel import AnyReader
@@ -144,7 +177,7 @@ def test_parameters_validated_sigterm_closes_existing_output_refused(node, tmp_p
     # services in DDS discovery for a while, and a request to that ghost never returns
     proc = _start(tmp_path, 'term', node_name='recorder_param_test')
     try:
-        assert proc.wait_for_output('recording to', timeout=60), _out(proc)
+        assert proc.wait_for_output('recording to', timeout=60), proc.output()
         client = AsyncParameterClient(node, 'recorder_param_test')
         assert client.wait_for_services(timeout_sec=30.0)
         results = []
@@ -157,51 +190,56 @@ def test_parameters_validated_sigterm_closes_existing_output_refused(node, tmp_p
         fut = client.set_parameters([Parameter('storage', value='sqlite3')])   # read-only
         rclpy.spin_until_future_complete(node, fut, timeout_sec=20.0)
         assert not fut.result().results[0].successful
+        fut = client.get_parameters(['flush_period'])
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=20.0)
+        assert fut.result().values[0].double_value == 0.25
         proc.signal(signal.SIGTERM)
         proc.proc.wait(30)
     finally:
         rc = proc.stop()
-    assert rc == 0, _out(proc)
-    assert 'Traceback' not in _out(proc)
+    out = proc.output()
+    assert rc == 0, out
+    assert 'Traceback' not in out and 'bag closed' in out
     assert (tmp_path / 'term' / 'metadata.yaml').exists()
-    again = _start(tmp_path, 'term')
-    try:
-        again.proc.wait(60)
-    finally:
-        again.stop()
-    out = _out(again)
-    assert again.proc.returncode != 0
-    assert 'exists already' in out and 'Traceback' not in out
+    assert open_bag(tmp_path / 'term').issues == []
+    for name, params, code, reason in (
+            ('term', (), 2, 'exists already'),
+            ('range', ('flush_period:=1000.0',), 1, 'flush_period'),
+            ('storage', ('storage:=tape',), 2, 'storage must be one of')):
+        bad = _start(tmp_path, name, *params, node_name=f'recorder_{name}')
+        try:
+            bad.proc.wait(60)
+        finally:
+            bad.stop()
+        out = bad.output()
+        assert bad.proc.returncode == code, out
+        assert reason in out and 'Traceback' not in out
+    assert not (tmp_path / 'range').exists() and not (tmp_path / 'storage').exists()
 
 
-def test_three_1khz_streams_at_once(node, tmp_path):
-    """scvt/state, motor/state and scvt/shift_command at 1 kHz each: none lost."""
-    qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-    pubs = [node.create_publisher(MotorState, 'motor/state', qos),
-            node.create_publisher(ScvtState, 'scvt/state', qos),
-            node.create_publisher(ShiftCommand, 'scvt/shift_command', qos)]
-    msgs = [MotorState(), ScvtState(), ShiftCommand()]
-    proc = _start(tmp_path, 'three')
-    n = 3000
+def test_all_topics_records_a_topic_outside_the_contract(node, tmp_path):
+    """all_topics: a topic the contract does not know is subscribed once another node
+    publishes it, with the QoS of its publisher, beside the contract's topics."""
+    from std_msgs.msg import String
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    pub = node.create_publisher(String, 'chatter', QoSProfile(
+        depth=10, reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    proc = _start(tmp_path, 'all', 'all_topics:=true', 'topics:=[motor/state]',
+                  node_name='recorder_all')
     try:
-        for p, topic in zip(pubs, ('/motor/state', '/scvt/state', '/scvt/shift_command')):
-            _wait_subscribed(node, p, proc, topic)
-        t0 = time.monotonic()
-        for k in range(n):
-            stamp = node.get_clock().now().to_msg()
-            for p, m in zip(pubs, msgs):
-                m.header.stamp = stamp
-                p.publish(m)
-            d = t0 + (k + 1) / 1000.0 - time.monotonic()
-            if d > 0:
-                time.sleep(d)
+        assert proc.wait_for_output('subscribed to /chatter ', timeout=60), proc.output()
+        _spin_until(node, lambda: pub.get_subscription_count() > 0, 30, proc)
+        for k in range(20):
+            pub.publish(String(data=f'hello {k}'))
+            time.sleep(0.01)
         time.sleep(1.0)
     finally:
         rc = proc.stop()
-        for p in pubs:
-            node.destroy_publisher(p)
-    assert rc == 0, _out(proc)
-    bag = open_bag(tmp_path / 'three')
-    counts = {t: bag.topics[t].count for t in ('/motor/state', '/scvt/state',
-                                                '/scvt/shift_command')}
-    assert counts == dict.fromkeys(counts, n), counts
+        node.destroy_publisher(pub)
+    assert rc == 0, proc.output()
+    assert 'subscribed to /chatter [std_msgs/msg/String] (reliable, transient local' \
+        in proc.output()
+    bag = open_bag(tmp_path / 'all')
+    assert bag.topics['/chatter'].count == 20
+    assert '/motor/state' in bag.topics and '/scvt/state' in bag.topics

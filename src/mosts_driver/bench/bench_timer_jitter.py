@@ -1,16 +1,19 @@
 #!/usr/bin/env python3
 """Benchmark: jitter of a 50 Hz timer in the driver's process while the MCU stalls or
-is unplugged (the I/O thread must never stall the executor).
+is unplugged (the driver's port I/O, a CONTROL_RATE timer on the same executor, must
+never hold the executor).
 
-Runs the real driver node (mosts_driver.nodes.driver.MostsDriver, autostart) in this
-process against the MCU emulator (separate process, 1 kHz telemetry, simulated plant),
-adds a 50 Hz timer to the node and measures |period - 20 ms| in three phases:
-normal, emulator stalled, emulator unplugged (reconnect with backoff).
+Runs the real driver node (mosts_driver.nodes.driver.MostsDriver) in this process, on
+the executor its main uses (scvt_ros.spin.make_executor), against the MCU emulator
+(separate process, 1 kHz telemetry, simulated plant), adds a 50 Hz timer to the node and
+measures |period - 20 ms| in three phases: normal, emulator stalled, emulator unplugged
+(reconnect with backoff). The fault requests go to the emulator's control socket
+without waiting for an answer, so this process only spins.
 
   source tools/env.sh && python src/mosts_driver/bench/bench_timer_jitter.py \
       [--seconds 4] [--repeat 3] [--json]
-Target (issue 6): p99 jitter < 5 ms in the stall and unplug phases. The 'baseline'
-phase (driver unconfigured, port closed) shows what the machine itself gives.
+Target: p99 jitter < 5 ms in the stall and unplug phases. The 'baseline' phase (driver
+unconfigured, port closed) shows what the machine itself gives.
 """
 import argparse
 import json
@@ -22,11 +25,16 @@ import tempfile
 import time
 
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 
 from mosts_driver.nodes.driver import MostsDriver
-from mosts_sim.mcu_emulator import control_request
+from mosts_sim.mcu import control_request
 from mosts_testing import executable_path, free_domain_id, ros_env
+from scvt_ros.spin import make_executor
+
+
+def control_later(ctl, request):
+    """A fault request to the emulator, without waiting for its answer."""
+    control_request(ctl, request, reply=False)
 
 
 def pct(values, q):
@@ -41,7 +49,6 @@ def main():
     ap.add_argument('--repeat', type=int, default=3, help='repetitions of the phases')
     ap.add_argument('--json', action='store_true', help='print only a JSON summary')
     a = ap.parse_args()
-    sys.setswitchinterval(0.001)          # as driver_node.main() does
     did = free_domain_id()
     os.environ['ROS_DOMAIN_ID'] = str(did)
     tmp = tempfile.mkdtemp(prefix='mosts-bench-')
@@ -53,9 +60,9 @@ def main():
     try:
         while not os.path.exists(ctl):
             time.sleep(0.05)
-        rclpy.init(args=['--ros-args', '-p', f'port:={port}', '-p', 'autostart:=true'])
+        rclpy.init(args=['--ros-args', '-p', f'port:={port}'])
         node = MostsDriver()
-        ex = SingleThreadedExecutor()
+        ex = make_executor()
         ex.add_node(node)
         stamps = []
         node.create_timer(0.02, lambda: stamps.append(time.monotonic()))
@@ -72,7 +79,7 @@ def main():
                 ex.spin_once(timeout_sec=0.05)
             periods = [b - x for x, b in zip(stamps, stamps[1:])]
             jit = [abs(p - 0.02) * 1e3 for p in periods]
-            snap = node._worker.snapshot() if node._worker else {
+            snap = node.link_snapshot() or {
                 'link_state': 'closed', 'frames_ok': 0, 'reconnects': 0}
             results.setdefault(name, []).append(pct(jit, 0.99))
             say(f'{name:10s} ticks {len(stamps):4d}  jitter p50 {statistics.median(jit):6.3f} '
@@ -88,10 +95,10 @@ def main():
             assert node.trigger_configure().name == 'SUCCESS'
             node.trigger_activate()
             phase('normal', None)
-            phase('stall', lambda: control_request(ctl, {'cmd': 'stall',
-                                                       'seconds': a.seconds - 1.0}))
-            phase('unplug', lambda: control_request(ctl, {'cmd': 'unplug',
-                                                        'seconds': a.seconds - 1.0}))
+            phase('stall', lambda: control_later(ctl, {'cmd': 'stall',
+                                                     'seconds': a.seconds - 1.0}))
+            phase('unplug', lambda: control_later(ctl, {'cmd': 'unplug',
+                                                      'seconds': a.seconds - 1.0}))
             node.trigger_deactivate()
             node.trigger_cleanup()
         summary = {f'{k}_p99_jitter_ms_median': round(statistics.median(v), 3)

@@ -1,30 +1,33 @@
-"""Telemetry -> SI conversion, encoder unwrapping and wheel odometry (pure Python).
+"""Telemetry -> SI conversion, encoder unwrapping, velocity filter and odometry (pure Python).
 
-No rclpy and no scvt_control import (mosts_driver depends only on scvt_msgs): the
-handful of kinematic relations the driver needs live here once.
+No rclpy. The kinematics are the core's (scvt_core.vehicle, scvt_core.model), with the
+physical parameters of config/mosts.yaml (scvt_core.params.MostsParams).
 
 * Encoder counts are int32 that wrap; positions are accumulated from modular deltas, so
   crossing 2**31 - 1 -> -2**31 gives no jump. The MCU clock is a wrapping u32 of us.
-* Speeds are count differences over a short window of MCU time (not host time).
-* Wheel odometry integrates the wheel-angle increments (exact for arcs).
+* Speeds come from an alpha-beta filter on each position (:class:`VelocityFilter`), run
+  at the telemetry rate on MCU time: the MCU samples fast, the host filters.
+* Wheel odometry integrates the wheel-angle increments (exact arcs, scvt_core.vehicle).
 """
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, fields
+
+from scvt_core import model, vehicle
+from scvt_core.hardware import HardwareSample
+from scvt_core.params import MostsParams, ScvtParams
 
 from . import protocol as P
 
-__all__ = ['wrap_delta', 'Unwrapper', 'Calibration', 'Geometry', 'VelocityEstimator',
-           'Odometry', 'ClockMapper', 'Sample', 'TelemetryConverter', 'kinematic_slip',
-           'CalibrationError', 'Decimator', 'PivotStateLatch']
+__all__ = ['wrap_delta', 'Unwrapper', 'Calibration', 'CalibrationError', 'VelocityFilter',
+           'ClockMapper', 'Sample', 'TelemetryConverter', 'kinematic_slip']
 
 TWO_PI = 2.0 * math.pi
 
 
 class CalibrationError(ValueError):
-    """A calibration or geometry value is invalid; the message names it."""
+    """A calibration or filter value is invalid; the message names it."""
 
 
 def wrap_delta(new: int, old: int, bits: int = 32) -> int:
@@ -149,120 +152,98 @@ class Calibration:
             name = k[len(prefix):]
             if name not in names:
                 raise CalibrationError(f'unknown calibration parameter {k!r}')
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise CalibrationError(f'{k} must be a number, got {v!r}')
             kw[name] = float(v)
         return cls(**kw)
 
 
-@dataclass(frozen=True)
-class Geometry:
-    """The physical parameters the driver needs (dotted names of config/mosts.yaml)."""
-    wheel_radius: float = 0.080           # vehicle.wheel_radius [m]
-    track_width: float = 0.40             # vehicle.track_width [m]
-    wheel_gear_ratio: float = 4.0         # vehicle.wheel_gear_ratio, output shaft / wheel
-    input_contact_radius: float = 0.020   # scvt.input_contact_radius r_i [m]
-    output_contact_radius: float = 0.020  # scvt.output_contact_radius r_o [m]
+class VelocityFilter:
+    """Rate of a measured position: an alpha-beta filter run on every sample.
 
-    PARAMETER_NAMES = {
-        'vehicle.wheel_radius': 'wheel_radius', 'vehicle.track_width': 'track_width',
-        'vehicle.wheel_gear_ratio': 'wheel_gear_ratio',
-        'scvt.input_contact_radius': 'input_contact_radius',
-        'scvt.output_contact_radius': 'output_contact_radius',
-    }
+    Predict ``x += v dt``, then correct with the residual ``r = z - x``:
+    ``x += alpha r``, ``v += (beta / dt) r``. The gains put the two poles of the error
+    dynamics where a continuous second-order loop of natural frequency ``bandwidth`` [Hz]
+    and damping ``damping`` has them (z = exp(s dt)), recomputed for each sample's
+    ``dt`` of MCU time, so a lost frame changes nothing but that step. Linear, so a
+    quantised position gives a bounded error and no limit cycle: at 30 Hz a position
+    that toggles by one count moves the estimate by at most about 0.1 count / ms, where
+    a count difference over 5 ms jumps by 0.2 count / ms at every toggle.
 
-    def __post_init__(self):
-        for dotted, name in self.PARAMETER_NAMES.items():
-            _check_positive(dotted, getattr(self, name))
+    A constant rate is tracked without error; under a constant acceleration the estimate
+    lags by about ``2 damping / (2 pi bandwidth)`` seconds (7 ms at 30 Hz, 0.707).
+    ``src/mosts_driver/bench/bench_velocity.py`` gives its noise and lag.
 
-    @classmethod
-    def from_flat(cls, values: dict) -> 'Geometry':
-        return cls(**{n: float(values[d]) for d, n in cls.PARAMETER_NAMES.items()
-                      if d in values})
-
-    def speed_ratio(self, theta: float) -> float:
-        """Eq. (1) of the paper: omega_out / omega_in = (r_i / r_o) tan(theta)."""
-        return self.input_contact_radius / self.output_contact_radius * math.tan(theta)
-
-
-class Decimator:
-    """``due(t)`` is true once per ``period`` of sample time, on a steady cadence; a jump
-    of the time base (backwards by more than ``resync`` s, or forwards past a period)
-    restarts the cadence."""
-
-    def __init__(self, period: float, resync: float = 1.0):
-        _check_positive('period', period)
-        self.period, self.resync = period, resync
-        self._next = -math.inf
-
-    def due(self, t: float) -> bool:
-        if self._next - self.resync <= t + 1e-9 < self._next:
-            return False
-        if abs(t - self._next) < self.period:
-            self._next += self.period
-        else:
-            self._next = t + self.period
-        return True
-
-
-class PivotStateLatch:
-    """What pivot_switch/state must carry between two decimated publications.
-
-    The switch's discrete state (mode, motor on, direction) and the end-stop flag are
-    events, not samples: the sequencer decides on them, and a 100 Hz decimation of 1 kHz
-    telemetry (or a burst of frames after a host stall) can skip the few frames that
-    carried them. ``observe`` every frame; ``due`` is true when the discrete state or the
-    end-stop flag differs from what was last published; ``take`` returns the end-stop
-    flag to publish (true if any frame since the last publication had it) and restarts
-    the latch. Each edge is published once, at the frame that shows it.
+    A gap of more than ``max_gap`` seconds (an MCU stall, a reconnect) restarts the
+    filter at the new position with the mean rate across the gap.
     """
 
-    def __init__(self):
-        self._published = None        # (mode, motor_on, direction, end_stop) last published
-        self._key = None              # (mode, motor_on, direction) of the last frame
-        self._end_stop = False        # any frame since the last publication
-
-    def observe(self, mode: int, motor_on: bool, direction: int, end_stop: bool) -> None:
-        self._key = (int(mode), bool(motor_on), int(direction) if motor_on else 0)
-        self._end_stop = self._end_stop or bool(end_stop)
-
-    @property
-    def due(self) -> bool:
-        return self._key is not None and self._key + (self._end_stop,) != self._published
-
-    def take(self) -> bool:
-        end_stop, self._end_stop = self._end_stop, False
-        self._published = self._key + (end_stop,)
-        return end_stop
-
-
-class VelocityEstimator:
-    """Rate of a continuous position over the last ``window`` seconds of sample time."""
-
-    def __init__(self, window: float = 0.005):
-        _check_positive('velocity_window', window)
-        self.window = window
-        self._buf: deque = deque()
+    def __init__(self, bandwidth: float = 30.0, damping: float = 0.707, max_gap: float = 0.05):
+        _check_positive('velocity_bandwidth', bandwidth)
+        _check_positive('velocity_damping', damping)
+        _check_positive('max_gap', max_gap)
+        self.bandwidth, self.damping, self.max_gap = bandwidth, damping, max_gap
+        self._gains: dict = {}
+        self.reset()
 
     def reset(self) -> None:
-        self._buf.clear()
+        """Forget the state: the next sample starts the filter afresh."""
+        self.t: float | None = None
+        self.x = 0.0
+        self.v = 0.0
+        self._samples = 0
 
-    def update(self, t: float, position: float) -> float:
-        buf = self._buf
-        buf.append((t, position))
-        while len(buf) > 2 and t - buf[1][0] >= self.window:
-            buf.popleft()
-        t0, p0 = buf[0]
-        dt = t - t0
-        return (position - p0) / dt if dt > 0 else 0.0
+    def gains(self, dt: float) -> tuple:
+        """(alpha, beta) for a step of ``dt`` seconds."""
+        g = self._gains.get(dt)
+        if g is None:
+            wn, zeta = TWO_PI * self.bandwidth, self.damping
+            if zeta >= 1.0:
+                root = math.sqrt(zeta * zeta - 1.0)
+                z1 = math.exp(-wn * (zeta - root) * dt)
+                z2 = math.exp(-wn * (zeta + root) * dt)
+                total, product = z1 + z2, z1 * z2
+            else:
+                r = math.exp(-zeta * wn * dt)
+                total = 2.0 * r * math.cos(wn * math.sqrt(1.0 - zeta * zeta) * dt)
+                product = r * r
+            g = (1.0 - product, 1.0 + product - total)
+            if len(self._gains) < 64:
+                self._gains[dt] = g
+        return g
+
+    def update(self, t: float, z: float) -> float:
+        """The rate estimate after the position ``z`` sampled at ``t`` [s]."""
+        if self.t is None:
+            self.t, self.x, self.v, self._samples = t, z, 0.0, 1
+            return self.v
+        dt = t - self.t
+        if dt <= 0.0:
+            return self.v                   # a repeated or older sample: nothing new
+        if dt > self.max_gap or self._samples == 1:
+            # second sample, or across a gap: the mean rate since the last one
+            self.v = (z - self.x) / dt
+            self.t, self.x = t, z
+            self._samples = 2
+            return self.v
+        alpha, beta = self.gains(dt)
+        x = self.x + self.v * dt
+        r = z - x
+        self.x = x + alpha * r
+        self.v += beta / dt * r
+        self.t = t
+        return self.v
 
 
 def kinematic_slip(theta: float, input_speed: float, left_speed: float, right_speed: float,
-                   pivot_mode: int, geometry: Geometry, abs_tolerance: float,
+                   pivot_mode: int, scvt: ScvtParams, abs_tolerance: float,
                    rel_tolerance: float) -> bool:
     """Slip seen from the shaft speeds alone (no force sensors on the robot).
 
-    Expected output speeds from eq. (1); drive mode: both outputs turn with
-    ratio * omega_in; pivot mode: the left output counter-rotates (a positive variator
-    angle turns the robot counter-clockwise). Unknown or moving switch: no verdict.
+    Expected output speeds from eq. (1) (scvt_core.model.speed_ratio); drive mode: both
+    outputs turn with ratio * omega_in; pivot mode: the left output counter-rotates (a
+    positive variator angle turns the robot counter-clockwise). Unknown or moving
+    switch: no verdict.
     """
     if pivot_mode == P.PivotMode.DRIVE:
         sl = 1.0
@@ -272,43 +253,11 @@ def kinematic_slip(theta: float, input_speed: float, left_speed: float, right_sp
         return False
     if not all(math.isfinite(v) for v in (theta, input_speed, left_speed, right_speed)):
         return False
-    expected = geometry.speed_ratio(theta) * input_speed
+    expected = model.speed_ratio(theta, scvt) * input_speed
     for measured, exp in ((left_speed, sl * expected), (right_speed, expected)):
         if abs(measured - exp) > abs_tolerance + rel_tolerance * abs(exp):
             return True
     return False
-
-
-class Odometry:
-    """Differential-drive pose from wheel-angle increments (REP-103, odom frame)."""
-
-    def __init__(self, geometry: Geometry):
-        self.g = geometry
-        self.x = self.y = self.yaw = 0.0
-
-    def reset(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -> None:
-        self.x, self.y, self.yaw = x, y, yaw
-
-    def twist(self, left_wheel_speed: float, right_wheel_speed: float) -> tuple:
-        r, b = self.g.wheel_radius, self.g.track_width
-        return (r * (left_wheel_speed + right_wheel_speed) / 2.0,
-                r * (right_wheel_speed - left_wheel_speed) / b)
-
-    def update(self, d_left_wheel: float, d_right_wheel: float) -> tuple:
-        """Advance by wheel rotations [rad]; exact arc integration. Returns the pose."""
-        r, b = self.g.wheel_radius, self.g.track_width
-        ds = r * (d_left_wheel + d_right_wheel) / 2.0
-        dyaw = r * (d_right_wheel - d_left_wheel) / b
-        if abs(dyaw) < 1e-9:
-            mid = self.yaw + dyaw / 2.0
-            self.x += ds * math.cos(mid)
-            self.y += ds * math.sin(mid)
-        else:
-            rad = ds / dyaw
-            self.x += rad * (math.sin(self.yaw + dyaw) - math.sin(self.yaw))
-            self.y -= rad * (math.cos(self.yaw + dyaw) - math.cos(self.yaw))
-        self.yaw = math.atan2(math.sin(self.yaw + dyaw), math.cos(self.yaw + dyaw))
-        return self.x, self.y, self.yaw
 
 
 class ClockMapper:
@@ -342,8 +291,8 @@ class ClockMapper:
 
 @dataclass
 class Sample:
-    """One telemetry frame in SI units (what the node publishes)."""
-    stamp: float                 # host time of the sample [s] (mapped MCU clock)
+    """One telemetry frame in SI units."""
+    stamp: float                 # host (monotonic) time of the sample [s], mapped MCU clock
     mcu_time: float              # unwrapped MCU time [s]
     input_angle: float           # unwrapped [rad]
     input_speed: float           # [rad/s]
@@ -351,12 +300,16 @@ class Sample:
     left_output_speed: float
     right_output_angle: float
     right_output_speed: float
+    left_wheel_angle: float      # output / vehicle.wheel_gear_ratio
+    left_wheel_speed: float
+    right_wheel_angle: float
+    right_wheel_speed: float
     variator_angle: float
     variator_velocity: float
     motor_voltage: float         # [V]
     motor_current: float         # [A]
     pivot_current: float         # [A]
-    pivot_mode: int              # protocol.PivotMode
+    pivot_mode: int              # protocol.PivotMode (= PivotSwitchState.MODE_*)
     pivot_direction: int
     pivot_motor_on: bool
     end_stop: bool
@@ -369,23 +322,42 @@ class Sample:
     yaw: float
     linear_velocity: float
     yaw_rate: float
+    telemetry: P.Telemetry | None = None   # the frame it came from
+
+    def to_hardware(self, stamp: float) -> HardwareSample:
+        """The sample the hardware-interface publisher takes, stamped ``stamp`` (the
+        publishing node's clock); forces and traction margin are not measured (NaN)."""
+        return HardwareSample(
+            stamp=stamp, variator_angle=self.variator_angle,
+            variator_velocity=self.variator_velocity, input_speed=self.input_speed,
+            left_output_speed=self.left_output_speed,
+            right_output_speed=self.right_output_speed,
+            armature_voltage=self.motor_voltage, armature_current=self.motor_current,
+            input_angle=self.input_angle, left_wheel_angle=self.left_wheel_angle,
+            right_wheel_angle=self.right_wheel_angle, left_wheel_speed=self.left_wheel_speed,
+            right_wheel_speed=self.right_wheel_speed, x=self.x, y=self.y, yaw=self.yaw,
+            linear_velocity=self.linear_velocity, yaw_rate=self.yaw_rate,
+            pivot_mode=self.pivot_mode, pivot_motor_on=self.pivot_motor_on,
+            pivot_direction=self.pivot_direction if self.pivot_motor_on else 0,
+            pivot_current=self.pivot_current, end_stop=self.end_stop, slip=self.slip)
 
 
 class TelemetryConverter:
-    """Telemetry frames -> Samples: unwrapping, speeds, calibration, slip, odometry."""
+    """Telemetry frames -> Samples: unwrapping, calibration, speeds, slip, odometry."""
 
-    def __init__(self, calibration: Calibration, geometry: Geometry,
-                 velocity_window: float = 0.005, slip_abs_tolerance: float = 1.0,
-                 slip_rel_tolerance: float = 0.1):
-        self.cal, self.geo = calibration, geometry
-        self.velocity_window = velocity_window
+    CHANNELS = ('input', 'left', 'right', 'variator')
+
+    def __init__(self, calibration: Calibration, params: MostsParams,
+                 velocity_bandwidth: float = 30.0, velocity_damping: float = 0.707,
+                 slip_abs_tolerance: float = 1.0, slip_rel_tolerance: float = 0.1):
+        self.cal, self.params = calibration, params
         self.slip_abs_tolerance = slip_abs_tolerance
         self.slip_rel_tolerance = slip_rel_tolerance
         self.clock = ClockMapper()
         self._enc = {k: Unwrapper(32) for k in ('input', 'left', 'right')}
-        self._vel = {k: VelocityEstimator(velocity_window)
-                     for k in ('input', 'left', 'right', 'variator')}
-        self.odometry = Odometry(geometry)
+        self._vel = {k: VelocityFilter(velocity_bandwidth, velocity_damping)
+                     for k in self.CHANNELS}
+        self.x = self.y = self.yaw = 0.0
         self._last_wheels: tuple | None = None
 
     def mcu_reset(self) -> None:
@@ -397,33 +369,39 @@ class TelemetryConverter:
         self.clock.reset()
         self._last_wheels = None
 
-    def wheel_angle(self, output_angle: float) -> float:
-        return output_angle / self.geo.wheel_gear_ratio
-
     def convert(self, t: P.Telemetry, host_time: float) -> Sample:
-        cal = self.cal
+        cal, vp = self.cal, self.params.vehicle
         mcu_s = self.clock.mcu_seconds(t.mcu_time_us)
         stamp = self.clock.map(mcu_s, host_time)
         a_in = cal.input_angle(self._enc['input'].update(t.input_counts))
         a_l = cal.output_angle(self._enc['left'].update(t.left_counts), 'left')
         a_r = cal.output_angle(self._enc['right'].update(t.right_counts), 'right')
         theta = cal.variator_angle(t.variator_raw)
-        w_in = self._vel['input'].update(mcu_s, a_in)
-        w_l = self._vel['left'].update(mcu_s, a_l)
-        w_r = self._vel['right'].update(mcu_s, a_r)
-        theta_dot = self._vel['variator'].update(mcu_s, theta)
+        vel = self._vel
+        w_in = vel['input'].update(mcu_s, a_in)
+        w_l = vel['left'].update(mcu_s, a_l)
+        w_r = vel['right'].update(mcu_s, a_r)
+        theta_dot = vel['variator'].update(mcu_s, theta)
         mode = t.pivot_mode
-        slip = kinematic_slip(theta, w_in, w_l, w_r, mode, self.geo,
+        slip = kinematic_slip(theta, w_in, w_l, w_r, mode, self.params.scvt,
                               self.slip_abs_tolerance, self.slip_rel_tolerance)
-        wl, wr = self.wheel_angle(a_l), self.wheel_angle(a_r)
+        wheel = vehicle.output_to_wheel_speed      # angles scale as the speeds
+        wl, wr = wheel(a_l, vp), wheel(a_r, vp)
+        ww_l, ww_r = wheel(w_l, vp), wheel(w_r, vp)
         if self._last_wheels is not None:
-            self.odometry.update(wl - self._last_wheels[0], wr - self._last_wheels[1])
+            # the increments over one frame as a twist over unit time: the same arc
+            ds, dyaw = vehicle.wheel_speeds_to_twist(wl - self._last_wheels[0],
+                                                     wr - self._last_wheels[1], vp)
+            self.x, self.y, self.yaw = vehicle.integrate_pose(self.x, self.y, self.yaw,
+                                                              ds, dyaw, 1.0)
         self._last_wheels = (wl, wr)
-        v, yaw_rate = self.odometry.twist(self.wheel_angle(w_l), self.wheel_angle(w_r))
+        v, yaw_rate = vehicle.wheel_speeds_to_twist(ww_l, ww_r, vp)
         return Sample(
             stamp=stamp, mcu_time=mcu_s, input_angle=a_in, input_speed=w_in,
             left_output_angle=a_l, left_output_speed=w_l, right_output_angle=a_r,
-            right_output_speed=w_r, variator_angle=theta, variator_velocity=theta_dot,
+            right_output_speed=w_r, left_wheel_angle=wl, left_wheel_speed=ww_l,
+            right_wheel_angle=wr, right_wheel_speed=ww_r, variator_angle=theta,
+            variator_velocity=theta_dot,
             motor_voltage=cal.motor_voltage(t.motor_voltage_adc),
             motor_current=cal.motor_current(t.motor_current_adc),
             pivot_current=cal.pivot_current(t.pivot_current_adc),
@@ -431,5 +409,5 @@ class TelemetryConverter:
             pivot_motor_on=bool(t.status & P.Status.PIVOT_MOTOR_ON),
             end_stop=bool(t.status & P.Status.END_STOP),
             shift_hold=bool(t.status & P.Status.SHIFT_HOLD), status=t.status,
-            faults=t.faults, slip=slip, x=self.odometry.x, y=self.odometry.y,
-            yaw=self.odometry.yaw, linear_velocity=v, yaw_rate=yaw_rate)
+            faults=t.faults, slip=slip, x=self.x, y=self.y, yaw=self.yaw,
+            linear_velocity=v, yaw_rate=yaw_rate, telemetry=t)

@@ -5,7 +5,8 @@
 * :class:`CommandGate`  - what the driver may send to the MCU: the last ROS command
   while it is fresh (``command_timeout``), valid and the link is healthy; otherwise the
   safe action (shift HOLD, pivot OFF).
-* :class:`Backoff`      - reconnect delays, 50 ms doubling up to 1 s.
+* :class:`Backoff`      - delays doubling up to a maximum (the reconnect: 50 ms to 1 s;
+  the driver's autostart retry: 0.5 s to 5 s).
 
 Every method takes ``now`` (seconds, monotonic) so tests drive them with a fake clock.
 """
@@ -42,6 +43,7 @@ class LinkMonitor:
         self.hello: P.Hello | None = None
         self.last_frame_time: float | None = None
         self.stale_since: float | None = None
+        self.waiting_since: float | None = None     # port opened, no hello yet
         self.reason = 'not configured'
         self.reconnects = 0
         self.stale_events = 0
@@ -54,12 +56,13 @@ class LinkMonitor:
             return math.inf
         return max(self.stale_periods * self.period, self.min_stale_timeout)
 
-    def on_open(self, now: float) -> None:
+    def on_open(self, now: float, path: str = 'the port') -> None:
         if self._opened_once:
             self.reconnects += 1
         self._opened_once = True
         self.state = LinkState.WAITING_HELLO
-        self.reason = 'port open, waiting for the MCU hello'
+        self.reason = f'waiting for the MCU hello on {path}'
+        self.waiting_since = now
         self.last_frame_time = None
 
     def on_close(self, now: float, reason: str) -> None:

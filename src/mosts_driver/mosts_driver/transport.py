@@ -1,8 +1,10 @@
-"""Serial port transport (pyserial, exclusive), with errors that say what to do.
+"""Serial port transport (pyserial, exclusive, non-blocking), with errors that say what
+to do.
 
-``read`` waits with select() (releases the GIL, never blocks longer than asked);
-a read or write that fails raises :class:`TransportError` and the caller closes and
-reconnects. ``close`` is idempotent and releases the descriptor and the lock.
+Nothing here waits: ``read_available`` returns the bytes the port has now, ``write``
+queues and writes what the device takes now (the rest at the next ``flush``). A read or
+write that fails raises :class:`TransportError` and the caller closes and reconnects.
+``close`` is idempotent and releases the descriptor and the lock.
 """
 from __future__ import annotations
 
@@ -46,11 +48,15 @@ def open_error_reason(path: str, exc: BaseException) -> TransportError:
 
 
 class SerialTransport:
-    def __init__(self, path: str, baudrate: int = 921600, write_timeout: float = 0.05):
+    def __init__(self, path: str, baudrate: int = 921600, write_timeout: float = 0.05,
+                 max_pending: int = 16384):
         self.path = path
         self.baudrate = baudrate
         self.write_timeout = write_timeout
+        self.max_pending = max_pending
         self._ser: serial.Serial | None = None
+        self._tx = bytearray()             # written, not yet taken by the device
+        self._stuck_since: float | None = None
 
     @property
     def is_open(self) -> bool:
@@ -62,7 +68,6 @@ class SerialTransport:
         ser.port = self.path
         ser.baudrate = self.baudrate
         ser.timeout = 0
-        ser.write_timeout = self.write_timeout
         ser.exclusive = True
         try:
             ser.open()
@@ -85,65 +90,87 @@ class SerialTransport:
             raise TransportError('closed', f'{self.path} is not open')
         return self._ser.fileno()
 
-    def read(self, timeout: float, wake_fd: int | None = None) -> bytes:
-        """Bytes available within ``timeout`` s (b'' if none); wakes early on wake_fd."""
-        if self._ser is None:
-            raise TransportError('closed', f'{self.path} is not open')
-        fd = self._ser.fileno()
-        fds = [fd] if wake_fd is None else [fd, wake_fd]
-        try:
-            ready, _, _ = select.select(fds, [], [], max(0.0, timeout))
-        except (OSError, ValueError) as exc:
-            raise TransportError('io', f'{self.path}: select failed: {exc}') from None
-        if fd not in ready:
-            return b''
-        try:
-            data = os.read(fd, 4096)
-        except BlockingIOError:
-            return b''
-        except OSError as exc:
-            raise TransportError('io', f'{self.path}: read failed: {exc.strerror or exc} '
-                                       '(device unplugged?)') from None
-        if not data:
-            raise TransportError('io', f'{self.path}: end of file (device unplugged?)')
-        return data
+    @property
+    def pending(self) -> int:
+        """Bytes written but not yet taken by the device."""
+        return len(self._tx)
 
-    def write(self, data: bytes) -> None:
-        """Write all of ``data``; TransportError if it cannot within ``write_timeout``.
+    def read_available(self, limit: int = 65536) -> bytes:
+        """Every byte the port has now, up to ``limit``; b'' if none. Never waits.
 
-        Not pyserial's write(): with a write timeout, pyserial 3.5 raises
-        SerialTimeoutException after a *complete* os.write when the thread was merely
-        descheduled (or waited for the GIL) past the timeout, which on a loaded host made
-        the driver drop a healthy link. Here only bytes still unwritten at the deadline
-        count as a timeout. The descriptor is non-blocking (pyserial opens it so)."""
-        if self._ser is None:
-            raise TransportError('closed', f'{self.path} is not open')
-        fd = self._ser.fileno()
-        view = memoryview(data)
-        deadline = time.monotonic() + self.write_timeout
-        while view:
+        The port is polled with a zero timeout before each read: with pyserial's
+        VMIN = VTIME = 0 a read of an idle port and of a hung-up one both return no
+        bytes, and only "readable but empty" tells the hang-up (device unplugged)."""
+        fd = self.fileno()
+        chunks, n = [], 0
+        while n < limit:
             try:
-                n = os.write(fd, view)
+                ready, _, _ = select.select([fd], [], [], 0.0)
+            except (OSError, ValueError) as exc:
+                raise TransportError('io', f'{self.path}: select failed: {exc}') from None
+            if not ready:
+                break
+            try:
+                data = os.read(fd, min(4096, limit - n))
             except (BlockingIOError, InterruptedError):
-                n = 0
+                break
+            except OSError as exc:
+                raise TransportError('io', f'{self.path}: read failed: {exc.strerror or exc} '
+                                           '(device unplugged?)') from None
+            if not data:
+                raise TransportError('io', f'{self.path}: end of file (device unplugged?)')
+            chunks.append(data)
+            n += len(data)
+        return b''.join(chunks)
+
+    def write(self, data: bytes, now: float | None = None) -> None:
+        """Queue ``data`` and write what the device takes now (:meth:`flush`)."""
+        if self._ser is None:
+            raise TransportError('closed', f'{self.path} is not open')
+        if data:
+            self._tx += data
+        self.flush(now)
+
+    def flush(self, now: float | None = None) -> None:
+        """Write queued bytes without waiting. The rest stays queued, in order, for the
+        next call; TransportError when bytes made no progress for ``write_timeout``
+        seconds or more than ``max_pending`` bytes are queued (the device takes nothing:
+        a dead link, reconnected by the caller). A write that goes out whole is never an
+        error, however late the caller ran."""
+        if self._ser is None:
+            raise TransportError('closed', f'{self.path} is not open')
+        if not self._tx:
+            return
+        now = time.monotonic() if now is None else now
+        fd = self._ser.fileno()
+        progressed = False
+        while self._tx:
+            try:
+                n = os.write(fd, self._tx)
+            except (BlockingIOError, InterruptedError):
+                break
             except OSError as exc:
                 raise TransportError('io', f'{self.path}: write failed: '
                                            f'{exc.strerror or exc} (device unplugged?)') from None
-            view = view[n:]
-            if not view:
-                return
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise TransportError('io', f'{self.path}: write timed out ({len(view)} of '
-                                           f'{len(data)} bytes not written)')
-            try:
-                select.select([], [fd], [], left)
-            except InterruptedError:
-                pass
-            except (OSError, ValueError) as exc:
-                raise TransportError('io', f'{self.path}: select failed: {exc}') from None
+            if n <= 0:
+                break
+            del self._tx[:n]
+            progressed = True
+        if not self._tx:
+            self._stuck_since = None
+            return
+        if progressed or self._stuck_since is None:
+            self._stuck_since = now
+        if len(self._tx) > self.max_pending:
+            raise TransportError('io', f'{self.path}: write stalled: {len(self._tx)} bytes not '
+                                       'written (transmit buffer full)')
+        if now - self._stuck_since > self.write_timeout:
+            raise TransportError('io', f'{self.path}: write stalled: {len(self._tx)} bytes not '
+                                       f'written for {self.write_timeout:g} s')
 
     def close(self) -> None:
+        self._tx.clear()
+        self._stuck_since = None
         ser, self._ser = self._ser, None
         if ser is not None:
             try:

@@ -5,11 +5,20 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from mosts_driver import protocol as P
-from mosts_driver.conversion import (Calibration, CalibrationError, ClockMapper, Geometry,
-                                     Odometry, TelemetryConverter, Unwrapper,
-                                     VelocityEstimator, kinematic_slip, wrap_delta)
+from mosts_driver.conversion import (Calibration, CalibrationError, ClockMapper,
+                                     TelemetryConverter, Unwrapper, kinematic_slip,
+                                     wrap_delta)
+from scvt_core import model
+from scvt_core.hardware import Decimator, PivotStateLatch
+from scvt_core.params import load_parameters
 
 I32 = 2**31
+PARAMS = load_parameters()            # config/mosts.yaml
+
+
+def _params(**vehicle):
+    """The physical parameters with some vehicle values changed."""
+    return PARAMS.replace(vehicle=vehicle) if vehicle else PARAMS
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)
@@ -49,45 +58,50 @@ def test_calibration_round_trip_and_validation():
         Calibration.from_flat({'calibration.bogus': 1.0})
 
 
-def test_geometry_speed_ratio_eq1():
-    g = Geometry(input_contact_radius=0.02, output_contact_radius=0.04)
-    assert g.speed_ratio(math.pi / 4) == pytest.approx(0.5)
-    with pytest.raises(CalibrationError, match='vehicle.wheel_radius'):
-        Geometry(wheel_radius=-1.0)
+# one count = 1 mrad of output shaft, gear ratio 4: whole counts per frame, so the
+# odometry sees exactly constant increments
+EXACT = Calibration(output_counts_per_rev=2 * math.pi * 1000.0)
+
+
+def _frames(counts_left, counts_right):
+    """Telemetry frames at 1 kHz with these output-encoder counts."""
+    return [P.Telemetry(1000 * i, 0, cl, cr, 0, 32768, 32768, 0, 0, 0, 0)
+            for i, (cl, cr) in enumerate(zip(counts_left, counts_right))]
+
+
+def _run(per_frame_left, per_frame_right, n=1000):
+    p = _params(wheel_radius=0.1, track_width=0.4, wheel_gear_ratio=4.0)
+    conv = TelemetryConverter(EXACT, p)
+    for f in _frames([per_frame_left * i for i in range(n + 1)],
+                     [per_frame_right * i for i in range(n + 1)]):
+        s = conv.convert(f, 0.0)
+    return s
 
 
 def test_odometry_straight_and_pivot():
-    g = Geometry(wheel_radius=0.1, track_width=0.4)
-    o = Odometry(g)
-    for _ in range(100):
-        o.update(0.1, 0.1)          # 10 rad each wheel -> 1 m
-    assert (o.x, o.y, o.yaw) == pytest.approx((1.0, 0.0, 0.0), abs=1e-12)
-    o.reset()
-    # pivot: right forward, left backward by (b/2) dpsi / r for dpsi = pi/2 (CCW)
-    w = 0.5 * 0.4 * (math.pi / 2) / 0.1
-    for _ in range(50):
-        o.update(-w / 50, w / 50)
-    assert o.yaw == pytest.approx(math.pi / 2) and math.hypot(o.x, o.y) < 1e-12
-    v, yr = o.twist(-1.0, 1.0)
-    assert v == 0.0 and yr == pytest.approx(0.5)
+    s = _run(10, 10)             # 10 rad of output = 2.5 rad of wheel each -> 0.25 m
+    assert (s.x, s.y, s.yaw) == pytest.approx((0.25, 0.0, 0.0), abs=1e-12)
+    assert s.linear_velocity == pytest.approx(0.1 * 2.5) and s.yaw_rate == pytest.approx(0.0)
+    # pivot: right forward, left backward: dpsi = r (wr - wl) / b = 0.1 * 5 / 0.4 (CCW)
+    s = _run(-10, 10)
+    assert s.yaw == pytest.approx(1.25) and math.hypot(s.x, s.y) < 1e-12
+    assert s.linear_velocity == pytest.approx(0.0, abs=1e-9)
+    assert s.yaw_rate == pytest.approx(1.25)
 
 
 def test_odometry_arc_is_exact():
-    g = Geometry(wheel_radius=0.1, track_width=0.4)
-    o = Odometry(g)
-    # constant turn: left 5 rad/s, right 15 rad/s for 1 s in 1000 steps vs one step
-    for _ in range(1000):
-        o.update(0.005, 0.015)
-    o2 = Odometry(g)
-    o2.update(5.0, 15.0)
-    assert (o.x, o.y, o.yaw) == pytest.approx((o2.x, o2.y, o2.yaw), abs=1e-9)
+    """Constant turn (wheels 5 and 15 rad/s for 1 s): the pose of 1000 frames equals the
+    exact arc of the whole increment (scvt_core.vehicle.integrate_pose, one step)."""
+    s = _run(20, 60)
+    r, b = 0.1, 0.4
+    ds, dyaw = r * (5.0 + 15.0) / 2, r * (15.0 - 5.0) / b
+    rho = ds / dyaw
+    assert (s.x, s.y, s.yaw) == pytest.approx(
+        (rho * math.sin(dyaw), rho * (1 - math.cos(dyaw)), dyaw), abs=1e-9)
+    assert s.linear_velocity == pytest.approx(ds) and s.yaw_rate == pytest.approx(dyaw)
 
 
-def test_velocity_estimator_and_clock_mapper():
-    ve = VelocityEstimator(0.005)
-    for i in range(100):
-        w = ve.update(i * 0.001, 3.0 * i * 0.001)
-    assert w == pytest.approx(3.0)
+def test_clock_mapper():
     cm = ClockMapper()
     stamps = [cm.map(i * 0.001, 100.0 + i * 0.001 + (0.0005 if i % 3 else 0.0))
               for i in range(50)]
@@ -96,9 +110,9 @@ def test_velocity_estimator_and_clock_mapper():
 
 
 def test_kinematic_slip():
-    g = Geometry()
+    g = PARAMS.scvt
     th, w_in = 0.3, 100.0
-    exp = math.tan(th) * w_in
+    exp = model.speed_ratio(th, g) * w_in
     assert not kinematic_slip(th, w_in, exp, exp, P.PivotMode.DRIVE, g, 1.0, 0.1)
     assert kinematic_slip(th, w_in, 0.5 * exp, exp, P.PivotMode.DRIVE, g, 1.0, 0.1)
     assert not kinematic_slip(th, w_in, -exp, exp, P.PivotMode.PIVOT, g, 1.0, 0.1)
@@ -114,8 +128,8 @@ def _telemetry(t_us, c_in, c_l, c_r, vraw=0):
 
 
 def test_converter_no_discontinuity_at_encoder_and_clock_wrap():
-    cal, g = Calibration(), Geometry()
-    conv = TelemetryConverter(cal, g)
+    cal, g = Calibration(), PARAMS.vehicle
+    conv = TelemetryConverter(cal, PARAMS)
     c0 = I32 - 2000                 # all encoders cross 2^31-1 during the run
     t0 = 2**32 - 50_000             # and the MCU clock wraps too
     speed_counts = 40               # counts per ms
@@ -128,7 +142,7 @@ def test_converter_no_discontinuity_at_encoder_and_clock_wrap():
             assert step == pytest.approx(2 * math.pi * speed_counts / 4000.0)
             assert s.mcu_time - prev.mcu_time == pytest.approx(1e-3)
         if i > 10:
-            assert s.input_speed == pytest.approx(2 * math.pi * 40_000 / 4000.0)
+            assert s.input_speed == pytest.approx(2 * math.pi * 40_000 / 4000.0, rel=1e-9)
             assert s.left_output_speed == pytest.approx(s.right_output_speed)
         prev = s
     # odometry: both wheels the same -> straight line, distance = r * wheel angle
@@ -136,8 +150,26 @@ def test_converter_no_discontinuity_at_encoder_and_clock_wrap():
     assert prev.x == pytest.approx(g.wheel_radius * wheel) and abs(prev.yaw) < 1e-12
 
 
+def test_converter_hardware_sample_and_mcu_reset():
+    """to_hardware carries the SI values with the given stamp and NaN forces; after an
+    MCU reset (counters from 0 again) positions and pose continue without a jump."""
+    conv = TelemetryConverter(Calibration(), PARAMS)
+    c = [40 * i for i in range(100)]
+    for f in _frames(c, c):
+        s = conv.convert(f, 5.0)
+    hw = s.to_hardware(123.5)
+    assert hw.stamp == 123.5 and math.isnan(hw.input_force) and math.isnan(hw.traction_margin)
+    assert hw.left_wheel_angle == s.left_wheel_angle == pytest.approx(
+        s.left_output_angle / PARAMS.vehicle.wheel_gear_ratio)
+    assert hw.x == s.x > 0.0 and hw.pivot_direction == 0
+    conv.mcu_reset()
+    after = [conv.convert(f, 6.0) for f in _frames(c[:10], c[:10])]
+    assert after[0].left_output_angle == pytest.approx(s.left_output_angle)
+    assert after[0].x == pytest.approx(s.x)
+    assert after[-1].left_output_angle > s.left_output_angle
+
+
 def test_decimator_steady_cadence_and_resync():
-    from mosts_driver.conversion import Decimator
     d = Decimator(0.01)
     hits = [i for i in range(1000) if d.due(100.0 + i * 0.001)]
     assert len(hits) == 100 and all(b - a == 10 for a, b in zip(hits, hits[1:]))
@@ -146,9 +178,9 @@ def test_decimator_steady_cadence_and_resync():
 
 
 def test_pivot_state_latch_publishes_every_edge_once():
-    """The driver decimates pivot_switch/state to 100 Hz; the switch's discrete changes
-    and the end stop must still reach the sequencer, even when they last one frame."""
-    from mosts_driver.conversion import Decimator, PivotStateLatch
+    """The slow topics are decimated (scvt_core.hardware, which the driver feeds with
+    every frame); the switch's discrete changes and the end stop must still reach the
+    sequencer, even when they last one frame."""
     d, latch = Decimator(0.01), PivotStateLatch()
     published = []
     # 1 kHz frames: swing (mode MOVING, motor on +1), one frame at the stop with the end
@@ -170,7 +202,6 @@ def test_pivot_state_latch_publishes_every_edge_once():
 
 
 def test_pivot_state_latch_keeps_an_end_stop_seen_between_publications():
-    from mosts_driver.conversion import PivotStateLatch
     latch = PivotStateLatch()
     latch.observe(1, False, 0, False)
     assert latch.due and latch.take() is False

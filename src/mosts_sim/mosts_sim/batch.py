@@ -7,7 +7,8 @@ the MEASURED motor speed, the wheel rotation fed back on the plan, the switch ha
 :class:`~scvt_core.planning.RunnerConfig` as deployed), :class:`scvt_core.sequencer.
 PivotSequencer` (the runner's switch requests go to it, its direction to the plant's pivot
 switch, its state and its results back to the runner),
-:class:`scvt_core.control.ShiftControlLaw` (eq. 23-28, case A) with the plant's contact
+:class:`scvt_core.control.ShiftLoop` (the shift controller's step: eqs. 23-28, case A, its
+supervisor and delay compensation) with the plant's contact
 forces, and :class:`scvt_core.plant.Plant` (RK4, 1 ms). The runner and the sequencer step
 at ``reference_rate``, the law at ``control_rate`` (its force held in between, the
 reference moved along its derivatives); a command computed from the state at t is applied
@@ -31,7 +32,8 @@ from typing import Optional
 
 import numpy as np
 
-from scvt_core.control import ShiftControlLaw, advance_reference
+from scvt_core.control import CASES, LoopConfig, ShiftLoop
+from scvt_core.control.loop import REFERENCE_REGULATE, REFERENCE_TRACK
 from scvt_core.diffdrive import DiffDriveBaseline
 from scvt_core.energy import integrate_energy
 from scvt_core.interfaces import CONTROL_RATE, REFERENCE_RATE
@@ -39,7 +41,7 @@ from scvt_core.params import MostsParams, ParameterError, load_parameters
 from scvt_core.planning import (Fault, MissionError, MissionResult, MissionRunner,
                                 MotorSpeedPredictor, RunnerConfig, default_missions_dir,
                                 plan_mission)
-from scvt_core.plant import MODE_FORCE, Plant, PlantOptions
+from scvt_core.plant import MODE_FORCE, MODE_HOLD, Plant, PlantOptions
 from scvt_core.sequencer import PivotSequencer, SequencerConfig, SwitchFeedback
 
 __all__ = ['BatchResult', 'run_mission', 'main', 'PAPER_FIGURES']
@@ -172,7 +174,8 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     runner = MissionRunner(plan, runner_config, predictor=pred)
     seq = PivotSequencer(sequencer_config or SequencerConfig(
         current_limit=params.pivot.current_limit))
-    law = ShiftControlLaw(params.scvt, case=case)
+    loop = ShiftLoop(params, LoopConfig(gains=CASES[case], rate=control_rate,
+                                        force_source='state', command_latency=command_delay))
     s = plant.state
     # traces as lists (a list append costs less than a numpy item store), arrays at the end.
     # Time and voltage are not recorded per step: the plant's clock advances by exactly
@@ -186,12 +189,12 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     attempts = 0
     pending = None                  # segment index of the switch the sequencer works on
     commands = deque()              # (plant step from which it applies, kind, value)
-    track, ref, ref_t = False, (0.0, 0.0, 0.0), t0
+    track = False
     out = None
     n_max = int(math.ceil((plan.duration + OVERTIME) / dt))
     wall0 = _time.perf_counter()
     # bound once: the loop runs ~22000 times per mission
-    compute, advance = law.compute, advance_reference
+    on_state, on_reference = loop.on_state, loop.on_reference
     set_pivot, set_shift, step = plant.set_pivot_command, plant.set_shift_command, plant.step
     hypot = math.hypot
     i_app, w_app, th_app = I.append, W.append, TH.append
@@ -226,25 +229,26 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
                 pending = None
             runner.observe_sequencer(t, so.state, so.detail)
             commands.append((k + delay, _PIVOT, so.direction))
-            track, ref_t = out.track, t
-            ref = (out.theta_d, out.theta_dot_d, out.theta_ddot_d)
+            on_reference(t, REFERENCE_TRACK if out.track else REFERENCE_REGULATE,
+                         out.theta_d, out.theta_dot_d, out.theta_ddot_d)
+            track = out.track
         th = s.variator_angle
         if k % ctl_every == 0:
-            if track:
-                th_d, thd_d = advance(ref[0], ref[1], ref[2], t - ref_t)
-                thdd_d = ref[2]
-                err = abs(th - th_d)
+            step_out = on_state(t, 0.0, t, th, s.variator_velocity, s.output_speed_left,
+                                s.output_speed_right, s.input_force, s.output_force)
+            if track and not step_out.hold:
+                err = abs(step_out.tracking_error)
                 if err > max_err:
                     max_err = err
-            else:
-                th_d = thd_d = thdd_d = 0.0
-            force = compute(th, s.variator_velocity, s.input_force, s.output_force,
-                            th_d, thd_d, thdd_d)[0]          # .shifting_force
-            commands.append((k + delay, _SHIFT, force))
+            commands.append((k + delay, _SHIFT, None if step_out.hold
+                             else step_out.shifting_force))
         while commands and commands[0][0] <= k:
             _, kind, value = commands.popleft()
             if kind == _SHIFT:
-                set_shift(MODE_FORCE, value)
+                if value is None:
+                    set_shift(MODE_HOLD)
+                else:
+                    set_shift(MODE_FORCE, value)
             else:
                 set_pivot(value)
         xa, ya = s.x, s.y

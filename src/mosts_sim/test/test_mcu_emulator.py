@@ -1,12 +1,18 @@
-"""MCU emulator core with a fake clock: hello, watchdog bounds, acks, faults."""
+"""MCU emulator core with a fake clock: hello, watchdog bounds, acks, faults; its
+settings file."""
 import math
+import os
 
 import pytest
 
 from mosts_driver import protocol as P
 from mosts_driver.codec import FrameDecoder, FrameEncoder
 from mosts_driver.conversion import Calibration
-from mosts_sim.mcu_emulator import EmulatorOptions, KinematicPlant, McuEmulator, make_plant
+from mosts_sim.mcu.cli import DEFAULTS, load_calibration, load_settings
+from mosts_sim.mcu.emulator import EmulatorOptions, KinematicPlant, McuEmulator, make_plant
+
+CONFIG = os.path.normpath(os.path.join(os.path.dirname(os.path.realpath(__file__)), '..', '..',
+                                       '..', 'config'))
 
 
 def _emu(**kw):
@@ -171,3 +177,26 @@ def test_delay_keeps_order_and_loses_nothing():
             assert seqs == []
     assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
     assert len(seqs) >= 590
+
+
+def test_settings_file_and_overrides(tmp_path):
+    conf = load_settings(os.path.join(CONFIG, 'mcu_emulator.yaml'),
+                         {'port': '/tmp/x', 'boot_delay': None})
+    assert conf['port'] == '/tmp/x' and conf['telemetry_rate'] == 1000.0   # 1 kHz
+    assert set(conf) == set(DEFAULTS)
+    assert load_calibration(os.path.join(CONFIG, 'driver.yaml')) == Calibration()
+    bad = tmp_path / 'bad.yaml'
+    for text, words in (('mcu_emulator: {ros__parameters: {telemetry_rat: 5}}', 'unknown'),
+                        ('mcu_emulator: {ros__parameters: {seed: 1.5}}', 'seed'),
+                        ('mcu_emulator: {ros__parameters: {telemetry_rate: 100000.0}}', 'outside'),
+                        ('mcu_emulator: {ros__parameters: {plant: real}}', 'plant'),
+                        ('other: {}', "no 'mcu_emulator: ros__parameters:'"),
+                        ('mcu_emulator: [', 'not valid YAML')):
+        bad.write_text(text)
+        with pytest.raises(ValueError, match=words):
+            load_settings(str(bad), {})
+    with pytest.raises(ValueError, match='cannot read'):
+        load_settings(str(tmp_path / 'missing.yaml'), {})
+    bad.write_text('driver: {ros__parameters: {calibration: {left_sign: 0.5}}}')
+    with pytest.raises(ValueError, match='left_sign'):
+        load_calibration(str(bad))

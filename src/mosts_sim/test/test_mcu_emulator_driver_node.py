@@ -1,23 +1,23 @@
 """Process level: mosts_driver/driver (lifecycle node) against mcu_emulator over a pty.
 
 Generous timing margins only (shared machine); exact bounds are tested in the pure cores.
-The last test runs the driver node in this process (its own executor) against the
-emulator process and checks that a 50 Hz timer on that executor keeps firing while the
-emulator stalls or is unplugged (issue 6); the p99 jitter is printed, not asserted (the
-figure comes from src/mosts_driver/bench/bench_timer_jitter.py).
+The driver waits for its robot: a missing port, a port that appears later, a silent MCU
+or a protocol mismatch never end its process. The last test runs the driver node in this
+process (its own executor) against the emulator process and checks that a 50 Hz timer on
+that executor keeps firing while the emulator stalls or is unplugged (the driver's port
+I/O runs in a timer of the same executor and never waits); the p99 jitter is printed,
+not asserted (src/mosts_driver/bench/bench_timer_jitter.py gives the figure).
 """
 import math
 import os
 import signal
 import statistics
-import sys
 import tempfile
-import threading
 import time
 
 import pytest
 
-from mosts_testing import NodeProcess, call_service, free_domain_id, wait_until
+from mosts_testing import NodeProcess, call_service, free_domain_id
 
 DOMAIN = free_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
@@ -35,8 +35,9 @@ from scvt_msgs.msg import (MotorState, PivotSwitchCommand, PivotSwitchState, Scv
 from sensor_msgs.msg import JointState  # noqa: E402
 
 from mosts_driver.nodes.driver import MostsDriver  # noqa: E402
-from mosts_sim.mcu_emulator import control_request  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from mosts_sim.mcu import control_request  # noqa: E402
+from scvt_ros.spin import make_executor  # noqa: E402
+from scvt_core import interfaces  # noqa: E402
 from rclpy.parameter import Parameter as RosParameter  # noqa: E402
 
 
@@ -161,10 +162,30 @@ def _driver(tmp, port, *params):
     return NodeProcess('mosts_driver', 'driver', args, domain_id=DOMAIN, log_dir=tmp)
 
 
+def _stats(ctl):
+    return control_request(ctl, {'cmd': 'stats'})['stats']
+
+
+def _diag_since(probe, t0, pred):
+    return [d for d in probe.msgs['diag'] if d[0] >= t0 and pred(*d[1:])]
+
+
+def _publish_until(probe, msg, cond, timeout=5.0, pub=None):
+    """Publish ``msg`` every 50 ms until ``cond()`` (a command is valid for 200 ms)."""
+    pub = pub or probe.shift_pub
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        pub.publish(msg)
+        if probe.spin_until(cond, 0.05):
+            return True
+    return cond()
+
+
 def test_lifecycle_telemetry_faults_and_clean_shutdown(ros, tmp):
     emu, port, ctl = _emulator(tmp)
     drv = _driver(tmp, port)
     probe = Probe(ros)
+    FORCE = ShiftCommand(mode=ShiftCommand.MODE_FORCE, shifting_force=0.2)
     try:
         assert probe.state() == State.PRIMARY_STATE_UNCONFIGURED
         assert probe.transition(Transition.TRANSITION_CONFIGURE)
@@ -179,31 +200,33 @@ def test_lifecycle_telemetry_faults_and_clean_shutdown(ros, tmp):
         assert s.input_speed > 100.0                        # motor spinning up at 12 V
         m = probe.msgs['motor'][-1]
         assert m.armature_voltage == pytest.approx(12.0, abs=0.01)
-        assert probe.msgs['joints'][-1].name == ['input_shaft', 'left_wheel_joint',
-                                                 'right_wheel_joint', 'variator_joint']
+        assert probe.msgs['joints'][-1].name == list(interfaces.JOINT_NAMES)
         od = probe.msgs['odom'][-1]
         assert od.header.frame_id == 'odom' and od.child_frame_id == 'base_link'
+        # stamped with the MCU's sampling time on the host clock: recent, increasing
+        stamps = [x.header.stamp.sec + 1e-9 * x.header.stamp.nanosec
+                  for x in probe.msgs['scvt'][-20:]]
+        assert all(b > a for a, b in zip(stamps, stamps[1:]))
+        assert abs(time.time() - stamps[-1]) < 5.0
 
-        # commands flow: a FORCE command reaches the MCU; NaN is refused -> HOLD
-        probe.shift_pub.publish(ShiftCommand(mode=ShiftCommand.MODE_FORCE, shifting_force=0.2))
-        assert probe.spin_until(lambda: control_request(ctl, {'cmd': 'stats'})['stats']
-                                ['shift_mode'] == 0, 5.0)
-        probe.shift_pub.publish(ShiftCommand(mode=ShiftCommand.MODE_FORCE,
-                                             shifting_force=float('nan')))
-        assert probe.spin_until(lambda: control_request(ctl, {'cmd': 'stats'})['stats']
-                                ['shift_mode'] == 1, 5.0)
+        # commands flow: a FORCE command reaches the MCU; NaN and a force beyond
+        # scvt.shifting_force_max are HOLD on the wire (the MCU never sees them)
+        assert _publish_until(probe, FORCE, lambda: _stats(ctl)['shift_mode'] == 0)
+        for bad in (float('nan'), 100.0):
+            assert _publish_until(probe, ShiftCommand(mode=ShiftCommand.MODE_FORCE,
+                                                      shifting_force=bad),
+                                  lambda: _stats(ctl)['shift_mode'] == 1)
+            st = _stats(ctl)
+            assert st['last_shift'] == {'mode': 1, 'force': 0.0}, st['last_shift']
+            assert st['rx']['rejected'] == 0
+            assert _publish_until(probe, FORCE, lambda: _stats(ctl)['shift_mode'] == 0)
+        assert 'shift command refused, HOLD' in drv.output()
 
         # pivot command reaches the MCU; the pivot motor is stopped when commands stop
-        def pivot_dir():
-            return control_request(ctl, {'cmd': 'stats'})['stats']['pivot_direction']
-        seen = False
-        for _ in range(10):
-            probe.pivot_pub.publish(PivotSwitchCommand(
-                direction=PivotSwitchCommand.DIRECTION_TO_PIVOT))
-            probe.spin(0.05)
-            seen = seen or pivot_dir() == 1
-        assert seen
-        assert probe.spin_until(lambda: pivot_dir() == 0, 5.0)
+        assert _publish_until(probe, PivotSwitchCommand(
+            direction=PivotSwitchCommand.DIRECTION_TO_PIVOT),
+            lambda: _stats(ctl)['pivot_direction'] == 1, pub=probe.pivot_pub)
+        assert probe.spin_until(lambda: _stats(ctl)['pivot_direction'] == 0, 5.0)
 
         # run-time parameter validation: link parameters refused while configured
         r = probe.set_param('port', '/dev/ttyUSB9')
@@ -213,21 +236,22 @@ def test_lifecycle_telemetry_faults_and_clean_shutdown(ros, tmp):
         r = probe.set_param('ack_timeout', 0.4)
         assert r.successful, r.reason
 
-        # stall: diagnostics ERROR, the driver's 50 Hz timer keeps firing
+        # stall: diagnostics ERROR at once, stale data not republished, diagnostics go
+        # on at 1 Hz during the stall (the executor is never held by the port)
         probe.msgs['diag'].clear()
+        t_stall = time.monotonic()
         control_request(ctl, {'cmd': 'stall', 'seconds': 2.0})
-        assert probe.spin_until(lambda: any(lvl == DiagnosticStatus.ERROR and
-                                            v.get('link_state') == 'stale'
-                                            for _, lvl, v, _ in probe.msgs['diag']), 5.0)
+        assert probe.spin_until(lambda: _diag_since(
+            probe, t_stall, lambda lvl, v, _: lvl == DiagnosticStatus.ERROR
+            and v.get('link_state') == 'stale'), 5.0)
         t_err = time.monotonic()
         n_scvt = len(probe.msgs['scvt'])
         probe.spin_until(lambda: time.monotonic() - t_err > 1.0, 2.0)
-        assert len(probe.msgs['scvt']) - n_scvt < 5          # stale data not republished
-        ticks = [int(v['executor_ticks']) for _, _, v, _ in probe.msgs['diag']]
-        assert probe.spin_until(lambda: any(lvl == DiagnosticStatus.OK for _, lvl, _, _
-                                            in probe.msgs['diag'][-1:]), 6.0)
-        ticks = [int(v['executor_ticks']) for _, _, v, _ in probe.msgs['diag']]
-        assert ticks[-1] - ticks[0] >= 20                    # executor alive during the stall
+        assert len(probe.msgs['scvt']) - n_scvt < 5
+        assert probe.spin_until(lambda: probe.msgs['diag'] and
+                                probe.msgs['diag'][-1][1] == DiagnosticStatus.OK, 6.0)
+        during = _diag_since(probe, t_stall, lambda lvl, v, _: v.get('link_state') == 'stale')
+        assert len(during) >= 2, during
 
         # unplug + replug: ERROR, then reconnected
         probe.msgs['diag'].clear()
@@ -238,13 +262,12 @@ def test_lifecycle_telemetry_faults_and_clean_shutdown(ros, tmp):
                                 probe.msgs['diag'][-1][2].get('reconnects') == '1' and
                                 probe.msgs['diag'][-1][1] == DiagnosticStatus.OK, 10.0)
 
-        # deactivate: safe command acknowledged, MCU holds
-        probe.shift_pub.publish(ShiftCommand(mode=ShiftCommand.MODE_FORCE, shifting_force=0.2))
-        probe.spin(0.2)
+        # deactivate: the safe command goes out at once, its ACKs are logged
+        assert _publish_until(probe, FORCE, lambda: _stats(ctl)['shift_mode'] == 0)
         assert probe.transition(Transition.TRANSITION_DEACTIVATE)
-        st = control_request(ctl, {'cmd': 'stats'})['stats']
+        assert drv.wait_for_output('safe command acknowledged', 5.0), drv.output()[-3000:]
+        st = _stats(ctl)
         assert st['shift_mode'] == 1 and st['pivot_direction'] == 0
-        assert 'safe command acknowledged' in drv.output()
         assert probe.transition(Transition.TRANSITION_CLEANUP)
         assert probe.state() == State.PRIMARY_STATE_UNCONFIGURED
 
@@ -261,7 +284,13 @@ def test_lifecycle_telemetry_faults_and_clean_shutdown(ros, tmp):
         assert 'Traceback' not in fh.read()
 
 
-def test_configure_fails_with_reasons(ros, tmp):
+def _link_diag(probe, pred, timeout):
+    """Spin until a driver diagnostics status satisfies pred(level, values, message)."""
+    return probe.spin_until(lambda: any(pred(lvl, v, text)
+                                        for _, lvl, v, text in probe.msgs['diag']), timeout)
+
+
+def test_configure_fails_with_reasons_and_the_process_stays_up(ros, tmp):
     probe = Probe(ros)
     drv = _driver(tmp, os.path.join(tmp, 'no_such_port'))
     emu = None
@@ -269,16 +298,80 @@ def test_configure_fails_with_reasons(ros, tmp):
         assert not probe.transition(Transition.TRANSITION_CONFIGURE)
         assert probe.state() == State.PRIMARY_STATE_UNCONFIGURED
         assert drv.wait_for_output('does not exist', 5.0)
+        assert _link_diag(probe, lambda lvl, v, text: lvl == DiagnosticStatus.ERROR
+                          and 'does not exist' in text
+                          and 'waiting for a configure transition' in text, 5.0)
+        probe.spin(1.5)
+        assert drv.alive()
         drv.stop()
         emu, port, ctl = _emulator(tmp, '--protocol-version', '2')
+        probe.msgs['diag'].clear()
         drv = _driver(tmp, port, 'autostart:=true')
         assert drv.wait_for_output('protocol version mismatch', 20.0), drv.output()
-        assert probe.state() == State.PRIMARY_STATE_UNCONFIGURED
+        # back to unconfigured, the mismatch in diagnostics with the next attempt
+        assert _link_diag(probe, lambda lvl, v, text: lvl == DiagnosticStatus.ERROR
+                          and 'protocol version mismatch' in text
+                          and 'next configure attempt' in text, 10.0)
+        assert probe.spin_until(lambda: probe.state() == State.PRIMARY_STATE_UNCONFIGURED,
+                                10.0)
+        assert probe.msgs['scvt'] == [] and drv.alive()
+        assert _stats(ctl)['rx']['shift'] == 0          # never a command to that MCU
     finally:
         probe.destroy()
         drv.stop()
         if emu:
             emu.stop()
+
+
+def test_autostart_waits_for_a_missing_port_then_telemetry_flows(ros, tmp):
+    """The driver starts before its robot: it stays up, says what it waits for and when
+    it tries again, and publishes once the MCU (started 3 s later) is there."""
+    probe = Probe(ros)
+    port = os.path.join(tmp, 'mcu')
+    drv = _driver(tmp, port, 'autostart:=true')
+    emu = None
+    try:
+        assert _link_diag(probe, lambda lvl, v, text: lvl == DiagnosticStatus.ERROR
+                          and 'does not exist' in text and f'waiting for {port}' in text
+                          and 'next configure attempt in' in text, 15.0)
+        t0 = time.monotonic()
+        probe.spin_until(lambda: time.monotonic() - t0 > 3.0, 4.0)
+        assert drv.alive() and probe.msgs['scvt'] == []
+        emu, port, ctl = _emulator(tmp)
+        assert probe.spin_until(lambda: len(probe.msgs['scvt']) > 20, 30.0), \
+            drv.output()[-3000:]
+        assert probe.state() == State.PRIMARY_STATE_ACTIVE
+        assert _link_diag(probe, lambda lvl, v, text: lvl == DiagnosticStatus.OK
+                          and v.get('link_state') == 'ok', 5.0)
+    finally:
+        probe.destroy()
+        drv.stop()
+        if emu:
+            emu.stop()
+
+
+def test_a_silent_mcu_is_waited_for_and_sigterm_still_ends_the_driver(ros, tmp):
+    """A port whose MCU never says hello: configured, WARN "waiting for the MCU hello on
+    <port>", ERROR after hello_timeout, nothing published, and a clean exit on SIGTERM."""
+    emu, port, ctl = _emulator(tmp, '--boot-delay', '60')
+    probe = Probe(ros)
+    drv = _driver(tmp, port, 'autostart:=true', 'hello_timeout:=8.0')
+    try:
+        assert _link_diag(probe, lambda lvl, v, text: lvl == DiagnosticStatus.WARN
+                          and text == f'waiting for the MCU hello on {port}', 15.0), \
+            probe.msgs['diag']
+        assert _link_diag(probe, lambda lvl, v, text: lvl == DiagnosticStatus.ERROR
+                          and text.startswith(f'waiting for the MCU hello on {port}')
+                          and v.get('link_state') == 'waiting_hello', 15.0)
+        assert probe.state() == State.PRIMARY_STATE_ACTIVE and probe.msgs['scvt'] == []
+        drv.signal(signal.SIGTERM)
+        drv.proc.wait(10)
+        assert drv.proc.returncode == 0, drv.output()
+        assert 'Traceback' not in drv.output()
+    finally:
+        probe.destroy()
+        drv.stop()
+        emu.stop()
 
 
 # ---- a 50 Hz timer in the driver's process while the MCU stalls / is unplugged ----------
@@ -344,20 +437,17 @@ def _pct(sorted_values, q):
 
 
 def test_timer_in_driver_executor_keeps_firing_while_emulator_stalls_or_unplugs(ros, tmp):
-    """Driver node in-process, its executor spun in a thread, plus a 50 Hz timer on it:
+    """Driver node in-process on the executor its main uses, plus a 50 Hz timer on it:
     normal -> emulator stalled (stale, ERROR) -> unplugged (reconnect with backoff) ->
-    normal again. The timer never waits for the port (max gap << 1 s stall), fires about
-    50 times a second throughout, and the driver reports stale / disconnected and
-    recovers (fresh telemetry, reconnects + 1)."""
+    normal again. The driver's port I/O runs in a timer of the same executor, so the
+    timer never waits for the port (max gap << 1 s stall), fires about 50 times a second
+    throughout, and the driver reports stale / disconnected and recovers (fresh
+    telemetry, reconnects + 1)."""
     emu, port, ctl = _emulator(tmp)
-    old_switch = sys.getswitchinterval()
-    sys.setswitchinterval(0.001)            # as driver_node.main() sets it for its process
     node = MostsDriver(parameter_overrides=[
         RosParameter('port', RosParameter.Type.STRING, port),
         RosParameter('min_stale_timeout', RosParameter.Type.DOUBLE, 0.1)])
-    ex = SingleThreadedExecutor()
-    stop = threading.Event()
-    spinner = None
+    ex = make_executor()
     phase = ['startup']
     stamps = {}                               # phase -> timer call times
     diag = []                                 # (receive time, level, values)
@@ -370,12 +460,20 @@ def test_timer_in_driver_executor_keeps_firing_while_emulator_stalls_or_unplugs(
             if st.name == 'mosts_driver: link':
                 diag.append((time.monotonic(), st.level, {kv.key: kv.value for kv in st.values}))
 
-    def spin():
-        while not stop.is_set():
-            ex.spin_once(timeout_sec=0.05)
-
     def wait(cond, timeout):
-        return wait_until(cond, timeout, 0.01)
+        """Spin the driver's executor (this thread) until cond() or timeout."""
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() >= deadline:
+                return False
+            ex.spin_once(timeout_sec=0.01)
+        return True
+
+    def spin_for(seconds):
+        wait(lambda: False, seconds)
+
+    def link():
+        return node.link_snapshot()
 
     def diag_since(t0, level, **values):
         return [d for d in list(diag) if d[0] >= t0 and d[1] == level
@@ -389,71 +487,61 @@ def test_timer_in_driver_executor_keeps_firing_while_emulator_stalls_or_unplugs(
     sub = node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
     durations = {}
     try:
+        ex.add_node(node)
         assert node.trigger_configure().name == 'SUCCESS'
         assert node.trigger_activate().name == 'SUCCESS'
-        worker = node._worker
-        ex.add_node(node)
-        spinner = threading.Thread(target=spin, name='driver_executor', daemon=True)
-        spinner.start()
-        assert wait(lambda: worker.snapshot()['frames_ok'] > 50, 5.0)
-        assert worker.snapshot()['link_state'] == 'ok'
+        assert wait(lambda: link()['frames_ok'] > 50, 5.0)
+        assert link()['link_state'] == 'ok'
 
         # normal, ~1 s
         t0 = begin('normal')
-        time.sleep(1.0)
-        snap = worker.snapshot()
+        spin_for(1.0)
+        snap = link()
         assert snap['link_state'] == 'ok' and snap['reconnects'] == 0
 
         # stalled for 1 s: stale within the stale timeout (generous bound), diagnostics
         # ERROR at once, no frames while stalled, fresh again afterwards
         t1 = begin('stall')
         durations['normal'] = t1 - t0
-        control_request(ctl, {'cmd': 'stall', 'seconds': 1.0})
-        assert wait(lambda: worker.snapshot()['link_state'] == 'stale', 0.5)
+        control_request(ctl, {'cmd': 'stall', 'seconds': 1.0}, reply=False)
+        assert wait(lambda: link()['link_state'] == 'stale', 0.5)
         assert wait(lambda: diag_since(t1, DiagnosticStatus.ERROR, link_state='stale'), 0.5)
-        frames_stalled = worker.snapshot()['frames_ok']
-        time.sleep(max(0.0, t1 + 0.8 - time.monotonic()))
-        assert worker.snapshot()['frames_ok'] == frames_stalled     # nothing arrives
-        assert worker.snapshot()['link_state'] == 'stale'
-        assert wait(lambda: worker.snapshot()['link_state'] == 'ok', 5.0)
-        time.sleep(max(0.0, t1 + 1.2 - time.monotonic()))
+        frames_stalled = link()['frames_ok']
+        spin_for(t1 + 0.8 - time.monotonic())
+        assert link()['frames_ok'] == frames_stalled     # nothing arrives
+        assert link()['link_state'] == 'stale'
+        assert wait(lambda: link()['link_state'] == 'ok', 5.0)
+        spin_for(t1 + 1.2 - time.monotonic())
 
         # unplugged for 0.5 s: disconnected + ERROR, reopened with backoff (50, 100,
         # 200, 400 ms ...) and a fresh hello; the unplug phase lasts until telemetry flows
         t2 = begin('unplug')
         durations['stall'] = t2 - t1
-        control_request(ctl, {'cmd': 'unplug', 'seconds': 0.5})
+        control_request(ctl, {'cmd': 'unplug', 'seconds': 0.5}, reply=False)
         assert wait(lambda: diag_since(t2, DiagnosticStatus.ERROR,
                                        link_state='disconnected'), 1.0)
-        assert wait(lambda: worker.snapshot()['reconnects'] == 1
-                    and worker.snapshot()['link_state'] == 'ok', 5.0)
-        time.sleep(max(0.0, t2 + 1.0 - time.monotonic()))
+        assert wait(lambda: link()['reconnects'] == 1 and link()['link_state'] == 'ok', 5.0)
+        spin_for(t2 + 1.0 - time.monotonic())
 
         # normal again, ~1 s: telemetry fresh (250 Hz), diagnostics OK with reconnects 1
         t3 = begin('recovered')
         durations['unplug'] = t3 - t2
-        frames = worker.snapshot()['frames_ok']
-        time.sleep(1.0)
-        assert worker.snapshot()['frames_ok'] - frames > 0.5 * 250
+        frames = link()['frames_ok']
+        spin_for(1.0)
+        assert link()['frames_ok'] - frames > 0.5 * 250
         assert wait(lambda: diag_since(t3, DiagnosticStatus.OK, link_state='ok',
                                        reconnects='1'), 3.0)
         durations['recovered'] = time.monotonic() - t3
         phase[0] = 'end'
-        snap = worker.snapshot()
+        snap = link()
         assert snap['link_state'] == 'ok'
         assert snap['reconnects'] == 1 and snap['disconnects'] == 1
-        assert snap['callback_errors'] == 0, snap['last_callback_error']
     finally:
-        stop.set()
-        if spinner is not None:
-            spinner.join(5.0)
-        ex.shutdown(timeout_sec=1.0)
+        ex.shutdown()
         node.destroy_timer(timer)
         node.destroy_subscription(sub)
         node.destroy_node()
-        sys.setswitchinterval(old_switch)
         emu.stop()
-    assert spinner is not None and not spinner.is_alive()
 
     print('\n50 Hz timer in the driver executor (250 Hz telemetry); target p99 < 5 ms:')
     for name in ('normal', 'stall', 'unplug', 'recovered'):

@@ -111,9 +111,16 @@ class TelemetrySchedule:
         self._latch = PivotStateLatch()
 
     def observe(self, s: HardwareSample) -> tuple:
+        return self.decide(s.stamp, s.pivot_mode, s.pivot_motor_on, s.pivot_direction,
+                           s.end_stop)
+
+    def decide(self, stamp: float, mode: int, motor_on: bool, direction: int,
+               end_stop: bool) -> tuple:
+        """:meth:`observe` from the few fields it needs (a plant step need not build a
+        sample unless something is due)."""
         latch = self._latch
-        latch.observe(s.pivot_mode, s.pivot_motor_on, s.pivot_direction, s.end_stop)
-        slow = self._slow.due(s.stamp)
+        latch.observe(mode, motor_on, direction, end_stop)
+        slow = self._slow.due(stamp)
         if slow or latch.due:
             return slow, True, latch.take()
         return False, False, False

@@ -148,8 +148,9 @@ PIVOT_SWITCH_COMMAND = Topic('pivot_switch/command', 'scvt_msgs/msg/PivotSwitchC
 SHIFT_REFERENCE = Topic('scvt/shift_reference', 'scvt_msgs/msg/ShiftReference', RELIABLE,
                         f'{REFERENCE_RATE:g} Hz while planning', 'variator_planner',
                         ('shift_controller', 'recorder'))
-CONTROLLER_STATUS = Topic('status', 'scvt_msgs/msg/ShiftControllerStatus', SENSOR, _CTRL,
-                          'shift_controller', ('recorder',), owner='shift_controller')
+CONTROLLER_STATUS = Topic('status', 'scvt_msgs/msg/ShiftControllerStatus', SENSOR,
+                          f'{_SLOW} and at each change of state', 'shift_controller',
+                          ('recorder',), owner='shift_controller')
 MISSION_STATE = Topic('mission/state', 'scvt_msgs/msg/MissionState', LATCHED,
                       '10 Hz and at each change', 'variator_planner', ('recorder', 'user'))
 SEQUENCER_STATE = Topic('state', 'scvt_msgs/msg/PivotState', LATCHED,

@@ -230,14 +230,16 @@ def sweep(p: ScvtParams, input_speed: float, thetas, form: str = 'polar') -> dic
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='spin_loss', description='Spin loss of the S-CVT (Fig. 8 analogue).')
+    ap = argparse.ArgumentParser(
+        prog='spin_loss',
+        description='Spin loss of the S-CVT (Fig. 8 analogue; its figure: mosts_analysis '
+                    'plot_spin_loss).')
     ap.add_argument('--params', default=None, help='parameter file (default config/mosts.yaml)')
     ap.add_argument('--input-speed-rpm', type=float, default=3000.0)
     ap.add_argument('--form', choices=FORMS, default='polar')
     ap.add_argument('--theta-max-deg', type=float, default=60.0)
     ap.add_argument('--points', type=int, default=61)
     ap.add_argument('--mu-kinetic', type=float, default=None, help='override scvt.mu_kinetic')
-    ap.add_argument('--png', default=None, help='write the Fig. 8 analogue to this PNG')
     ap.add_argument('--json', action='store_true')
     a = ap.parse_args(argv)
     try:
@@ -267,23 +269,6 @@ def main(argv=None) -> int:
         print(f'total max {res["total_max"]:.4f} Nm, mean {res["total_mean"]:.4f} Nm '
               f'({res["mean_over_static_percent"]:.2f} % of {res["static_friction_torque"]:.3f} Nm)'
               '   paper: ~0.076 max, 0.072 mean, 3.67 %')
-    if a.png:
-        import matplotlib
-        matplotlib.use('Agg')
-        import matplotlib.pyplot as plt
-        deg = np.degrees(thetas)
-        fig, ax = plt.subplots(figsize=(6, 4))
-        for k in CONTACTS:
-            ax.plot(deg, [2 * r[k] for r in res['rows']], label=f'{k} (x2)')
-        ax.plot(deg, [r['total'] for r in res['rows']], 'k', lw=2, label='total (6 contacts)')
-        ax.set_xlabel('variator angle [deg]')
-        ax.set_ylabel('spin moment [Nm]')
-        ax.set_title(f'S-CVT spin loss at {a.input_speed_rpm:.0f} rpm ({a.form})')
-        ax.grid(True)
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(a.png, dpi=120)
-        print(f'wrote {a.png}', file=sys.stderr)
     return 0
 
 

@@ -110,13 +110,14 @@ def lagging_drive(rig, slip=0.9, tau=0.08, n=6000, dt=1e-3):
 
 
 def fly_mission(rig, tau=0.08, dt=1e-3, n=40000, speeds_only=False, nudge=None,
-                dead_band=0.0, on_switch=ok, stuck=None, slip=1.0):
+                dead_band=0.0, on_switch=ok, stuck=None, slip=1.0, creep=0.0):
     """The whole plan through a drive with a first-order lag `tau`: both wheels turn
     with the reference wheel in drive mode, opposite in pivot mode. `nudge(o)` at a
     switch request may return a pivot-coordinate offset added to the wheels then (the
     wheels creeping after the request). Reference speeds below `dead_band` [rad/s] do not
     move the wheels; `stuck(rig, drive coordinate)` True holds them where they are; they
-    make `slip` of the reference.
+    make `slip` of the reference; in a switch period the output shafts turn at `creep`
+    [rad/s] at least (a variator that does not reach neutral).
     Returns the final (drive, pivot) coordinates, the runner's closed_run records and the
     last output."""
     st = {'w': 0.0, 'l': 0.0, 'r': 0.0}
@@ -139,6 +140,8 @@ def fly_mission(rig, tau=0.08, dt=1e-3, n=40000, speeds_only=False, nudge=None,
         st['w'] += dt / tau * (cmd - st['w'])
         if stuck is not None and stuck(rig, 0.5 * (st['l'] + st['r'])):
             st['w'] = 0.0
+        if creep and o.segment_type.is_switch:
+            st['w'] = max(st['w'], creep / G)
         sl = -1.0 if o.mode == Mode.PIVOT else 1.0
         st['l'] += sl * st['w'] * dt
         st['r'] += st['w'] * dt

@@ -71,14 +71,14 @@ def drive(plant, rec, steps, theta_d=None, force=None, pivot=None, dt=None):
 
 
 def _hold(p, rec):
-    plant = Plant(p, PlantOptions())
+    plant = Plant(p, PlantOptions(force_model='contact'))
     plant.reset(variator_angle=0.1)
     rec(plant)
     drive(plant, rec, 400)
 
 
 def _watchdog(p, rec):
-    plant = Plant(p, PlantOptions())
+    plant = Plant(p, PlantOptions(force_model='contact'))
     plant.reset(variator_angle=0.05)
     rec(plant)
     plant.set_shift_command(MODE_FORCE, 0.5)
@@ -102,7 +102,7 @@ def _watchdog(p, rec):
 
 
 def _slip(p, rec):
-    plant = Plant(p, PlantOptions())
+    plant = Plant(p, PlantOptions(force_model='contact'))
     plant.reset(variator_angle=0.0)
     rec(plant)
     drive(plant, rec, 400, theta_d=math.radians(20))   # a fast shift slips the output
@@ -111,7 +111,7 @@ def _slip(p, rec):
 
 
 def _angle_limits(p, rec):
-    plant = Plant(p, PlantOptions())
+    plant = Plant(p, PlantOptions(force_model='contact'))
     plant.reset(variator_angle=0.8)
     rec(plant)
     drive(plant, rec, 300, force=5.0)
@@ -120,7 +120,7 @@ def _angle_limits(p, rec):
 
 
 def _pivot(p, rec, traction_limit):
-    plant = Plant(p, PlantOptions(traction_limit=traction_limit))
+    plant = Plant(p, PlantOptions(force_model='contact', traction_limit=traction_limit))
     plant.reset(variator_angle=0.04)
     rec(plant)
     drive(plant, rec, 300, theta_d=0.04)
@@ -140,7 +140,7 @@ def _pivot_stick(p, rec):
 
 
 def _losses(p, rec):
-    plant = Plant(p, PlantOptions(losses=True))
+    plant = Plant(p, PlantOptions(force_model='contact', losses=True))
     plant.reset(variator_angle=0.02)
     rec(plant)
     drive(plant, rec, 600, theta_d=math.radians(6))
@@ -150,7 +150,7 @@ def _losses(p, rec):
 
 def _grade(p, rec):
     climb = p.replace(vehicle={'road_grade': math.radians(10)})
-    plant = Plant(climb, PlantOptions())
+    plant = Plant(climb, PlantOptions(force_model='contact'))
     rec(plant)
     drive(plant, rec, 800, theta_d=math.radians(5))
     drive(plant, rec, 400, theta_d=math.radians(1))
@@ -170,7 +170,7 @@ def _paper_forces(p, rec):
 
 def _spin_axis(p, rec):
     friction = p.replace(motor={'friction_torque': 0.01})
-    plant = Plant(friction, PlantOptions(losses=True, spin_form='axis'))
+    plant = Plant(friction, PlantOptions(force_model='contact', losses=True, spin_form='axis'))
     plant.reset(variator_angle=-0.05)
     rec(plant)
     drive(plant, rec, 500, theta_d=0.1)
@@ -179,7 +179,7 @@ def _spin_axis(p, rec):
 
 def _rolling(p, rec):
     friction = p.replace(motor={'friction_torque': 0.02})
-    plant = Plant(friction, PlantOptions(load_model='rolling', losses=True, spin_loss=False))
+    plant = Plant(friction, PlantOptions(force_model='contact', load_model='rolling', losses=True, spin_loss=False))
     plant.reset(variator_angle=0.03)
     rec(plant)
     drive(plant, rec, 600, theta_d=0.08)
@@ -187,7 +187,7 @@ def _rolling(p, rec):
 
 
 def _voltage_state(p, rec):
-    plant = Plant(p, PlantOptions())
+    plant = Plant(p, PlantOptions(force_model='contact'))
     rec(plant)
     drive(plant, rec, 300, theta_d=0.05)
     plant.set_voltage(9.0)
@@ -208,7 +208,7 @@ def _voltage_state(p, rec):
 
 
 def _half_ms(p, rec):
-    plant = Plant(p, PlantOptions(step=5e-4, losses=True))
+    plant = Plant(p, PlantOptions(force_model='contact', step=5e-4, losses=True))
     plant.reset(variator_angle=0.01)
     rec(plant)
     drive(plant, rec, 1200, theta_d=0.06)
@@ -218,14 +218,14 @@ def _half_ms(p, rec):
 
 
 def _noise(p, rec):
-    plant = Plant(p, PlantOptions(current_noise=0.1, voltage_noise=0.05, angle_noise=1e-3,
+    plant = Plant(p, PlantOptions(force_model='contact', current_noise=0.1, voltage_noise=0.05, angle_noise=1e-3,
                                   pivot_current_noise=0.02, seed=7))
     rec(plant)
     drive(plant, rec, 400, theta_d=0.03, pivot=DIRECTION_TO_PIVOT)
 
 
 def _initial_options(p, rec):
-    plant = Plant(p, PlantOptions(initial_variator_angle=0.1, initial_motor_speed=500.0,
+    plant = Plant(p, PlantOptions(force_model='contact', initial_variator_angle=0.1, initial_motor_speed=500.0,
                                   initial_pivot_mode=PIVOT_PIVOT, voltage=10.0,
                                   traction_limit=False, command_timeout=0.05,
                                   pivot_command_timeout=0.1, pivot_current_tau=0.01,
@@ -405,7 +405,7 @@ def test_reference_detects_a_change(reference, ref_params):
     """A plant that differs in the last bit of one option gives other records."""
     rec = Recorder(reference['state_fields'], reference['sensor_fields'])
     volts = math.nextafter(ref_params.motor.rated_voltage, math.inf)
-    plant = Plant(ref_params, PlantOptions(voltage=volts))
+    plant = Plant(ref_params, PlantOptions(force_model='contact', voltage=volts))
     plant.reset(variator_angle=0.1)
     rec(plant)
     drive(plant, rec, 400)

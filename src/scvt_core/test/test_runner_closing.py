@@ -73,13 +73,13 @@ def test_rotation_feedback_from_output_speeds_alone(plan):
 def test_closing_integral_gets_through_a_dead_band(plan):
     """Reference wheel speeds below 0.15 rad/s do not move the wheels (as one count of the
     variator-angle sensor on the robot): the proportional correction alone stalls up to
-    0.075 rad off the plan, beyond the 0.05 rad tolerance, and the first switch is never requested
-    (the run fails STALLED); with the integral it is, and the mission completes."""
+    0.075 rad off the plan, beyond the 0.05 rad tolerance, so each switch is asked for only
+    after its closing bound, with the residual left over; with the integral the runs
+    close within tolerance."""
     kw = dict(position_gain=2.0, switch_speed=0.5, position_tolerance=0.05)
     _, closed, o = fly_mission(RunnerRig(plan, **kw), dead_band=0.15)
-    assert o.finished and o.result == MissionResult.FAILED and o.fault == Fault.STALLED
-    assert 'run 1 not closed: residual' in o.message, o.message
-    assert closed == []
+    assert o.finished and o.result == MissionResult.SUCCEEDED, o.message
+    assert len(closed) == 4 and max(abs(c.residual) for c in closed) > 0.05
     (drive, pivot), closed, o = fly_mission(RunnerRig(plan, closing_integral_gain=1.0, **kw),
                                              dead_band=0.15)
     assert o.finished and o.result == MissionResult.SUCCEEDED, o.message
@@ -212,27 +212,36 @@ def _stuck_short_of_run_1(plan, short, free_at=None):
     end and stay there (until `free_at` [s], if given)."""
     end = plan.segments[0].wheel_angle - short
     rig = RunnerRig(plan, **CLOSING)
-    _, _, o = fly_mission(rig, n=30000, stuck=lambda r, d: d >= end and (
+    _, closed, o = fly_mission(rig, n=30000, stuck=lambda r, d: d >= end and (
         free_at is None or r.now < free_at))
-    return rig, o
+    return rig, o, closed
 
 
 @pytest.mark.parametrize('short', [1.0, 20.0])
-def test_a_run_that_cannot_close_fails_stalled_after_its_bound(plan, short):
-    """The wheels do not move `short` rad before the end of run 1: the mission fails
-    STALLED once the plan clock has waited at the end of the switch period for
-    3 |e| / (0.25 peak) + 1.5 s: 1.9 s for 1 rad, 9.8 s for 20 rad (not a fixed time)."""
-    rig, o = _stuck_short_of_run_1(plan, short)
-    assert o.finished and o.result == MissionResult.FAILED and o.fault == Fault.STALLED
-    residual = rig.r.position_error
-    assert residual == pytest.approx(short, abs=0.05)
+def test_a_run_that_cannot_close_switches_after_its_bound(plan, short):
+    """The wheels do not move `short` rad before the end of run 1: once the plan clock
+    has waited at the end of the switch period for 3 |e| / (0.25 peak) + 1.5 s (1.9 s for
+    1 rad, 9.8 s for 20 rad: not a fixed time) the switch is asked for with the residual
+    left over (the wheels are at rest): late, not failed."""
+    rig, o, closed = _stuck_short_of_run_1(plan, short)
     lim = 0.25 * plan.segments[0].peak_wheel_speed
-    bound = 3.0 * abs(residual) / lim + 1.5
+    bound = 3.0 * short / lim + 1.5
     assert bound == pytest.approx({1.0: 1.91, 20.0: 9.77}[short], abs=0.02)
-    first = next(x for x in rig.outs if x.fault == Fault.STALLED)
-    assert first.phase == Phase.STOPPING
-    assert first.elapsed == pytest.approx(plan.segments[1].t_end + bound, abs=3e-3)
-    assert f'residual {residual:+.3f} rad' in o.message and 'run 1 not closed' in o.message
+    asked = next(x for x in rig.outs if x.switch_request)
+    assert asked.elapsed == pytest.approx(plan.segments[1].t_end + bound, abs=0.1)
+    assert closed[0].segment_index == 0
+    assert closed[0].residual == pytest.approx(short, abs=0.05)
+    assert o.fault != Fault.STALLED
+
+
+def test_wheels_that_do_not_come_to_rest_fail_stalled(plan):
+    """Wheels that keep turning faster than switch_speed in the switch period after a
+    run (a variator that cannot reach neutral) fail STALLED after twice the closing
+    bound, and the message says so."""
+    rig = RunnerRig(plan, **CLOSING)
+    _, _, o = fly_mission(rig, n=30000, creep=2.0)
+    assert o.finished and o.result == MissionResult.FAILED and o.fault == Fault.STALLED
+    assert 'do not come to rest' in o.message, o.message
     assert not rig.requests()
     assert not o.track and o.theta_d == 0.0
 

@@ -75,10 +75,9 @@ def test_input_loss_torque(p):
     assert t * 700.0 == pytest.approx(sl.spin_power(0.1, 700.0, p))
 
 
-def test_cli(tmp_path, capsys):
-    png = tmp_path / 'fig8.png'
-    assert sl.main(['--png', str(png), '--points', '7']) == 0
-    assert png.stat().st_size > 1000
+def test_cli(capsys):
+    """The table and the JSON (the figure is mosts_analysis' plot_spin_loss)."""
+    assert sl.main(['--points', '7']) == 0
     assert 'total max' in capsys.readouterr().out
     assert sl.main(['--json', '--points', '3', '--form', 'axis']) == 0
     d = json.loads(capsys.readouterr().out)

@@ -72,12 +72,28 @@ class HardwarePublisher:
 
     def observe(self, s: HardwareSample) -> None:
         """The slow topics this sample is due for (no scvt/state, motor/state)."""
-        slow, pivot, end_stop = self.schedule.observe(s)
+        self.publish_slow(s, self.schedule.observe(s))
+
+    def due(self, stamp: float, mode: int, motor_on: bool, direction: int,
+            end_stop: bool) -> tuple | None:
+        """What :meth:`observe` would publish for a sample with these fields, or None:
+        then no sample needs building (:meth:`publish_slow` takes the answer)."""
+        decision = self.schedule.decide(stamp, mode, motor_on, direction, end_stop)
+        return decision if decision[0] or decision[1] else None
+
+    def publish_slow(self, s: HardwareSample, decision: tuple) -> None:
+        """The slow topics of a sample, as :meth:`due` or the schedule decided."""
+        slow, pivot, end_stop = decision
         if pivot or slow:
             self._publish_slow(s, slow, pivot, end_stop)
 
     def publish(self, s: HardwareSample) -> None:
         """scvt/state and motor/state of this sample, and the slow topics it is due for."""
+        self.publish_fast(s)
+        self.observe(s)
+
+    def publish_fast(self, s: HardwareSample) -> None:
+        """scvt/state and motor/state of this sample only."""
         stamp = stamp_msg(s.stamp)
         a = self._scvt_msg
         a.header.stamp = stamp
@@ -98,7 +114,6 @@ class HardwarePublisher:
         b.speed = s.input_speed
         self._motor.publish(b)
         self.fast_published += 1
-        self.observe(s)
 
     def _publish_slow(self, s: HardwareSample, slow: bool, pivot: bool,
                       end_stop: bool) -> None:

@@ -3,11 +3,15 @@ on Ctrl-C or SIGTERM.
 
 As ``demo_nodes_py``'s mains, with two differences. rclpy's own signal handler shuts the
 context down from the signal, after which a node can no longer end its goals or send a
-last safe command; here a signal only sets a flag, and the spin loop checks it at least
-every ``poll`` seconds. Then the node's ``safe_stop()`` (if it has one) ends its goals and
-commands the safe state while the executor still runs, at most ``goal_timeout`` seconds
-(``stopped()`` tells when it is done), and only then is the node destroyed and the
-context shut down.
+last safe command; here a signal completes a future the executor spins until (and wakes
+it). Then the node's ``safe_stop()`` (if it has one) ends its goals and commands the safe
+state while the executor still runs, at most ``goal_timeout`` seconds (``stopped()``
+tells when it is done), and only then is the node destroyed and the context shut down.
+The executor spins until that future, with a finite timeout, never in a loop of
+``spin_once``: while a coroutine awaits (an action goal), rclpy 7.1's EventsExecutor
+returns from ``spin_once`` at once, a busy loop (ros2/rclpy#1405, fixed by
+ros2/rclpy#1469 after Jazzy's 7.1.6), and without a timeout its
+``spin_until_future_complete`` does not notice the future complete.
 
 The executor is rclpy's EventsExecutor (rclpy.experimental, Jazzy's rclpy >= 7.1.4:
 its wait set, timers and dispatch in C++), else the SingleThreadedExecutor. Every callback
@@ -24,7 +28,6 @@ from __future__ import annotations
 import faulthandler
 import signal
 import sys
-import threading
 import time
 from typing import Callable, Mapping
 
@@ -32,6 +35,7 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 __all__ = ['run_node', 'make_executor', 'STARTUP_ERRORS']
 
@@ -61,23 +65,29 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
     signal).
     """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
-    stop = threading.Event()
+    stop = Future()
+    executor = None
 
     def _on_signal(_signum, _frame):
-        stop.set()
+        if not stop.done():
+            stop.set_result(True)
+        if executor is not None:
+            executor.wake()
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = executor = None
+    node = None
     rc = 0
     try:
         node = node_factory()
         executor = make_executor()
         executor.add_node(node)
+        # the signal handler runs between two callbacks: a timer makes sure there is one
+        node.create_timer(poll, lambda: None)
         if before_spin is not None:
             before_spin(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=poll)
+        while not stop.done() and rclpy.ok():
+            executor.spin_until_future_complete(stop, timeout_sec=1.0)
         if rclpy.ok():
             _safe_stop(node, executor, goal_timeout)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -108,10 +118,16 @@ def _safe_stop(node, executor, timeout: float) -> None:
         return
     safe_stop()
     stopped = getattr(node, 'stopped', lambda: True)
-    deadline = time.monotonic() + timeout
-    while not stopped() and time.monotonic() < deadline and rclpy.ok():
-        executor.spin_once(timeout_sec=0.02)
-    # the action server sends a result after the goal's coroutine returned
-    settle = time.monotonic() + 0.1
-    while time.monotonic() < settle and rclpy.ok():
-        executor.spin_once(timeout_sec=0.02)
+    done, started, settled = Future(), time.monotonic(), []
+
+    def check():
+        now = time.monotonic()
+        if done.done() or not (stopped() or now - started >= timeout):
+            return
+        # the action server sends a result after the goal's coroutine returned: 0.1 s more
+        settled.append(now)
+        if now - settled[0] >= 0.1:
+            done.set_result(True)
+    timer = node.create_timer(0.02, check)
+    executor.spin_until_future_complete(done, timeout_sec=timeout + 0.5)
+    node.destroy_timer(timer)

@@ -67,7 +67,9 @@ class BagDecoder:
             except Exception as exc:  # noqa: BLE001
                 self.skipped[name] = str(exc).splitlines()[0] if str(exc) else repr(exc)
 
-    def _store_for(self, topic):
+    def store_for(self, topic):
+        """The typestore that knows the type of ``topic`` (the bag's definitions, else
+        Jazzy + scvt_msgs); KeyError if none does."""
         if topic in self._known:
             return self._known[topic]
         rt = self.bag.topics[topic]
@@ -86,7 +88,7 @@ class BagDecoder:
         rt = self.bag.topics[topic]
         if topic in self.skipped:
             raise KeyError(f'{topic}: {self.skipped[topic]}')
-        store = self._store_for(topic)
+        store = self.store_for(topic)
         log_time = rt.log_times()
         note = ''
         if not generic and rt.count:
@@ -126,8 +128,12 @@ def _columns(rec, names, want):
         if pth not in names:
             raise fastcdr.LayoutError(f'field {pth} not in the fixed layout')
         col = rec[pth]
-        cols[pth] = (np.char.decode(col, 'utf8', 'replace').astype(object)
-                     if col.dtype.kind == 'S' else np.array(col))
+        if col.dtype.kind == 'S':
+            # strings repeat (frame ids, joint names, labels): each is decoded once
+            uniq, inv = np.unique(np.asarray(col), return_inverse=True)
+            cols[pth] = np.char.decode(uniq, 'utf8', 'replace').astype(object)[inv.reshape(-1)]
+        else:
+            cols[pth] = np.array(col)
     return cols
 
 

@@ -69,7 +69,7 @@ def salvage(bag_path, out_path=None, storage: str | None = None,
                 issues.append(f'{name}: offered_qos_profiles unreadable; written empty')
             try:
                 if rt.schema_data and name not in decoder.skipped:
-                    store = decoder._store_for(name)
+                    store = decoder.store_for(name)
                     digest = rt.type_description_hash or store.hash_rihs01(rt.msgtype)
                     conns[name] = w.add_connection(name, rt.msgtype, msgdef=rt.schema_data,
                                                    rihs01=digest, offered_qos_profiles=qos)
@@ -80,7 +80,7 @@ def salvage(bag_path, out_path=None, storage: str | None = None,
                         rihs01=rt.type_description_hash or 'RIHS01_' + '0' * 64,
                         offered_qos_profiles=qos)
                 else:
-                    store = decoder._store_for(name)
+                    store = decoder.store_for(name)
                     conns[name] = w.add_connection(name, rt.msgtype, typestore=store,
                                                    offered_qos_profiles=qos)
             except Exception as exc:  # noqa: BLE001

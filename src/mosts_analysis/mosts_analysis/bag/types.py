@@ -31,7 +31,7 @@ def scvt_msg_dir() -> Path:
     roots = []
     if os.environ.get('MOSTS_ROOT'):
         roots.append(Path(os.environ['MOSTS_ROOT']) / 'src' / 'scvt_msgs' / 'msg')
-    roots.append(here.parents[3] / 'scvt_msgs' / 'msg')       # src/scvt_control/scvt_control/bag
+    roots.append(here.parents[3] / 'scvt_msgs' / 'msg')       # src/<pkg>/<pkg>/bag -> src
     roots.extend(d / 'msg' for d in _candidate_share_dirs('scvt_msgs'))
     for d in roots:
         if d.is_dir() and any(d.glob('*.msg')):

@@ -18,10 +18,9 @@ import sys
 
 import numpy as np
 
-from scvt_core.mission import MissionError, default_missions_dir, load_mission
 from scvt_core.motor import rad_s_to_rpm
 from scvt_core.params import ParameterError, load_parameters
-from scvt_core.planner import plan_mission
+from scvt_core.planning import MissionError, default_missions_dir, load_mission, plan_mission
 
 
 def plan_figures(plan, out_dir: str) -> list:

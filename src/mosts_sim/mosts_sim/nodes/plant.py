@@ -56,7 +56,9 @@ NODE_PARAMETERS = {
     'spin_form': Param('polar', "spin moment form: 'polar' or 'axis'", choices=spin_loss.FORMS),
     'load_model': Param('paper', "wheel load: 'paper' (constant) or 'rolling'",
                         choices=vehicle.LOAD_MODELS),
-    'force_model': Param('contact', "F_i, F_o of eq. 3 (scvt_core.plant)", choices=FORCE_MODELS),
+    'force_model': Param(PlantOptions.force_model, "F_i, F_o of eq. 3: 'paper' (given forces:"
+                         " the open loop is the saddle of eq. 14) or 'contact' (scvt_core.plant)",
+                         choices=FORCE_MODELS),
     'voltage': Param(-1.0, 'armature voltage [V]; < 0: motor.rated_voltage', (-1.0, 48.0)),
     'command_timeout': Param(0.2, 'HOLD when no shift command for this long [s, sim]',
                              (0.001, 10.0)),
@@ -217,8 +219,11 @@ class PlantNode(Node):
     def _step(self) -> float:
         plant = self.plant
         s = plant.step()
-        self._last = s
-        self._hw.observe(plant.hardware_sample(self._clock_of(s.t)))
+        d = s.pivot_motor_direction
+        stamp = self._clock_of(s.t)
+        due = self._hw.due(stamp, s.pivot_mode, d != 0, d, s.end_stop)
+        if due is not None:
+            self._hw.publish_slow(plant.hardware_sample(stamp), due)
         return s.t
 
     def _tick(self) -> None:
@@ -227,7 +232,7 @@ class PlantNode(Node):
             n = self._stepper.advance(plant.state.t, plant.options.step, time.monotonic(),
                                       self._step)
             if n:
-                self._hw.publish(plant.hardware_sample(self._clock_of(plant.state.t)))
+                self._hw.publish_fast(plant.hardware_sample(self._clock_of(plant.state.t)))
         if self._clock_pub is not None:
             self._clock_pub.publish(ClockMsg(clock=stamp_msg(plant.state.t)))
 

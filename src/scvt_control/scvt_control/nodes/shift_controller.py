@@ -46,6 +46,8 @@ NODE_PARAMETERS = {
                           choices=FORCE_SOURCES),
     'delay_compensation': Param(True, 'predict state and reference over the state\'s age and '
                                 'half a period'),
+    'command_latency': Param(0.001, 'expected time from a decision to the hardware taking the '
+                             'command [s], predicted over with delay_compensation', (0.0, 0.05)),
     'angle_margin': Param(0.0, 'keep the reference this far inside the variator range [rad]',
                           (0.0, 0.5)),
     'estimator.accel_filter_tau': Param(0.005, 'time constant of the force estimate\'s speed '
@@ -56,6 +58,9 @@ NODE_PARAMETERS = {
                               "or 'measured'", choices=ESTIMATOR_METHODS),
     'estimator.load_model': Param('paper', "vehicle load model of the output force: 'paper' "
                                   "or 'rolling'", choices=('paper', 'rolling')),
+    'status_rate': Param(graph.SLOW_RATE, 'rate of ~/status [Hz] (also at each change of '
+                         'state); the diagnostics carry each period\'s peak tracking error',
+                         (1.0, 5000.0)),
     'diagnostics_period': Param(1.0, 'period of /diagnostics [s]', (0.1, 60.0),
                                 read_only=True),
     'log_throttle': Param(1.0, 'minimum interval between repeated warnings [s]', (0.0, 60.0)),
@@ -67,7 +72,8 @@ def _config(v: dict) -> LoopConfig:
         gains=Gains(float(v['k1']), float(v['k2'])), rate=float(v['rate']),
         state_timeout=float(v['state_timeout']), reference_timeout=float(v['reference_timeout']),
         force_timeout=float(v['force_timeout']), force_source=v['force_source'],
-        delay_compensation=bool(v['delay_compensation']), angle_margin=float(v['angle_margin']),
+        delay_compensation=bool(v['delay_compensation']),
+        command_latency=float(v['command_latency']), angle_margin=float(v['angle_margin']),
         accel_filter_tau=float(v['estimator.accel_filter_tau']),
         motor_friction=bool(v['estimator.motor_friction']),
         estimator_method=v['estimator.method'], load_model=v['estimator.load_model'])
@@ -87,6 +93,8 @@ class ShiftController(Node):
         v.update({n: self.get_parameter(n).value for n in self._table})
         self._loop = ShiftLoop(self._physical(v), _config(v))
         self._throttle = float(v['log_throttle'])
+        self._status_every = max(1, round(float(v['rate']) / float(v['status_rate'])))
+        self._steps, self._last_status_state = 0, None
         watch(self, self._table, self._reconfigure)
 
         self._cmd_pub = self.create_publisher(ShiftCommand, graph.SHIFT_COMMAND.name,
@@ -121,6 +129,7 @@ class ShiftController(Node):
         except ValueError as exc:
             return str(exc)
         self._throttle = float(v['log_throttle'])
+        self._status_every = max(1, round(float(v['rate']) / float(v['status_rate'])))
         return None
 
     # -- callbacks ------------------------------------------------------------------------
@@ -172,6 +181,10 @@ class ShiftController(Node):
         cmd.mode = ShiftCommand.MODE_HOLD if out.hold else ShiftCommand.MODE_FORCE
         cmd.shifting_force = out.shifting_force
         self._cmd_pub.publish(cmd)
+        self._steps += 1
+        if self._steps % self._status_every and out.state == self._last_status_state:
+            return
+        self._last_status_state = out.state
         s = ShiftControllerStatus()
         s.header.stamp = stamp
         s.state = int(out.state)

@@ -12,10 +12,13 @@ Times: ``now`` is the node's steady clock (staleness of arrivals, the loop perio
 ROS time), so a feed that arrives late is as stale as one that stopped
 (:func:`scvt_core.control.supervisor.sample_time`).
 
-Delay compensation: the command acts from when the hardware takes it until the next
-one, about half a period later on average, and the state it answers is already
-``age`` old: with ``delay_compensation`` the law predicts state and reference that far
-ahead (``ShiftControlLaw.lookahead``), at most two periods.
+Delay compensation: the state a command answers is already ``age`` old when the step
+runs, the command needs ``command_latency`` to reach the hardware, and it acts from then
+until the next one, half a period on average: with ``delay_compensation`` the law
+predicts state and reference that far ahead (``ShiftControlLaw.lookahead``), at most
+two periods. The paper force model's open-loop saddle (eq. 14) reaches about 56 1/s in
+the paper mission, so a delay left uncompensated costs stability, not only accuracy
+(docs/architecture.md).
 """
 from __future__ import annotations
 
@@ -45,6 +48,7 @@ class LoopConfig:
     force_timeout: float = 0.05          # [s]
     force_source: str = 'estimate'
     delay_compensation: bool = True
+    command_latency: float = 0.001       # decision to the hardware taking it [s]
     angle_margin: float = 0.0            # [rad]
     accel_filter_tau: float = 0.005      # [s]
     motor_friction: bool = True
@@ -60,6 +64,9 @@ class LoopConfig:
         if self.estimator_method not in ESTIMATOR_METHODS:
             raise ValueError(f'estimator method must be one of {ESTIMATOR_METHODS}, '
                              f'got {self.estimator_method!r}')
+        if not (math.isfinite(self.command_latency) and self.command_latency >= 0):
+            raise ValueError(f'command_latency must be finite and >= 0, got '
+                             f'{self.command_latency!r}')
         validate_gains(self.gains, loop_period=1.0 / self.rate)
 
 
@@ -260,7 +267,8 @@ class ShiftLoop:
             ref_age = min(max(now - sup.reference_time, 0.0), sup.reference_timeout)
             td, tdd = advance_reference(td, tdd, tddd, ref_age)
         period = 1.0 / cfg.rate
-        law.lookahead = min(age + 0.5 * period, 2.0 * period) if cfg.delay_compensation else 0.0
+        law.lookahead = (min(age + cfg.command_latency + 0.5 * period, 2.0 * period)
+                         if cfg.delay_compensation else 0.0)
         c = law.compute(th, thd, out.input_force, out.output_force, td, tdd, tddd)
         if not math.isfinite(c.shifting_force):     # cannot happen with valid inputs
             out.state = SupervisorState.FAULT

@@ -57,7 +57,10 @@ Every unsuccessful end names its :class:`Fault` and a message.
   band of the drive cannot leave a residual the wheels no longer follow. Once the plan
   clock waits at the end of the switch period, the run or turn has
   ``closing_factor |e| / (max_correction peak) + closing_settle`` to close its residual e
-  (the time at the correction's speed limit, with margin); beyond it: STALLED.
+  (the time at the correction's speed limit, with margin); beyond it the switch is asked
+  for as soon as the wheels are slow, and what is left of e goes to the next run or turn
+  of the same mode (a late, slightly short run is not a fault). Wheels that still turn
+  after twice the bound cannot be brought to rest: STALLED.
 - Wheels more than ``max_position_error`` AHEAD of the plan of the run or turn
   followed or closed: RUNAWAY (behind the plan only makes the mission late).
 """
@@ -314,7 +317,7 @@ class MissionRunner:
             request = self._try_request(now, tau, seg, sw)
             self._phase = Phase.SWITCHING if request else Phase.CLOSING
             if request is None and sw.held_since is not None \
-                    and now - sw.held_since > sw.bound:
+                    and now - sw.held_since > 2.0 * sw.bound:
                 self._begin_stop(now, Fault.STALLED, self._stalled_message(now, seg, sw))
                 return self._step_stop(now, dt)
         else:
@@ -343,8 +346,11 @@ class MissionRunner:
         while the wheels still turn is not enough)."""
         c, fb = self.config, self._fb
         settle = min(c.switch_settle, 0.5 * seg.duration)
+        # past the closing bound the residual is left to the next run or turn of the same
+        # mode (the feedback counts from the mission start): only the wheels must be slow
         within = (c.position_gain <= 0.0 or fb.segment_index is None
-                  or abs(fb.error) < self._tolerance(fb.segment_index))
+                  or abs(fb.error) < self._tolerance(fb.segment_index)
+                  or (sw.held_since is not None and now - sw.held_since > sw.bound))
         still = self._rot.output_speed < c.switch_speed and within
         if not still:
             sw.still_since = None
@@ -368,15 +374,15 @@ class MissionRunner:
         if c.position_gain > 0.0 and fb.segment_index is not None:
             prev = self.plan.segments[fb.segment_index]
             lim = self._correction_limit(prev)
-            what = (f'{prev.label} not closed: residual {fb.error:+.3f} rad of wheel rotation '
-                    f'(tolerance {self._tolerance(prev.index):.3f} rad)')
+            what = (f'{prev.label}: wheels do not come to rest, residual {fb.error:+.3f} rad '
+                    f'of wheel rotation (tolerance {self._tolerance(prev.index):.3f} rad)')
             why = (f'{c.closing_factor:g} x {abs(sw.residual):.3f} rad / {lim:.2f} rad/s + '
                    f'{c.closing_settle:g} s')
         else:
             what, why = 'wheels not settled', f'closing_settle {c.closing_settle:g} s'
         return (f'{seg.label}: {what}, output shafts at {self._rot.output_speed:.2f} rad/s '
                 f'(switch_speed {c.switch_speed:g}), {now - sw.held_since:.2f} s after the '
-                f'planned switch period; bound {sw.bound:.2f} s = {why}')
+                f'planned switch period; closing bound {sw.bound:.2f} s = {why}')
 
     def _record_closed_run(self) -> None:
         fb = self._fb

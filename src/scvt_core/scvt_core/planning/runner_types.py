@@ -36,14 +36,14 @@ class Fault(StrEnum):
     FEED_STALE = 'feed_stale'      # motor speed stale and not back within feed_grace
     CANCELED = 'canceled'          # the operator canceled
     RUNAWAY = 'runaway'            # wheels past the plan by more than max_position_error
-    STALLED = 'stalled'            # a run or turn did not close its residual within its bound
+    STALLED = 'stalled'            # the wheels do not come to rest within twice the closing bound
     SHUTDOWN = 'shutdown'          # the node shuts down
 
 
 DEFAULT_FAULT_MESSAGES = {
     Fault.SWITCH_FAULT: 'pivot switch failed', Fault.FEED_STALE: 'motor speed stale',
     Fault.CANCELED: 'canceled by the operator', Fault.RUNAWAY: 'wheels ran away',
-    Fault.STALLED: 'run or turn not closed', Fault.SHUTDOWN: 'shutting down',
+    Fault.STALLED: 'wheels do not come to rest', Fault.SHUTDOWN: 'shutting down',
 }
 
 # name: (strictly positive, infinity allowed, None allowed)

@@ -32,7 +32,7 @@ class PlantOptions:
     spin_form: str = 'polar'            # scvt_core.spin_loss form
     traction_limit: bool = True         # slip above T_max = r mu_s N
     load_model: str = 'paper'           # vehicle.load_torque model
-    force_model: str = 'contact'        # F_i, F_o fed to eq. 3 (see scvt_core.plant)
+    force_model: str = 'paper'          # F_i, F_o fed to eq. 3 (see scvt_core.plant)
     voltage: float | None = None        # armature voltage [V]; None = motor.rated_voltage
     command_timeout: float = 0.2        # shift-command watchdog [s]
     pivot_command_timeout: float = 0.2  # pivot-command watchdog [s]

@@ -1,7 +1,9 @@
 """Recorder core: writes serialized CDR messages into a rosbag2 bag (rosbags Writer).
 
-Pure Python, no rclpy: the recorder node only discovers topics, subscribes (raw) and
-hands (topic, receive time, bytes) to :class:`BagRecorder`.
+Pure Python, no rclpy: the recorder node (``mosts_analysis.nodes.recorder``) subscribes
+(raw) and hands (topic, receive time, bytes) to :class:`BagRecorder`; the QoS it offers
+a topic it found by discovery comes from :func:`adapted_qos`, its diagnostics from
+:meth:`BagRecorder.status`.
 
 Format: rosbag2 metadata version 9, MCAP storage with zstd chunk compression (or
 sqlite3), full message definitions (ros2msg with dependencies) and type hashes
@@ -31,7 +33,7 @@ from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 from .types import ensure_type, make_typestore
 
 __all__ = ['BagRecorder', 'RecorderError', 'check_rosbags_internals', 'PINNED_ROSBAGS',
-           'make_qos', 'STORAGES', 'COMPRESSIONS']
+           'make_qos', 'adapted_qos', 'select_topics', 'STORAGES', 'COMPRESSIONS']
 
 PINNED_ROSBAGS = '0.11.9'
 STORAGES = ('mcap', 'sqlite3')
@@ -83,6 +85,37 @@ def make_qos(reliability='reliable', durability='volatile', history='keep_last',
                enum(QosLiveliness, liveliness), tm(lease_ns), False)
 
 
+def adapted_qos(offered) -> tuple:
+    """(reliability, durability) names a subscription takes to hear every publisher of a
+    topic, as ``ros2 bag record`` adapts them: reliable only if every publisher is
+    reliable, transient local only if every publisher is. ``offered``: one
+    (reliability, durability) pair of names per publisher."""
+    offered = list(offered)
+    reliable = bool(offered) and all(r == 'reliable' for r, _d in offered)
+    latched = bool(offered) and all(d == 'transient_local' for _r, d in offered)
+    return ('reliable' if reliable else 'best_effort',
+            'transient_local' if latched else 'volatile')
+
+
+def select_topics(graph, own_node: str) -> list:
+    """What a recorder subscribes to of the topics discovery found.
+
+    ``graph``: [(name, [types], [(publisher node, reliability, durability), ...])]. A
+    topic is taken once another node than ``own_node`` publishes it: (name, msgtype,
+    (reliability, durability) to subscribe with, [(reliability, durability) offered],
+    ''), or refused with a reason in the last place: (name, '', None, [], reason)."""
+    out = []
+    for name, types, pubs in graph:
+        offered = [(r, d) for node, r, d in pubs if node != own_node]
+        if not offered:
+            continue                  # no publisher yet (or only this recorder)
+        if len(types) != 1:
+            out.append((name, '', None, [], f'several types {list(types)}; not recorded'))
+            continue
+        out.append((name, types[0], adapted_qos(offered), offered, ''))
+    return out
+
+
 @dataclass
 class _Topic:
     name: str
@@ -127,6 +160,9 @@ class BagRecorder:
         self._last_flush = time.monotonic()
         self.flushes = 0
         self.closed = False
+        self.write_errors = 0
+        self.last_error = ''
+        self._status_at = (time.monotonic(), 0)
 
     # -- topics
     def can_record(self, msgtype: str) -> bool:
@@ -152,6 +188,38 @@ class BagRecorder:
         t = self.topics[topic] if isinstance(topic, str) else topic
         self.writer.write(t.connection, int(log_time_ns), data)
         t.count += 1
+
+    def write_or_count(self, topic: _Topic, log_time_ns: int, data) -> bool:
+        """:meth:`write`, but a failure (disk full, closed bag) is counted and kept in
+        ``last_error`` instead of raised: a recorder goes on with the other messages."""
+        try:
+            self.write(topic, log_time_ns, data)
+            return True
+        except Exception as exc:  # noqa: BLE001 - reported through status()
+            self.write_errors += 1
+            self.last_error = f'{topic.name}: {type(exc).__name__}: {exc}'
+            return False
+
+    def status(self, now: float | None = None) -> dict:
+        """Diagnostics of the recording: ok, message, and (key, value) pairs (messages,
+        rate since the last call, flushes, then the count of each topic by name)."""
+        now = time.monotonic() if now is None else now
+        n = self.message_count
+        t_prev, n_prev = self._status_at
+        self._status_at = (now, n)
+        rate = (n - n_prev) / max(now - t_prev, 1e-9)
+        ok = self.write_errors == 0
+        message = (f'recording {len(self.topics)} topics' if ok else
+                   f'{self.write_errors} writes failed; last: {self.last_error}')
+        values = [('messages', str(n)), ('rate', f'{rate:.1f}'),
+                  ('flushes', str(self.flushes))]
+        values += [(name, str(t.count)) for name, t in sorted(self.topics.items())]
+        return {'ok': ok, 'message': message, 'path': str(self.path), 'values': values}
+
+    def summary(self) -> str:
+        """One line: where the bag is and how many messages of each topic it holds."""
+        per = ', '.join(f'{t}: {h.count}' for t, h in sorted(self.topics.items()))
+        return f'{self.path}, {self.message_count} messages ({per})'
 
     def maybe_flush(self, now: float | None = None) -> bool:
         now = time.monotonic() if now is None else now

@@ -1,0 +1,31 @@
+"""plot_spin_loss: the paper's Fig. 8 analogue from scvt_core.spin_loss."""
+import pytest
+
+from mosts_analysis.plots.spin_loss import PAPER_BAND, main, spin_loss_figure
+from scvt_core.params import load_parameters
+
+
+def test_figure_and_totals(tmp_path, capsys):
+    png = tmp_path / 'sub' / 'fig8.png'
+    assert main([str(png), '--points', '13']) == 0
+    out = capsys.readouterr().out
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and png.stat().st_size > 20000
+    assert 'total max' in out and f'wrote {png}' in out
+
+
+def test_sweep_at_3000_rpm_is_the_papers_band(tmp_path):
+    """With the calibrated mu_k the mean total over 0..60 deg lies in the paper's band,
+    and each curve is the per-contact moment counted twice."""
+    p = load_parameters().scvt
+    _path, res = spin_loss_figure(p, str(tmp_path / 'fig8.png'), points=31)
+    assert PAPER_BAND[0] <= res['total_mean'] <= PAPER_BAND[1]
+    r = res['rows'][10]
+    assert r['total'] == pytest.approx(2 * (r['input_disc'] + r['output_disc'] + r['variator']))
+
+
+@pytest.mark.parametrize('args', [['--points', '1'], ['--input-speed-rpm', '-5'],
+                                  ['--theta-max-deg', '95'], ['--mu-kinetic', '-1']])
+def test_bad_arguments_give_a_reason(tmp_path, capsys, args):
+    assert main([str(tmp_path / 'x.png'), *args]) == 2
+    assert 'plot_spin_loss:' in capsys.readouterr().err
+    assert not (tmp_path / 'x.png').exists()
