@@ -35,16 +35,24 @@
       input_contact_radius: 0.020     # r_i [m]
       output_contact_radius: 0.020    # r_o [m]
       normal_force: 981.0             # N (= P of the Hertz contact) [N], paper example
+      # Traction: a contact slips when it carries more than T_max = r mu_s N (the paper's
+      # example, 1.962 Nm); a slipping contact transmits the kinetic friction of a dry
+      # steel contact with a Stribeck transition of the order of cm/s. chosen
       mu_static: 0.10                 # mu_s [-], paper example
-      spin_mu_static: 0.10            # static friction of the spin law (eq. 4 at rest) [-]
-      # Kinetic friction at the spinning contact patches. Chosen to reproduce the paper's
-      # Fig. 8 (total spin moment ~0.076 Nm max / 0.072 Nm mean over the six contacts at
-      # 3000 rpm): mu_k = 0.035 gives a mean of 0.074 Nm, and ~4.3 A of spin-loss current
-      # at 7000 rpm, matching the ~4 A the paper measured at start (Fig. 16b). With
-      # mu_k = 0.08 (plain dry steel) the total is ~0.16 Nm, twice the paper's. calibrated
-      mu_kinetic: 0.035               # mu_k [-]
-      # Critical Stribeck velocity of dry steel contacts: of the order of mm/s to cm/s. chosen
-      stribeck_velocity: 0.01         # V_str [m/s]
+      slip_mu_kinetic: 0.035          # [-], chosen
+      slip_stribeck_velocity: 0.01    # [m/s], chosen
+      # The spin-moment law (eq. 4 integrated over the Hertz patch, polar form), fitted to
+      # the paper's two figures for it: Fig. 8 (six contacts at 3000 rpm: 0.076 Nm at
+      # theta = 0, 0.072 Nm mean, falling with theta, the input discs flat) and the measured
+      # run (1294.92 - 727.86 = 567 J above the simulation over the 22 s mission: 2.15 A
+      # at 12 V on average, the spin loss at ~7000 rpm). Gives 0.077 / 0.071 Nm and
+      # 25.8 W at 7000 rpm (docs/fidelity.md). A mu_s of 0.1 at a contact at rest cannot
+      # give Fig. 8, and with a kinetic mu of about 0.034 (Fig. 8 alone) the loss at the
+      # mission's speed is twice the measured excess: "higher input speed means lower
+      # spin loss" (paper) needs the Stribeck fall between 3000 and 7000 rpm. calibrated
+      spin_mu_static: 0.0466          # [-]
+      mu_kinetic: 0.010               # [-]
+      stribeck_velocity: 0.29         # V_str [m/s]
       youngs_modulus: 2.06e+11        # E [Pa], steel (paper: c = 0.59 mm at 30 mm)
       # Mechanical range of the variator. The paper's tracking test swings +-60 deg;
       # tan(theta) grows without bound towards 90 deg. chosen +-65 deg.
@@ -67,11 +75,10 @@
       # Equivalent inertia at the motor shaft, paper §5.3 (0.01 kg m^2)
       equivalent_inertia: 0.01        # J_eq [kg m^2], paper
       # Bearing/brush friction at the motor / S-CVT input shaft, applied by the plant only
-      # with losses on (PlantOptions.bearing_friction). The paper's measured run draws
-      # ~4 A at start (K_t * 4 A = 0.066 Nm); the spin loss of the six contacts at the
-      # level of Fig. 8 (mean 0.072 Nm at 3000 rpm, i.e. scvt.mu_kinetic ~ 0.035) alone
-      # is 0.070 Nm = 4.3 A at the input at 7000 rpm and theta = 0, so no separate
-      # friction is left to explain. Kept as a term; 0 by default. chosen
+      # with losses on (PlantOptions.bearing_friction). The measured run's excess over the
+      # simulation (567 J, 2.15 A on average) is given to the spin loss (scvt.mu_kinetic
+      # and its neighbours are fitted to it and to Fig. 8): no separate friction is left
+      # to explain. Kept as a term; 0 by default. chosen
       friction_torque: 0.0            # [Nm]
       # Rotor inertia of each 150 W motor of the differential-drive baseline (the paper
       # gives none; a 150 W, 40 mm brushed motor, e.g. maxon RE 40: 142 g cm^2). The
@@ -79,9 +86,16 @@
       rotor_inertia: 1.42e-5          # [kg m^2]
     vehicle:
       mass: 50.0                      # [kg], paper target (vehicle + payload)
-      # Wheel radius: not given; the body radius is 260 mm. 80 mm wheels put the
-      # paper's wheel-speed peak (Fig. 13b) near 2 m/s. chosen
-      wheel_radius: 0.080             # [m]
+      # Wheel radius: not given (the body radius is 260 mm). With it the load work of the
+      # mission is 2.5215 Nm x the wheel rotation (20 m / r_w and the pivots) and the
+      # differential drive moves for the time the switch reading leaves it: the two
+      # unknowns are pinned by Table 3's two figures. 0.073 m (146 mm wheels inside the
+      # 520 mm body) with one 2 s switch period per pivot (pivot.switch_time) gives
+      # 731 J for MOSTS (counted back to its starting motor speed) and 1391 J for the
+      # differential drive, against 727.86 J and 1389.61 J, and the runs of
+      # config/missions/paper.yaml then peak at 293 rpm at the wheel, as Fig. 13b's
+      # ~300 rpm (docs/fidelity.md). calibrated
+      wheel_radius: 0.073             # [m]
       # Track width: the wheels sit inside the 260 mm-radius body. chosen
       track_width: 0.40               # [m]
       # Reduction between each S-CVT output shaft and its wheel: not given. 4:1 puts
@@ -99,8 +113,12 @@
       yaw_inertia: 1.69               # [kg m^2]
     pivot:
       # Pivot switch: an uncontrolled motor swinging the internal gear, turned off at a
-      # preset current limit; auxiliary period about 2 s (paper §5.1, §5.3).
-      switch_time: 2.0                # swing time end stop to end stop [s], paper
+      # preset current limit (paper §5.1). "During the pivot motion, there is an
+      # auxiliary 2 s period for actuating the pivot switch" (§5.3): read as one 2 s
+      # period per pivot, i.e. a 1 s swing to pivot and a 1 s swing back (two 2 s
+      # swings per pivot give the differential drive 4 s less to move and 1180 J against
+      # the paper's 1389.61 J; docs/fidelity.md).
+      switch_time: 1.0                # swing end stop to end stop [s], paper (read)
       running_current: 0.6            # switch-motor current while swinging [A], chosen
       stall_current: 3.0              # current against the end stop [A], chosen
       current_limit: 1.5              # preset current limit (end-stop detection) [A], chosen

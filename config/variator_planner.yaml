@@ -31,11 +31,12 @@
     # Wheel-rotation feedback on the plan: reference wheel speed = plan + position_gain *
     # (planned - measured rotation), the correction limited to max_correction of the
     # segment's peak wheel speed.
-    position_gain: 2.0            # [1/s]
+    position_gain: 3.0            # [1/s]
     max_correction: 0.25          # [-]
     # A switch waits until the run before it is within position_tolerance of wheel
-    # rotation (4 mm at the rim) and a turn within heading_tolerance (0.46 deg).
-    position_tolerance: 0.05      # [rad]
+    # rotation (22 mm at the rim; what is left is carried to the next run of the mode)
+    # and a turn within heading_tolerance (0.46 deg). Within it the wheels come to rest.
+    position_tolerance: 0.3       # [rad]
     heading_tolerance: 0.008      # [rad]
     # PI closing of the residual in the switch period (a dead band of the drive cannot
     # leave it short); the residual e has closing_factor |e| / (max_correction peak) +

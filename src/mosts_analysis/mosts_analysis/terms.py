@@ -81,11 +81,10 @@ def value_at(t, x, tx):
 
 def flywheel(params, w_start: float, w_end: float) -> dict:
     mp = params.motor
-    per = mp.rated_voltage / mp.torque_constant * mp.equivalent_inertia
     ok = math.isfinite(w_start) and math.isfinite(w_end)
     return {'omega_start': w_start, 'omega_end': w_end,
-            'joule_per_rad_s': per,
-            'recharge': per * (w_start - w_end) if ok else float('nan'),
+            'joule_per_rad_s': energy_mod.flywheel_recharge(mp, 1.0, 0.0),
+            'recharge': energy_mod.flywheel_recharge(mp, w_start, w_end),
             'kinetic_change': (0.5 * mp.equivalent_inertia * (w_end ** 2 - w_start ** 2)
                                if ok else float('nan'))}
 

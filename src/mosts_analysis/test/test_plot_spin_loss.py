@@ -14,11 +14,14 @@ def test_figure_and_totals(tmp_path, capsys):
 
 
 def test_sweep_at_3000_rpm_is_the_papers_band(tmp_path):
-    """With the calibrated mu_k the mean total over 0..60 deg lies in the paper's band,
-    and each curve is the per-contact moment counted twice."""
+    """With the calibrated spin law the total over 0..60 deg has Fig. 8's maximum
+    ("almost 0.076 Nm") and average (0.072 Nm) within 2 %, and each curve is the
+    per-contact moment counted twice."""
     p = load_parameters().scvt
     _path, res = spin_loss_figure(p, str(tmp_path / 'fig8.png'), points=31)
-    assert PAPER_BAND[0] <= res['total_mean'] <= PAPER_BAND[1]
+    mean, peak = PAPER_BAND
+    assert res['total_mean'] == pytest.approx(mean, rel=0.02)
+    assert res['total_max'] == pytest.approx(peak, rel=0.02)
     r = res['rows'][10]
     assert r['total'] == pytest.approx(2 * (r['input_disc'] + r['output_disc'] + r['variator']))
 

@@ -35,13 +35,13 @@ import numpy as np
 from scvt_core.control import CASES, LoopConfig, ShiftLoop
 from scvt_core.control.loop import REFERENCE_REGULATE, REFERENCE_TRACK
 from scvt_core.diffdrive import DiffDriveBaseline
-from scvt_core.energy import integrate_energy
+from scvt_core.energy import flywheel_recharge, integrate_energy
 from scvt_core.interfaces import CONTROL_RATE, REFERENCE_RATE
 from scvt_core.params import MostsParams, ParameterError, load_parameters
 from scvt_core.planning import (Fault, MissionError, MissionResult, MissionRunner,
                                 MotorSpeedPredictor, RunnerConfig, default_missions_dir,
                                 plan_mission)
-from scvt_core.plant import MODE_FORCE, MODE_HOLD, Plant, PlantOptions
+from scvt_core.plant import FORCE_MODELS, MODE_FORCE, MODE_HOLD, Plant, PlantOptions
 from scvt_core.sequencer import PivotSequencer, SequencerConfig, SwitchFeedback
 
 __all__ = ['BatchResult', 'run_mission', 'main', 'PAPER_FIGURES']
@@ -65,9 +65,10 @@ class BatchResult:
     result: Optional[MissionResult]     # None: not finished within OVERTIME
     fault: Optional[Fault]
     message: str
-    energy: float                       # MOSTS, integral |e i| dt [J]
+    energy: float                       # MOSTS, integral |e i| dt [J] (raw)
+    flywheel_recharge: float            # to bring the motor back to its start speed [J]
     diffdrive_energy: float
-    ratio: float                        # MOSTS / differential drive
+    ratio: float                        # MOSTS counted back / differential drive
     motor_speed_min_rpm: float
     motor_speed_max_rpm: float
     peak_current: float                 # MOSTS [A]
@@ -101,9 +102,16 @@ class BatchResult:
         return math.hypot(self.final_pose[0] - self.planned_pose[0],
                           self.final_pose[1] - self.planned_pose[1])
 
+    @property
+    def energy_counted_back(self) -> float:
+        """MOSTS's energy counted back to its starting motor speed (raw + the flywheel's
+        recharge) [J]: the figure Table 3's simulation gives."""
+        return self.energy + self.flywheel_recharge
+
     def as_dict(self) -> dict:
         d = {k: v for k, v in self.__dict__.items() if k != 'traces'}
         d['realtime_factor'] = self.realtime_factor
+        d['energy_counted_back'] = self.energy_counted_back
         d['pose_error'] = self.pose_error
         d['paper'] = PAPER_FIGURES
         return d
@@ -271,6 +279,7 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
                            f'(t {s.t!r} vs {T[-1]!r}, voltage {s.armature_voltage!r} vs {v0!r})')
     I, W, TH = (np.array(a, dtype=float) for a in (I, W, TH))
     energy = integrate_energy(T, V, I, max_gap=1.5 * dt).energy
+    recharge = flywheel_recharge(params.motor, W[0], W[-1])
     finished = out is not None and out.finished
     # differential drive on the plan's wheel speeds, over the plan's time
     n_plan = int(math.ceil(plan.duration / dt - 1e-9))
@@ -290,8 +299,8 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
         result=out.result if finished else None, fault=out.fault if finished else None,
         message=(out.message if finished else
                  f'not finished {OVERTIME:g} s after the planned {plan.duration:.3f} s'),
-        energy=energy, diffdrive_energy=dd.energy,
-        ratio=energy / dd.energy if dd.energy > 0 else math.nan,
+        energy=energy, flywheel_recharge=recharge, diffdrive_energy=dd.energy,
+        ratio=(energy + recharge) / dd.energy if dd.energy > 0 else math.nan,
         motor_speed_min_rpm=float(W.min() * RPM), motor_speed_max_rpm=float(W.max() * RPM),
         peak_current=float(np.max(np.abs(I))),
         start_current_peak=float(np.max(np.abs(I[T <= t0 + 0.5]))),
@@ -327,8 +336,9 @@ def _format(r: BatchResult) -> str:
         f'command delay {r.command_delay * 1e3:g} ms',
         f'  result                {outcome}{fault}: {r.message} '
         f'({r.switch_attempts} switch requests)',
-        f'  MOSTS energy          {r.energy:9.2f} J   (paper sim {pf["mosts_sim"]} J, '
-        f'experiment {pf["mosts_experiment"]} J)',
+        f'  MOSTS energy          {r.energy_counted_back:9.2f} J   counted back to the start '
+        f'speed (paper sim {pf["mosts_sim"]} J, experiment {pf["mosts_experiment"]} J)',
+        f'    raw integral |e i|  {r.energy:9.2f} J   + flywheel recharge {r.flywheel_recharge:.2f} J',
         f'  differential drive    {r.diffdrive_energy:9.2f} J   (paper {pf["diffdrive_sim"]} J; '
         f'{"with" if r.diffdrive_vehicle_inertia else "without"} vehicle inertia; '
         f'{"without" if r.diffdrive_vehicle_inertia else "with"} it: {r.diffdrive_energy_other:.2f} J, '
@@ -362,7 +372,7 @@ def main(argv=None) -> int:
     ap.add_argument('--no-spin-loss', action='store_true', help='with --losses: no spin loss')
     ap.add_argument('--no-friction', action='store_true', help='with --losses: no bearing friction')
     ap.add_argument('--no-slip', action='store_true', help='no traction limit')
-    ap.add_argument('--force-model', choices=('contact', 'paper'), default='contact',
+    ap.add_argument('--force-model', choices=FORCE_MODELS, default=PlantOptions.force_model,
                     help='F_i, F_o of eq. 3 in the plant (see scvt_core.plant)')
     ap.add_argument('--step', type=float, default=1e-3, help='RK4 step [s]')
     ap.add_argument('--case', choices=('A', 'B'), default='A')

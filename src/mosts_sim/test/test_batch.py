@@ -18,33 +18,48 @@ def ideal():
 
 
 def test_paper_mission_ideal(ideal):
+    """Table 3's simulation: MOSTS 727.86 J and the differential drive 1389.61 J (ratio
+    0.524), each within 5 %, MOSTS counted back to its starting motor speed; the motor
+    within 6500-7000 rpm; the pose closed within 1 % of the 20 m and 1 deg."""
     r = ideal
     print(batch._format(r))
     assert 6500 <= r.motor_speed_min_rpm and r.motor_speed_max_rpm <= 7000
-    assert abs(r.energy / 727.86 - 1) <= 0.25
-    assert abs(r.diffdrive_energy / 1389.61 - 1) <= 0.25
-    assert 0.45 <= r.ratio <= 0.60
+    assert r.energy_counted_back == pytest.approx(727.86, rel=0.05)
+    assert r.diffdrive_energy == pytest.approx(1389.61, rel=0.05)
+    assert r.ratio == pytest.approx(0.524, abs=0.02)
+    assert r.energy < r.energy_counted_back        # the flywheel gave energy to the mission
     # the differential drive has a start-up current peak MOSTS does not
     assert r.diffdrive_start_current_peak > 5 * r.start_current_peak
     assert r.start_current_peak < 1.0
     # it went where the plan says (odometry, 20 m)
     assert r.distance == pytest.approx(20.0, abs=0.2)
-    assert math.hypot(r.final_pose[0] - r.planned_pose[0], r.final_pose[1] - r.planned_pose[1]) < 0.6
+    assert r.pose_error < 0.01 * 20.0 and abs(math.degrees(r.final_pose[2])) < 1.0
     assert abs(r.energy_terms['residual']) < 0.005 * r.energy
-    # through the runner and the sequencer: four switches, each confirmed by the plant's
-    # swing (a little later than the plan's 2 s periods), the pose closed on the plan
+    # through the runner and the sequencer: four switches, each after the wheels came to
+    # rest (the law settles the variator at neutral after each run: a little late)
     assert r.result == MissionResult.SUCCEEDED and r.fault is None, r.message
     assert r.switch_attempts == 4
-    assert 22.0 < r.duration < 23.0 and r.planned_duration == pytest.approx(22.0)
-    assert r.pose_error < 0.1 and abs(math.degrees(r.final_pose[2])) < 0.5
+    assert 22.0 < r.duration < 26.0 and r.planned_duration == pytest.approx(22.0)
 
 
-def test_losses_raise_energy(ideal):
+def test_losses_on_is_the_measured_run(ideal):
+    """With the calibrated spin loss the mission draws what the paper measured on the
+    robot, 1294.92 J, within 10 % (raw and counted back), the spin loss most of the
+    excess over the ideal run."""
+    r = batch.run_mission(None, load_parameters(), losses=True)
+    print(batch._format(r))
+    assert r.result == MissionResult.SUCCEEDED, r.message
+    assert r.energy == pytest.approx(1294.92, rel=0.10)
+    assert r.energy_counted_back == pytest.approx(1294.92, rel=0.10)
+    excess = r.energy_counted_back - ideal.energy_counted_back
+    assert 0.8 * excess < r.energy_terms['spin'] < 1.2 * excess
+    assert abs(r.energy_terms['residual']) < 0.005 * r.energy
+    assert 6500 <= r.motor_speed_min_rpm and r.motor_speed_max_rpm <= 7000
+
+
+def test_bearing_friction_is_a_term_of_its_own():
     params = load_parameters().replace(motor={'friction_torque': 0.02})
     r = batch.run_mission(None, params, losses=True)
-    print(f'losses on: {r.energy:.1f} J (ideal {ideal.energy:.1f} J, measured 1294.92 J); '
-          f'spin {r.energy_terms["spin"]:.1f} J, friction {r.energy_terms["friction"]:.1f} J')
-    assert r.energy > ideal.energy
     assert r.energy_terms['spin'] > 0 and r.energy_terms['friction'] > 0
     assert abs(r.energy_terms['residual']) < 0.005 * r.energy
 
@@ -67,9 +82,9 @@ def test_batch_reference_at_the_planner_rate_matches_every_step():
     every 1 ms plant step."""
     a, b = batch.run_mission(reference_rate=None), batch.run_mission()
     assert b.reference_rate == REFERENCE_RATE and a.reference_rate is None
-    assert b.energy == pytest.approx(a.energy, rel=1e-3)
+    assert b.energy_counted_back == pytest.approx(a.energy_counted_back, rel=1e-3)
     assert math.hypot(b.final_pose[0] - a.final_pose[0], b.final_pose[1] - a.final_pose[1]) < 0.05
-    assert b.max_tracking_error < 2e-3
+    assert b.max_tracking_error < a.max_tracking_error + 1e-3
 
 
 def test_the_paper_force_model_closes_the_pose_too():
@@ -93,7 +108,7 @@ def test_rates_and_command_delay():
     for r in (base, late):
         assert r.result == MissionResult.SUCCEEDED and r.pose_error < 0.1, r.message
     assert late.max_tracking_error > base.max_tracking_error
-    assert late.energy == pytest.approx(base.energy, rel=0.01)
+    assert late.energy_counted_back == pytest.approx(base.energy_counted_back, rel=0.01)
     with pytest.raises(ValueError, match='control_rate 300 Hz'):
         batch.run_mission(control_rate=300.0)
     with pytest.raises(ValueError, match='command_delay'):
@@ -108,4 +123,5 @@ def test_a_switch_fault_of_the_sequencer_fails_the_mission():
     r = batch.run_mission(sequencer_config=SequencerConfig(switch_timeout=0.5))
     assert r.result == MissionResult.FAILED and r.fault == Fault.SWITCH_FAULT
     assert 'no end stop within 0.5 s' in r.message
-    assert r.duration < 5.0 and r.switch_attempts == 1
+    run_1 = 5.4333 + 0.05                     # run 1 and the switch settle time
+    assert r.duration < run_1 + 0.5 + 0.2 and r.switch_attempts == 1

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ['EnergyResult', 'integrate_energy', 'absolute_power', 'RULE', 'EnergyMeter']
+__all__ = ['EnergyResult', 'integrate_energy', 'absolute_power', 'RULE', 'EnergyMeter',
+           'flywheel_recharge']
 
 RULE = 'trapezoid on |e*i| over sample stamps; intervals > max_gap not bridged'
 
@@ -110,3 +111,17 @@ class EnergyMeter:
             else:
                 self.gaps += 1
         self._last = (t, p)
+
+
+def flywheel_recharge(motor_params, omega_start: float, omega_end: float) -> float:
+    """The energy a motor at the rated voltage V draws to bring the input side (J_eq) back
+    from ``omega_end`` to ``omega_start`` [rad/s]: (V / K_t) J_eq (omega_start - omega_end)
+    [J] (the torque K_t i that accelerates J_eq needs i, and V i is drawn meanwhile).
+    ``raw + recharge`` is a run's energy counted back to its starting motor speed, the
+    figure comparable with a run that ends where it began (Table 3's); NaN when either
+    speed is not finite."""
+    per = motor_params.rated_voltage / motor_params.torque_constant * \
+        motor_params.equivalent_inertia
+    if not (np.isfinite(omega_start) and np.isfinite(omega_end)):
+        return float('nan')
+    return float(per * (omega_start - omega_end))

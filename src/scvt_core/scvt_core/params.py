@@ -66,9 +66,11 @@ class ScvtParams:
     output_contact_radius: float = _p('m', 'r_o, output-disc contact radius')
     normal_force: float = _p('N', 'N = P, normal force of each contact spring')
     mu_static: float = _p('-', 'mu_s, static friction of the traction limit T_max = r mu_s N')
-    spin_mu_static: float = _p('-', 'static friction of the spin-moment law (eq. 4 at rest)')
-    mu_kinetic: float = _p('-', 'mu_k, kinetic friction of the spinning contact patches')
-    stribeck_velocity: float = _p('m/s', 'V_str, Stribeck velocity of eq. 4')
+    spin_mu_static: float = _p('-', 'mu_s of the spin-moment law (eq. 4 at rest)')
+    mu_kinetic: float = _p('-', 'mu_k of the spin-moment law (eq. 4), the spinning patches')
+    stribeck_velocity: float = _p('m/s', 'V_str of the spin-moment law (eq. 4)')
+    slip_mu_kinetic: float = _p('-', 'kinetic friction a slipping contact transmits')
+    slip_stribeck_velocity: float = _p('m/s', 'Stribeck velocity of a slipping contact')
     youngs_modulus: float = _p('Pa', 'E, elastic modulus of sphere and discs (Hertz)')
     variator_angle_min: float = _p('rad', 'lower end of the variator range', -math.pi / 2, 0.0)
     variator_angle_max: float = _p('rad', 'upper end of the variator range', 0.0, math.pi / 2)
@@ -77,9 +79,10 @@ class ScvtParams:
 
     def __post_init__(self):
         _check_group(self, 'scvt')
-        if self.mu_kinetic > self.mu_static or self.mu_kinetic > self.spin_mu_static:
-            raise ParameterError('scvt.mu_kinetic must not exceed scvt.mu_static nor '
-                                 'scvt.spin_mu_static')
+        if self.mu_kinetic > self.spin_mu_static:
+            raise ParameterError('scvt.mu_kinetic must not exceed scvt.spin_mu_static')
+        if self.slip_mu_kinetic > self.mu_static:
+            raise ParameterError('scvt.slip_mu_kinetic must not exceed scvt.mu_static')
 
 
 @dataclass(frozen=True)

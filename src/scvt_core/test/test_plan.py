@@ -8,7 +8,8 @@ import pytest
 
 from scvt_core import model, vehicle
 from scvt_core.params import load_parameters
-from scvt_core.planning.mission import MissionError, default_missions_dir, load_mission
+from scvt_core.planning.mission import (MissionError, PivotSegment, default_missions_dir,
+                                        load_mission)
 from scvt_core.planning.plan import SegmentType, plan_mission
 from scvt_core.planning.predictor import Mode, mode_wheel_inertia, traction_acceleration_limit
 
@@ -43,9 +44,12 @@ def test_paper_plan_structure_and_switch_periods(plan):
     assert [s.mode for s in plan.segments if s.type.is_switch] == [Mode.DRIVE, Mode.PIVOT] * 2
     assert [s.type.switch_target for s in plan.segments if s.type.is_switch] == \
         [Mode.PIVOT, Mode.DRIVE] * 2
+    switch_times = [seg.switch_time for seg in plan.mission.segments
+                    if isinstance(seg, PivotSegment)]
+    assert [s.duration for s in plan.segments if s.type.is_switch] == pytest.approx(
+        [t for t in switch_times for _ in (0, 1)])
     for s in plan.segments:
         if s.type.is_switch:
-            assert s.duration == pytest.approx(2.0)
             assert plan.wheel(s.t_start + 0.5 * s.duration) == (0.0, 0.0, 0.0)
     # contiguous timeline
     for a, b in zip(plan.segments, plan.segments[1:]):

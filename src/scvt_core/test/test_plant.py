@@ -160,7 +160,9 @@ def test_pivot_switch_timing_and_end_stop(params):
     # pivot watchdog: the motor stops without commands
     plant.set_pivot_command(DIRECTION_TO_PIVOT)
     plant.advance(0.5)
-    assert plant.state.pivot_motor_direction == 0 and plant.state.pivot_position < 0.2
+    # it swung for the watchdog's time only (the position runs 0..1 in switch_time)
+    swung = (plant.options.pivot_command_timeout + 0.01) / params.pivot.switch_time
+    assert plant.state.pivot_motor_direction == 0 and plant.state.pivot_position < swung
 
 
 def test_sensors_encoders_and_noise(params):

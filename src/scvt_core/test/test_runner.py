@@ -12,6 +12,12 @@ from scvt_core.planning import (Fault, MissionResult, MissionRunner, Mode, Phase
 from scvt_core.sequencer import SeqState
 
 
+@pytest.fixture(scope='module')
+def plan(rig_plan):
+    """The runner is tested on the rig mission (conftest.rig_plan)."""
+    return rig_plan
+
+
 def test_runner_follows_the_plan_and_ends_at_neutral(plan):
     rig = RunnerRig(plan)
     o = rig.tick(30000, on_switch=ok)

@@ -7,6 +7,12 @@ from scvt_core.planning import (Fault, MissionResult, MissionRunner, Phase, Runn
                                 SegmentType)
 
 
+@pytest.fixture(scope='module')
+def plan(rig_plan):
+    """The runner is tested on the rig mission (conftest.rig_plan)."""
+    return rig_plan
+
+
 def test_rotation_feedback_completes_the_run_before_the_switch(plan):
     run1 = plan.segments[0]
     planned = run1.wheel_angle
@@ -221,12 +227,12 @@ def _stuck_short_of_run_1(plan, short, free_at=None):
 def test_a_run_that_cannot_close_switches_after_its_bound(plan, short):
     """The wheels do not move `short` rad before the end of run 1: once the plan clock
     has waited at the end of the switch period for 3 |e| / (0.25 peak) + 1.5 s (1.9 s for
-    1 rad, 9.8 s for 20 rad: not a fixed time) the switch is asked for with the residual
+    1 rad, 9.1 s for 20 rad: not a fixed time) the switch is asked for with the residual
     left over (the wheels are at rest): late, not failed."""
     rig, o, closed = _stuck_short_of_run_1(plan, short)
     lim = 0.25 * plan.segments[0].peak_wheel_speed
     bound = 3.0 * short / lim + 1.5
-    assert bound == pytest.approx({1.0: 1.91, 20.0: 9.77}[short], abs=0.02)
+    assert bound == pytest.approx({1.0: 1.88, 20.0: 9.12}[short], abs=0.02)
     asked = next(x for x in rig.outs if x.switch_request)
     assert asked.elapsed == pytest.approx(plan.segments[1].t_end + bound, abs=0.1)
     assert closed[0].segment_index == 0

@@ -42,9 +42,9 @@ def test_constant_mu_limit(p):
 
 
 def test_moment_falls_with_speed(p):
-    m = [sl.spin_moment(w, p) for w in (0.0, 5.0, 20.0, 100.0, 1000.0)]
+    m = [sl.spin_moment(w, p) for w in (0.0, 5.0, 20.0, 100.0, 1000.0, 1e5)]
     assert all(a > b for a, b in zip(m, m[1:]))
-    assert m[0] == pytest.approx(sl.spin_moment_constant_mu(p.mu_static, p))
+    assert m[0] == pytest.approx(sl.spin_moment_constant_mu(p.spin_mu_static, p))
     assert m[-1] == pytest.approx(sl.spin_moment_constant_mu(p.mu_kinetic, p), rel=1e-3)
 
 

@@ -426,6 +426,11 @@ class MissionRunner:
             prev = self.plan.segments[fb.segment_index]
             err = self._target_before[prev.index] + prev.wheel_angle - rot.measured(prev.mode)
             fb.error = err
+            if abs(err) < self._tolerance(prev.index):
+                # closed: the wheels come to rest for the switch (what is left of e goes to
+                # the next run or turn of the same mode)
+                fb.integral = 0.0
+                return 0.0, True
             lim = self._correction_limit(prev)
             # integrated only while the wheels (nearly) stand: the dead band, not the
             # transient of the run's end, and held while the correction is at its limit

@@ -80,10 +80,10 @@ class RunnerConfig:
     # position feedback: reference = plan + position_gain (planned - measured rotation),
     # the correction at most max_correction of the segment's peak wheel speed; PI with
     # closing_integral_gain while a run or turn closes in the switch period after it
-    position_gain: float = 2.0            # [1/s]; 0 = pure feed-forward
+    position_gain: float = 3.0            # [1/s]; 0 = pure feed-forward
     max_correction: float = 0.25          # [-]
     closing_integral_gain: float = 1.0    # [1/s^2]
-    position_tolerance: float = 0.05      # a run's residual before a switch [rad of wheel]
+    position_tolerance: float = 0.3       # a run's residual before a switch [rad of wheel]
     heading_tolerance: float | None = 0.008  # a turn's [rad of heading]; None: as a run
     max_position_error: float = 10.0      # runaway guard, ahead of the plan [rad of wheel]
     # closing bound, from the end of a switch period the plan clock waits at:

@@ -58,8 +58,8 @@ def stage_function(pl):
     loss_c = (fric, spin, spin_loss.input_loss_torque_c,
               spin_loss.spin_constants(sp) if spin else None, pl._spin_form)
     # Stribeck friction of a slipping contact (eq. 4): N, 2 N, mu_k, mu_s - mu_k, V_str
-    slip_c = (sp.normal_force, 2.0 * sp.normal_force, sp.mu_kinetic,
-              sp.mu_static - sp.mu_kinetic, sp.stribeck_velocity)
+    slip_c = (sp.normal_force, 2.0 * sp.normal_force, sp.slip_mu_kinetic,
+              sp.mu_static - sp.slip_mu_kinetic, sp.slip_stribeck_velocity)
     accel = model.shift_accelerations
     tanh, cos, sin = math.tanh, math.cos, math.sin
 

@@ -8,7 +8,7 @@ import dataclasses
 import math
 import random
 
-from scvt_core import model, vehicle
+from scvt_core import model, spin_loss, vehicle
 from scvt_core.hardware import HardwareSample
 from scvt_core.motor import MotorModel
 from scvt_core.params import MostsParams
@@ -104,11 +104,26 @@ class Plant(ContactDynamics):
         self._ww = 0.0
         self._hold, self._Fs, self._mode_engaged = True, 0.0, True
         self._cache = None
-        w0 = (self.motor.steady_state_speed(self._V, self._friction)
-              if o.initial_motor_speed is None else o.initial_motor_speed)
         th0 = o.initial_variator_angle if variator_angle is None else variator_angle
+        w0 = self.running_speed(th0) if o.initial_motor_speed is None else o.initial_motor_speed
         self.set_state(th0, variator_velocity, w0 if motor_speed is None else motor_speed,
                        x, y, yaw)
+
+    def running_speed(self, variator_angle: float = 0.0) -> float:
+        """The motor's steady speed at the held voltage with the wheels at rest: no load
+        but the losses that are on (bearing friction, the spin loss at this variator
+        angle). The motor always runs, so a mission starts from it."""
+        w = self.motor.steady_state_speed(self._V, self._friction)
+        if not self._spin:
+            return w
+        sc = spin_loss.spin_constants(self.params.scvt)
+        for _ in range(20):     # the spin torque changes slowly with the speed: converges
+            t = spin_loss.input_loss_torque_c(variator_angle, w, sc, self._spin_form)
+            w_next = self.motor.steady_state_speed(self._V, self._friction + t)
+            if abs(w_next - w) < 1e-9:
+                break
+            w = w_next
+        return w_next
 
     def set_state(self, variator_angle: float, variator_velocity: float, motor_speed: float,
                   x: float, y: float, yaw: float) -> None:
