@@ -1,9 +1,14 @@
 # A commented example of the MOSTS mission format (the full reference is the docstring
-# of src/scvt_control/scvt_control/mission.py). SI units; pivot angles in degrees with
+# of src/scvt_core/scvt_core/planning/mission.py). SI units; pivot angles in degrees with
 # `angle_deg` or in radians with `angle`.
 name: example                       # required: goes into mission/state
 description: "a square-ish tour: forward, turn left, forward, turn right, back up"
 # duration: 20.0                    # optional: the whole mission must take exactly this [s]
+profile: sine                       # optional: the wheel-speed profile of every run and turn
+                                    # that names none: sine (default, the paper's sine
+                                    # ramps) or least_energy (the shape of least electrical
+                                    # energy in the same time: scvt_core.planning.optimal;
+                                    # its report: python -m scvt_core.planning.optimal FILE)
 limits:                             # optional; omitted keys keep their defaults
   max_speed: 2.0                    # rim speed limit [m/s] (default 4.0)
   max_acceleration: 2.0             # rim acceleration limit [m/s^2] (default 3.5); the
@@ -11,11 +16,15 @@ limits:                             # optional; omitted keys keep their defaults
   ramp_fraction: 0.3                # preferred sine-ramp time / run time (default 0.3)
   traction_fraction: 0.9            # usable share of T_max = r mu_s N (default 0.9)
   max_variator_fraction: 0.9        # usable share of the variator range (default 0.9)
+  motor_speed_min_rpm: 6500         # motor speed band [rpm] (default 6500..7000, the
+  motor_speed_max_rpm: 7000         # paper's), a limit of the least_energy runs and turns
 segments:
   - type: straight                  # exact timing: 3 m in 3 s
     label: out
     distance: 3.0
     time: 3.0
+    profile: least_energy           # this run only: least energy in its 3 s (its speed,
+                                    # acceleration and the other limits as for a sine run)
   - type: pivot                     # quarter turn to the left; each of the two switch
     label: left                     # periods lasts pivot.switch_time unless given here
     angle_deg: 90

@@ -6,6 +6,10 @@ Pure Python (no rclpy). A mission is a YAML mapping (files live in config/missio
     description: free text      # optional
     duration: 22.0              # optional [s]: the whole mission must take exactly this
                                 # long (checked by the planner, +-1 ms)
+    profile: sine               # optional: the wheel-speed profile of every run and turn
+                                # that names none: sine (default, the paper's sine ramps)
+                                # or least_energy (the least electrical energy in the
+                                # same time, scvt_core.planning.optimal)
     limits:                     # optional; any omitted key keeps its default (MissionLimits)
       max_speed: 4.0            # wheel rim speed limit [m/s]
       max_acceleration: 3.5     # rim acceleration limit [m/s^2] (the traction limit of the
@@ -13,14 +17,21 @@ Pure Python (no rclpy). A mission is a YAML mapping (files live in config/missio
       ramp_fraction: 0.3        # preferred sine-ramp time as a fraction of a run's time
       traction_fraction: 0.9    # usable share of the traction limit T_max = r mu_s N
       max_variator_fraction: 0.9  # usable share of the variator angle range
+      motor_speed_min_rpm: 6500 # motor speed band [rpm] (the paper's 6500-7000 rpm):
+      motor_speed_max_rpm: 7000 # checked for least_energy runs and turns (the sine ramps
+                                # are the paper's fixed rule: their motor speed is predicted,
+                                # not refused)
     segments:                   # required, a non-empty list, run in order
       - type: straight          # drive straight ahead (or back with reverse: true)
         label: run 1            # optional (default "<type> <n>")
         distance: 6.5           # [m] > 0, required
         time: 4.0               # [s] > 0: run takes exactly this long; or omit it and ...
         max_speed: 2.5          # [m/s] ... the run is as fast as this and the limits allow
-        ramp_time: 1.2          # optional [s]: duration of each sine-shaped ramp
+        ramp_time: 1.2          # optional [s]: duration of each sine-shaped ramp (with
+                                # least_energy: of the sine move it is compared with)
         reverse: false          # optional: drive backwards
+        profile: least_energy   # optional: this run's profile (sine or least_energy);
+                                # default the mission's `profile`
       - type: pivot             # turn about the robot's centre
         angle_deg: 90.0         # magnitude in degrees (0, 360]; or `angle:` in radians
         direction: ccw          # ccw (counter-clockwise, REP-103 +z) or cw
@@ -28,13 +39,17 @@ Pure Python (no rclpy). A mission is a YAML mapping (files live in config/missio
         max_speed: 1.0          # optional [m/s] rim speed limit of the turn
         switch_time: 2.0        # optional [s]: each pivot-switch period; default
                                 # pivot.switch_time of config/mosts.yaml
+        profile: sine           # optional, as for a straight run
       - type: wait              # stand still at neutral
         time: 1.0               # [s] > 0
 
 A pivot expands into three plan segments: switch to pivot (switch_time), the turn,
-switch back to drive (switch_time). Every number must be finite; unknown keys, wrong
-types, non-positive distances or times are refused with a :class:`MissionError` that
-names the entry (``segments[2] (pivot 'pivot 1')``) and the reason. Whether the timings
+switch back to drive (switch_time). A least_energy run or turn takes the time its sine
+move takes (its ``time``, or the shortest the limits allow with ``max_speed``) and keeps
+the switch periods; only the shape of its wheel speed changes (a wait has no profile).
+Every number must be finite; unknown keys, wrong types, non-positive distances or times,
+a ``profile`` other than sine or least_energy are refused with a :class:`MissionError`
+that names the entry (``segments[2] (pivot 'pivot 1')``) and the reason. Whether the timings
 are reachable with the motor, the ratio range and the traction limit is checked when the
 plan is made (:func:`scvt_core.planning.plan.plan_mission`), which raises the same error.
 The kind of an entry is an :class:`EntryType`.
@@ -48,6 +63,8 @@ from enum import StrEnum
 from typing import Any, ClassVar, Mapping
 
 import yaml
+
+from .profile import ProfileKind
 
 __all__ = ['MissionError', 'MissionLimits', 'EntryType', 'StraightSegment', 'PivotSegment',
            'WaitSegment', 'Mission', 'load_mission', 'parse_mission', 'mission_to_yaml',
@@ -76,6 +93,8 @@ class MissionLimits:
     ramp_fraction: float = 0.3        # preferred ramp time / run time
     traction_fraction: float = 0.9    # share of T_max = r mu_s N the plan may use
     max_variator_fraction: float = 0.9  # share of the variator range the plan may use
+    motor_speed_min_rpm: float = 6500.0  # motor speed band of least_energy moves [rpm]
+    motor_speed_max_rpm: float = 7000.0
 
     def __post_init__(self):
         for f in fields(self):
@@ -89,6 +108,10 @@ class MissionLimits:
         if self.ramp_fraction > 0.5:
             raise MissionError(f'ramp_fraction must be <= 0.5 (two ramps per run), got '
                                f'{self.ramp_fraction}', 'limits')
+        if self.motor_speed_min_rpm >= self.motor_speed_max_rpm:
+            raise MissionError(f'motor_speed_min_rpm {self.motor_speed_min_rpm} must be '
+                               f'below motor_speed_max_rpm {self.motor_speed_max_rpm}',
+                               'limits')
 
 
 @dataclass(frozen=True)
@@ -99,6 +122,7 @@ class StraightSegment:
     max_speed: float | None = None    # [m/s]
     ramp_time: float | None = None    # [s]
     reverse: bool = False
+    profile: ProfileKind | None = None  # None: the mission's
     type: ClassVar[EntryType] = EntryType.STRAIGHT
 
 
@@ -110,6 +134,7 @@ class PivotSegment:
     max_speed: float | None = None    # rim speed [m/s]
     ramp_time: float | None = None    # [s]
     switch_time: float | None = None  # [s] each switch period; None = pivot.switch_time
+    profile: ProfileKind | None = None  # None: the mission's
     type: ClassVar[EntryType] = EntryType.PIVOT
 
     @property
@@ -136,22 +161,30 @@ class Mission:
     duration: float | None = None
     limits: MissionLimits = field(default_factory=MissionLimits)
     source: str = ''                  # file path or '<text>'
+    profile: ProfileKind = ProfileKind.SINE   # of the runs and turns that name none
 
     def entry_name(self, index: int) -> str:
         s = self.segments[index]
         return f"segments[{index}] ({s.type} '{s.label}')"
+
+    def profile_of(self, index: int) -> ProfileKind | None:
+        """The profile of entry ``index``: its own, else the mission's (None: a wait)."""
+        s = self.segments[index]
+        if isinstance(s, WaitSegment):
+            return None
+        return self.profile if s.profile is None else s.profile
 
 
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-_TOP_KEYS = {'name', 'description', 'duration', 'limits', 'segments'}
+_TOP_KEYS = {'name', 'description', 'duration', 'limits', 'segments', 'profile'}
 _KEYS = {
     EntryType.STRAIGHT: {'type', 'label', 'distance', 'time', 'max_speed', 'ramp_time',
-                         'reverse'},
+                         'reverse', 'profile'},
     EntryType.PIVOT: {'type', 'label', 'angle', 'angle_deg', 'direction', 'time', 'max_speed',
-                      'ramp_time', 'switch_time'},
+                      'ramp_time', 'switch_time', 'profile'},
     EntryType.WAIT: {'type', 'label', 'time'},
 }
 
@@ -170,6 +203,16 @@ def _number(d: Mapping, key: str, entry: str, required: bool = False, positive: 
     if positive and v <= 0:
         raise MissionError(f"'{key}' must be > 0, got {v}", entry)
     return v
+
+
+def _profile(d: Mapping, entry: str) -> ProfileKind | None:
+    v = d.get('profile')
+    if v is None:
+        return None
+    if not isinstance(v, str) or v not in tuple(ProfileKind):
+        raise MissionError(f"'profile' must be one of {', '.join(ProfileKind)}, got {v!r}",
+                           entry)
+    return ProfileKind(v)
 
 
 def _check_keys(d: Mapping, allowed: set, entry: str):
@@ -209,7 +252,8 @@ def _parse_segment(i: int, d: Any):
         if not isinstance(rev, bool):
             raise MissionError(f"'reverse' must be true or false, got {rev!r}", entry)
         return StraightSegment(label=label, distance=_number(d, 'distance', entry, True),
-                               time=t, max_speed=vmax, ramp_time=ramp, reverse=rev)
+                               time=t, max_speed=vmax, ramp_time=ramp, reverse=rev,
+                               profile=_profile(d, entry))
     # pivot
     if ('angle' in d) == ('angle_deg' in d):
         raise MissionError("give exactly one of 'angle' [rad] or 'angle_deg' [deg]", entry)
@@ -224,7 +268,8 @@ def _parse_segment(i: int, d: Any):
         raise MissionError(f"'direction' must be 'ccw' or 'cw', got {direction!r}", entry)
     sw = _number(d, 'switch_time', entry)
     return PivotSegment(label=label, angle=mag if direction == 'ccw' else -mag, time=t,
-                        max_speed=vmax, ramp_time=ramp, switch_time=sw)
+                        max_speed=vmax, ramp_time=ramp, switch_time=sw,
+                        profile=_profile(d, entry))
 
 
 def parse_mission(doc: Any, source: str = '<text>') -> Mission:
@@ -240,6 +285,7 @@ def parse_mission(doc: Any, source: str = '<text>') -> Mission:
     if not isinstance(desc, str):
         raise MissionError("'description' must be a string", 'mission')
     duration = _number(doc, 'duration', 'mission')
+    profile = _profile(doc, 'mission') or ProfileKind.SINE
     lim = doc.get('limits') or {}
     if not isinstance(lim, Mapping):
         raise MissionError('must be a mapping', 'limits')
@@ -253,7 +299,7 @@ def parse_mission(doc: Any, source: str = '<text>') -> Mission:
         raise MissionError("'segments' must be a non-empty list", 'mission')
     segments = tuple(_parse_segment(i, s) for i, s in enumerate(segs))
     return Mission(name=name.strip(), segments=segments, description=desc, duration=duration,
-                   limits=limits, source=source)
+                   limits=limits, source=source, profile=profile)
 
 
 def load_mission(path_or_text: str) -> Mission:
@@ -300,12 +346,16 @@ def mission_to_yaml(mission: Mission) -> str:
             v = getattr(s, k, None)
             if v is not None:
                 d[k] = v
+        if getattr(s, 'profile', None) is not None:
+            d['profile'] = s.profile.value
         segs.append(d)
     doc: dict = {'name': mission.name}
     if mission.description:
         doc['description'] = mission.description
     if mission.duration is not None:
         doc['duration'] = mission.duration
+    if mission.profile != ProfileKind.SINE:
+        doc['profile'] = mission.profile.value
     lim = {f.name: getattr(mission.limits, f.name) for f in fields(MissionLimits)
            if getattr(mission.limits, f.name) != f.default}
     if lim:

@@ -13,6 +13,13 @@ mission's ``max_acceleration`` and the S-CVT traction limit
 the plan's timeline. With ``predict`` the motor speed and the variator angle are
 integrated off line (:class:`~scvt_core.planning.predictor.MotorSpeedPredictor`) and the
 plan is refused when the motor or the ratio range cannot make it.
+
+A run or turn whose mission entry asks for ``profile: least_energy`` keeps the time of
+its sine move and gets the wheel-speed shape of least electrical energy instead
+(:class:`~scvt_core.planning.profile.SplineProfile`, computed by
+:func:`scvt_core.planning.optimal.optimise_plan` with ``optimal``, an
+:class:`~scvt_core.planning.optimal.OptimalConfig`); the plan's ``optimisation`` then holds
+what it found. Sine entries are planned exactly as without it.
 """
 from __future__ import annotations
 
@@ -27,9 +34,10 @@ from ..params import MostsParams
 from .mission import (Mission, MissionError, PivotSegment, StraightSegment, WaitSegment,
                       load_mission)
 from .predictor import Mode, MotorSpeedPredictor, traction_acceleration_limit, variator_reference
-from .profile import SineProfile
+from .profile import ProfileKind, SineProfile, SplineProfile
 
-__all__ = ['SegmentType', 'PlanSegment', 'PlanSample', 'Plan', 'plan_mission', 'DEFAULT_DT']
+__all__ = ['SegmentType', 'PlanSegment', 'PlanSample', 'Plan', 'plan_mission', 'DEFAULT_DT',
+           'acceleration_limits', 'speed_limit']
 
 DEFAULT_DT = 1e-3            # offline prediction step [s] (the plant's RK4 step)
 _DURATION_TOL = 1e-3         # mission duration constraint tolerance [s]
@@ -69,7 +77,8 @@ class PlanSegment:
     t_start: float
     duration: float
     mode: Mode                 # pivot-switch position during it
-    profile: SineProfile | None = None   # wheel rotation (right wheel in pivot mode)
+    profile: SineProfile | SplineProfile | None = None   # wheel rotation (right wheel in
+    #                                                      pivot mode)
     distance: float = 0.0      # path length of base_link [m]
     heading_change: float = 0.0  # [rad], + counter-clockwise
     distance_before: float = 0.0
@@ -125,6 +134,8 @@ class Plan:
     t: np.ndarray = field(default=None, repr=False)
     motor_speed: np.ndarray = field(default=None, repr=False)
     theta_d: np.ndarray = field(default=None, repr=False)
+    # what the least-energy optimisation found (an optimal.OptimalResult), else None
+    optimisation: object = field(default=None, repr=False)
 
     @property
     def duration(self) -> float:
@@ -229,10 +240,11 @@ class Plan:
         for s in self.segments:
             extra = ''
             if s.profile is not None:
+                shape = (f'ramp {s.profile.ramp_time:.3f} s' if isinstance(s.profile, SineProfile)
+                         else 'least-energy shape')
                 extra = (f', wheel {s.wheel_angle:+.3f} rad, peak {s.peak_wheel_speed:.2f} rad/s'
                          f' ({s.peak_wheel_speed * self.params.vehicle.wheel_radius:.2f} m/s, '
-                         f'output {s.peak_wheel_speed * G:.1f} rad/s), ramp '
-                         f'{s.profile.ramp_time:.3f} s, peak accel '
+                         f'output {s.peak_wheel_speed * G:.1f} rad/s), {shape}, peak accel '
                          f'{s.profile.peak_acceleration * self.params.vehicle.wheel_radius:.2f}'
                          ' m/s^2')
             lines.append(f'  [{s.index}] {s.type:15s} {s.label!r:14s} t={s.t_start:7.3f}..'
@@ -293,9 +305,28 @@ def _min_time_profile(D: float, a_lim: float, v_lim: float, ramp: float | None):
     return tr + D / V, tr
 
 
+def acceleration_limits(params: MostsParams, limits) -> dict:
+    """Rim acceleration limit [m/s^2] of each :class:`Mode`: the mission's
+    max_acceleration or the traction limit of the output discs, the smaller."""
+    out = {}
+    for mode in Mode:
+        a_trac = traction_acceleration_limit(params, limits.traction_fraction, mode)
+        if a_trac <= 0:
+            raise MissionError('the load torque alone exceeds the traction limit of the '
+                               'output discs', 'mission')
+        out[mode] = min(limits.max_acceleration, a_trac)
+    return out
+
+
+def speed_limit(seg, limits) -> float:
+    """Rim speed limit [m/s] of a straight or pivot entry: the mission's, or the entry's
+    own max_speed when lower."""
+    return limits.max_speed if seg.max_speed is None else min(limits.max_speed, seg.max_speed)
+
+
 def _segment_profile(seg, entry: str, rim: float, limits, a_lim: float, r_w: float):
     """SineProfile of the reference wheel's rotation for a straight or pivot entry."""
-    v_lim = limits.max_speed if seg.max_speed is None else min(limits.max_speed, seg.max_speed)
+    v_lim = speed_limit(seg, limits)
     if seg.max_speed is not None and seg.max_speed > limits.max_speed:
         raise MissionError(f'max_speed {seg.max_speed} m/s exceeds the mission limit '
                            f'{limits.max_speed} m/s', entry)
@@ -311,26 +342,25 @@ def _segment_profile(seg, entry: str, rim: float, limits, a_lim: float, r_w: flo
 
 def plan_mission(mission: Mission | str, params: MostsParams | None = None,
                  dt: float = DEFAULT_DT, predict: bool = True,
-                 omega0: float | None = None) -> Plan:
+                 omega0: float | None = None, optimal=None) -> Plan:
     """Expand a mission into timed segments, check it against the robot's limits and
     (``predict``) integrate the motor speed and the variator angle off line.
+    ``optimal`` (an :class:`~scvt_core.planning.optimal.OptimalConfig`, default its
+    defaults) sets how the least_energy entries are optimised; ``omega0`` is also their
+    starting motor speed.
 
     Raises :class:`MissionError` naming the entry when a timing or a speed cannot be
     met: speed or acceleration limit, traction limit of the output discs, the mission
-    duration, the power of the motor (motor speed collapsing) or the variator range.
+    duration, the power of the motor (motor speed collapsing) or the variator range;
+    for a least_energy entry also the motor speed band and the shift controller's
+    limits (see :mod:`scvt_core.planning.optimal`).
     """
     if isinstance(mission, str):
         mission = load_mission(mission)
     params = params or MostsParams.default()
     vp, lim = params.vehicle, mission.limits
     r_w = vp.wheel_radius
-    a_lim = {}
-    for mode in Mode:
-        a_trac = traction_acceleration_limit(params, lim.traction_fraction, mode)
-        if a_trac <= 0:
-            raise MissionError('the load torque alone exceeds the traction limit of the '
-                               'output discs', 'mission')
-        a_lim[mode] = min(lim.max_acceleration, a_trac)
+    a_lim = acceleration_limits(params, lim)
     segs: list = []
     t = dist = yaw = x = y = 0.0
 
@@ -370,6 +400,10 @@ def plan_mission(mission: Mission | str, params: MostsParams | None = None,
     if mission.duration is not None and abs(plan.duration - mission.duration) > _DURATION_TOL:
         raise MissionError(f'the segments take {plan.duration:.3f} s but the mission duration '
                            f'is {mission.duration:.3f} s', 'mission')
+    if any(mission.profile_of(s.mission_index) == ProfileKind.LEAST_ENERGY
+           for s in segs if s.type.is_motion):
+        from .optimal import optimise_plan       # (optimal imports this module)
+        plan.segments, plan.optimisation = optimise_plan(plan, optimal, omega0)
     if predict:
         _predict(plan, omega0)
     return plan

@@ -9,15 +9,40 @@ acceleration and deceleration (paper §5.3, Fig. 13b)::
 
 so speed and acceleration are continuous (a = 0 at both ends of a ramp). A cancel or a
 fault ramps the wheel speed to zero with the same sine shape (:class:`StopRamp`).
+
+The least-energy move (:class:`SplineProfile`, computed by
+:mod:`scvt_core.planning.optimal`) is the same rest-to-rest move with a free speed shape:
+a quintic B-spline of the normalised time x = tau/T with uniform knots::
+
+    v = (D/T) u(x),  u(x) = sum_k c_k B_k(x),  int_0^1 u dx = 1
+    c_0 = c_1 = c_{n-2} = c_{n-1} = 0  (v = a = 0 at both ends),  c_k >= 0  (v never
+    reverses: a B-spline lies in the hull of its coefficients)
+
+so speed, acceleration and jerk are continuous. :class:`ProfileKind` names the two.
 """
 from __future__ import annotations
 
+import bisect
+import functools
 import math
 from dataclasses import dataclass
+from enum import StrEnum
+from typing import ClassVar
 
 import numpy as np
 
-__all__ = ['SineProfile', 'StopRamp']
+__all__ = ['ProfileKind', 'SineProfile', 'SplineProfile', 'StopRamp', 'SPLINE_DEGREE',
+           'spline_knots']
+
+SPLINE_DEGREE = 5            # quintic: speed, acceleration and jerk continuous
+_INTEGRAL_TOL = 1e-6         # |int u dx - 1| a SplineProfile accepts
+_PEAK_SAMPLES = 2001         # grid of the peak speed and acceleration of a SplineProfile
+
+
+class ProfileKind(StrEnum):
+    """The wheel-speed profile of a run or turn (its value is the mission's spelling)."""
+    SINE = 'sine'                    # the paper's sine-ramp move (:class:`SineProfile`)
+    LEAST_ENERGY = 'least_energy'    # the optimised move (:class:`SplineProfile`)
 
 
 @dataclass(frozen=True)
@@ -27,6 +52,7 @@ class SineProfile:
     displacement: float
     duration: float
     ramp_time: float
+    kind: ClassVar[ProfileKind] = ProfileKind.SINE
 
     def __post_init__(self):
         vals = (self.displacement, self.duration, self.ramp_time)
@@ -87,6 +113,138 @@ class SineProfile:
         else:
             s, v, a, j = 0.5 * V * tr + V * (tau - tr), V, 0.0, 0.0
         return sgn * s, sgn * v, sgn * a, sgn * j
+
+
+def spline_knots(n_coefficients: int) -> np.ndarray:
+    """Clamped uniform knot vector on [0, 1] of a quintic B-spline with
+    ``n_coefficients`` coefficients (at least degree + 1 = 6: the four end coefficients
+    fixed at 0 then leave two free)."""
+    k = SPLINE_DEGREE
+    if isinstance(n_coefficients, bool) or not isinstance(n_coefficients, int) \
+            or n_coefficients < k + 1:
+        raise ValueError(f'a quintic rest-to-rest spline needs at least {k + 1} '
+                         f'coefficients, got {n_coefficients!r}')
+    inner = np.linspace(0.0, 1.0, n_coefficients - k + 1)
+    return np.concatenate((np.zeros(k), inner, np.ones(k)))
+
+
+@dataclass(frozen=True)
+class SplineProfile:
+    """Displacement ``displacement`` (signed) in ``duration`` with the speed shape u(x) of
+    the B-spline ``coefficients`` (see the module docstring): v = (D/T) u(tau/T).
+
+    Refused (ValueError): non-finite values, duration <= 0, fewer than 6 coefficients,
+    a negative one, the four end ones not 0 (not rest-to-rest), or int u dx not 1 (the
+    move would not cover D). :meth:`from_weights` scales any non-negative weights so
+    that it is."""
+    displacement: float
+    duration: float
+    coefficients: tuple
+    kind: ClassVar[ProfileKind] = ProfileKind.LEAST_ENERGY
+
+    def __post_init__(self):
+        c = self.coefficients
+        if not isinstance(c, tuple):
+            raise ValueError(f'SplineProfile: coefficients must be a tuple, got '
+                             f'{type(c).__name__}')
+        vals = (self.displacement, self.duration, *c)
+        if not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                   and math.isfinite(v) for v in vals):
+            raise ValueError(f'SplineProfile: non-finite or non-numeric value in {vals}')
+        if self.duration <= 0:
+            raise ValueError(f'SplineProfile: duration must be > 0, got {self.duration}')
+        spline_knots(len(c))
+        if min(c) < 0:
+            raise ValueError('SplineProfile: coefficients must be >= 0 (the wheel would '
+                             'turn back)')
+        if c[0] != 0 or c[1] != 0 or c[-2] != 0 or c[-1] != 0:
+            raise ValueError('SplineProfile: the first two and the last two coefficients '
+                             'must be 0 (speed and acceleration 0 at both ends)')
+        area = float(np.dot(c, self.coefficient_integrals(len(c))))
+        if abs(area - 1.0) > _INTEGRAL_TOL:
+            raise ValueError(f'SplineProfile: the speed shape integrates to {area:.9f}, '
+                             'not 1 (use SplineProfile.from_weights)')
+
+    @classmethod
+    def from_weights(cls, displacement: float, duration: float, weights) -> 'SplineProfile':
+        """The profile whose coefficients are ``weights`` (>= 0, the four end ones 0)
+        scaled to int u dx = 1."""
+        w = np.asarray(weights, dtype=float)
+        if w.ndim != 1 or not np.all(np.isfinite(w)):
+            raise ValueError('SplineProfile.from_weights: weights must be a finite 1-D '
+                             'sequence')
+        area = float(np.dot(w, cls.coefficient_integrals(w.size)))
+        if not area > 0:
+            raise ValueError('SplineProfile.from_weights: the weights give no motion')
+        return cls(float(displacement), float(duration), tuple(float(x) for x in w / area))
+
+    @staticmethod
+    def coefficient_integrals(n_coefficients: int) -> np.ndarray:
+        """int_0^1 B_k(x) dx of each basis function: (t_{k+d+1} - t_k) / (d + 1)."""
+        t, d = spline_knots(n_coefficients), SPLINE_DEGREE
+        return (t[d + 1:] - t[:-d - 1]) / (d + 1)
+
+    # the shape, its antiderivative and derivatives (built once per profile)
+    @functools.cached_property
+    def _splines(self):
+        # (scipy.interpolate loads when a spline profile is first used, not with the
+        # planning package: the nodes that import it never need it otherwise)
+        from scipy.interpolate import BSpline
+        u = BSpline(spline_knots(len(self.coefficients)), np.asarray(self.coefficients),
+                    SPLINE_DEGREE, extrapolate=False)
+        return u.antiderivative(), u, u.derivative(1), u.derivative(2)
+
+    @functools.cached_property
+    def _pieces(self):
+        """(breakpoints, per interval the polynomial coefficients of U, u, u', u'' in
+        the local variable x - x_i, highest power first): the scalar path (the runner
+        samples the plan every reference step)."""
+        from scipy.interpolate import PPoly
+        big_u = PPoly.from_spline(self._splines[0])
+        polys = [big_u, big_u.derivative(1), big_u.derivative(2), big_u.derivative(3)]
+        x = polys[0].x
+        keep = [i for i in range(len(x) - 1) if x[i + 1] > x[i]]
+        pieces = [tuple(tuple(float(c) for c in p.c[:, i]) for p in polys) for i in keep]
+        return [float(x[i]) for i in keep], pieces
+
+    def _evaluate_scalar(self, tau: float):
+        T = self.duration
+        x = min(max(tau, 0.0), T) / T
+        starts, pieces = self._pieces
+        i = max(0, bisect.bisect_right(starts, x) - 1)
+        dx = x - starts[i]
+        out = []
+        for coeffs in pieces[i]:
+            acc = 0.0
+            for c in coeffs:
+                acc = acc * dx + c
+            out.append(acc)
+        d = self.displacement
+        return d * out[0], d / T * out[1], d / T ** 2 * out[2], d / T ** 3 * out[3]
+
+    @functools.cached_property
+    def _peaks(self):
+        x = np.linspace(0.0, 1.0, _PEAK_SAMPLES)
+        _, u, du, _ = self._splines
+        return float(np.max(np.abs(u(x)))), float(np.max(np.abs(du(x))))
+
+    @property
+    def peak_speed(self) -> float:
+        return abs(self.displacement) / self.duration * self._peaks[0]
+
+    @property
+    def peak_acceleration(self) -> float:
+        return abs(self.displacement) / self.duration ** 2 * self._peaks[1]
+
+    def evaluate(self, tau):
+        """(s, v, a, j) at local time tau (scalar or array), clipped to [0, T]."""
+        if np.ndim(tau) == 0:
+            return self._evaluate_scalar(float(tau))
+        T = self.duration
+        x = np.clip(np.asarray(tau, dtype=float), 0.0, T) / T
+        big_u, u, du, ddu = self._splines
+        d = self.displacement
+        return d * big_u(x), d / T * u(x), d / T ** 2 * du(x), d / T ** 3 * ddu(x)
 
 
 @dataclass(frozen=True)
