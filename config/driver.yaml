@@ -25,10 +25,13 @@ driver:
     # Floor of the stale timeout [s]. 3 periods of 1 kHz telemetry = 3 ms is below the
     # driver's own 4 ms I/O tick (CONTROL_RATE) and below what a loaded, non-real-time
     # host and USB CDC bursts deliver; each flap would latch the command side to HOLD.
-    # 20 ms = 5 ticks is still 10x below the 200 ms command watchdog. chosen
+    # 20 ms = 5 ticks. chosen
     # (0 = exactly stale_periods periods)
     min_stale_timeout: 0.02
-    command_timeout: 0.2              # ROS command older than this -> HOLD / OFF [s]
+    # a ROS command older than this -> HOLD / OFF [s]: the contract's watchdogs
+    # (scvt_core.interfaces.SHIFT_COMMAND_TIMEOUT, PIVOT_COMMAND_TIMEOUT)
+    command_timeout: 0.025
+    pivot_command_timeout: 0.2
     ack_timeout: 0.5                  # the safe command's ACKs are due within this [s]
     reconnect_backoff_min: 0.05       # [s]
     reconnect_backoff_max: 1.0        # [s]

@@ -11,6 +11,15 @@
     # cap per tick: a starved process slows the simulation down (falls behind real time,
     # see /diagnostics) instead of integrating a long batch on one stale shift command
     max_steps_per_tick: 20
+    # A controller that falls behind makes the simulation wait: the plant integrates no
+    # further than the state its newest shift command answers plus max_command_lag.
+    # 8 ms = 2 ticks: the batch model keeps the paper mission with a command delay up to
+    # 6 ms at 250 Hz and loses it at 8 ms (docs/architecture.md), so a late controller
+    # slows the simulated world rather than running its open loop on an old force. A
+    # controller silent for command_wait_limit (wall) is gone: the plant runs on and its
+    # watchdog holds. chosen
+    max_command_lag: 0.008       # [s, sim]
+    command_wait_limit: 0.1      # [s, wall]
     publish_clock: false         # true: /clock = sim time, stamps in sim time (use_sim_time)
     diagnostics_period: 1.0      # [s]
     losses: false                # false = the paper's ideal simulation
@@ -24,7 +33,9 @@
     # (docs/fidelity.md compares them)
     force_model: paper
     voltage: -1.0                # armature voltage [V]; < 0: motor.rated_voltage (12 V)
-    command_timeout: 0.2         # shift-command watchdog -> HOLD [s]
+    # the hardware watchdogs of the contract (scvt_core.interfaces: 6 control periods for
+    # the shift, whose open loop runs off in tens of ms; 4 command periods for the switch)
+    command_timeout: 0.025       # shift-command watchdog -> HOLD [s]
     pivot_command_timeout: 0.2   # pivot motor off without commands [s]
     initial_variator_angle: 0.0  # [rad]
     initial_motor_speed: -1.0    # [rad/s]; < 0: running at its no-load speed (paper)

@@ -43,7 +43,8 @@ class LinkConfig:
     hello_request_period: float = 0.25
     stale_periods: float = 3.0
     min_stale_timeout: float = 0.02
-    command_timeout: float = P.COMMAND_TIMEOUT
+    command_timeout: float = P.SHIFT_COMMAND_TIMEOUT
+    pivot_command_timeout: float = P.PIVOT_COMMAND_TIMEOUT
     command_refresh_period: float = 0.02   # the current command again at 50 Hz
     heartbeat_period: float = 0.1
     backoff_initial: float = 0.05
@@ -80,7 +81,8 @@ class LinkEngine:
         self.encoder = FrameEncoder()
         self.rx_seq = SequenceTracker()
         self.monitor = LinkMonitor(config.stale_periods, config.min_stale_timeout)
-        self.gate = CommandGate(config.command_timeout, config.shifting_force_max)
+        self.gate = CommandGate(config.command_timeout, config.shifting_force_max,
+                                config.pivot_command_timeout)
         self.backoff = Backoff(config.backoff_initial, config.backoff_max)
         self.counters = Counters()
         self.active = False
@@ -175,7 +177,7 @@ class LinkEngine:
             self._safe = None
             self._event('error', f'safe command not acknowledged within '
                                  f'{self.cfg.ack_timeout:g} s (the MCU watchdog holds the '
-                                 'variator after 200 ms)')
+                                 f'variator after {P.SHIFT_COMMAND_TIMEOUT * 1e3:g} ms)')
         out = bytearray()
         if self._dirty or (self.active and now >= self._next_cmd):
             out += self._frame_shift(now) + self._frame_pivot(now)
@@ -204,7 +206,8 @@ class LinkEngine:
         if self.monitor.state not in _UP:
             self._safe = None
             self._event('warn', f'safe command not sent: link {self.monitor.state.value} '
-                                '(the MCU watchdog holds the variator after 200 ms)')
+                                f'(the MCU watchdog holds the variator after '
+                                f'{P.SHIFT_COMMAND_TIMEOUT * 1e3:g} ms)')
             return b''
         seq_s, shift = self._encode(P.ShiftCommand(P.ShiftMode.HOLD, 0.0, P.FLAG_ACK_REQUEST))
         seq_p, pivot = self._encode(P.PivotCommand(P.PivotDirection.OFF, P.FLAG_ACK_REQUEST))

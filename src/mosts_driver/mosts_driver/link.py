@@ -3,7 +3,8 @@
 * :class:`LinkMonitor`  - link state and telemetry staleness (no frame for
   ``stale_periods`` telemetry periods -> STALE).
 * :class:`CommandGate`  - what the driver may send to the MCU: the last ROS command
-  while it is fresh (``command_timeout``), valid and the link is healthy; otherwise the
+  while it is fresh (``command_timeout`` for the shift, ``pivot_command_timeout`` for
+  the pivot switch), valid and the link is healthy; otherwise the
   safe action (shift HOLD, pivot OFF).
 * :class:`Backoff`      - delays doubling up to a maximum (the reconnect: 50 ms to 1 s;
   the driver's autostart retry: 0.5 s to 5 s).
@@ -135,9 +136,11 @@ class ShiftOutput:
 class CommandGate:
     """Decides the command the MCU gets; nothing unsafe passes."""
 
-    def __init__(self, command_timeout: float = P.COMMAND_TIMEOUT,
-                 shifting_force_max: float = 5.0):
+    def __init__(self, command_timeout: float = P.SHIFT_COMMAND_TIMEOUT,
+                 shifting_force_max: float = 5.0,
+                 pivot_command_timeout: float = P.PIVOT_COMMAND_TIMEOUT):
         self.command_timeout = command_timeout
+        self.pivot_command_timeout = pivot_command_timeout
         self.shifting_force_max = shifting_force_max
         self._shift: tuple | None = None      # (t, mode, force)
         self._pivot: tuple | None = None      # (t, direction)
@@ -196,7 +199,7 @@ class CommandGate:
     def pivot_output(self, now: float, active: bool, link_fresh: bool) -> int:
         if not (active and link_fresh) or self._pivot is None \
                 or self._pivot[0] < self._safe_after \
-                or now - self._pivot[0] > self.command_timeout:
+                or now - self._pivot[0] > self.pivot_command_timeout:
             return P.PivotDirection.OFF
         return self._pivot[1]
 

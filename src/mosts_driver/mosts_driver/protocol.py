@@ -16,9 +16,11 @@ from dataclasses import dataclass
 from enum import IntEnum
 from typing import Union
 
+from scvt_core import interfaces
+
 __all__ = [
     'PROTOCOL_VERSION', 'HEADER', 'HEADER_SIZE', 'CRC_SIZE', 'MAX_RAW_FRAME',
-    'MAX_ENCODED_FRAME', 'COMMAND_TIMEOUT', 'MsgType', 'ShiftMode', 'PivotDirection',
+    'MAX_ENCODED_FRAME', 'SHIFT_COMMAND_TIMEOUT', 'PIVOT_COMMAND_TIMEOUT', 'MsgType', 'ShiftMode', 'PivotDirection',
     'PivotMode', 'Status', 'Fault', 'AckResult', 'Hello', 'Telemetry', 'Ack',
     'ShiftCommand', 'PivotCommand', 'Heartbeat', 'HelloRequest', 'Message',
     'PAYLOAD_STRUCTS', 'MESSAGE_CLASSES', 'pack_payload', 'unpack_payload', 'ProtocolError',
@@ -33,9 +35,11 @@ CRC_SIZE = 2
 MAX_RAW_FRAME = 64
 #: Largest COBS-encoded frame between two delimiters (COBS adds 1 byte per 254).
 MAX_ENCODED_FRAME = MAX_RAW_FRAME + 1 + MAX_RAW_FRAME // 254
-#: The MCU holds the shifting actuator and stops the pivot motor when no command of
-#: that kind arrived for this long [s].
-COMMAND_TIMEOUT = 0.200
+#: The MCU holds the shifting actuator when no shift command arrived for
+#: SHIFT_COMMAND_TIMEOUT and stops the pivot motor without a pivot command for
+#: PIVOT_COMMAND_TIMEOUT [s] (the graph contract's watchdogs, scvt_core.interfaces).
+SHIFT_COMMAND_TIMEOUT = interfaces.SHIFT_COMMAND_TIMEOUT
+PIVOT_COMMAND_TIMEOUT = interfaces.PIVOT_COMMAND_TIMEOUT
 
 
 class ProtocolError(ValueError):

@@ -26,7 +26,10 @@ NODE_PARAMETERS = {
                       'link keeps asking) [s]', (0.1, 60.0)),
     'stale_periods': (3.0, 'telemetry is stale after this many periods', (1.0, 1000.0)),
     'min_stale_timeout': (0.02, 'floor of the stale timeout [s]', (0.0, 10.0)),
-    'command_timeout': (0.2, 'a ROS command older than this gives HOLD / OFF [s]', (0.01, 1.0)),
+    'command_timeout': (graph.SHIFT_COMMAND_TIMEOUT, 'a shift command older than this gives HOLD '
+                        '[s] (scvt_core.interfaces.SHIFT_COMMAND_TIMEOUT)', (0.005, 1.0)),
+    'pivot_command_timeout': (graph.PIVOT_COMMAND_TIMEOUT, 'a pivot command older than this '
+                              'stops the switch motor [s]', (0.01, 1.0)),
     'ack_timeout': (0.5, 'the safe command is acknowledged within this [s]', (0.01, 10.0)),
     'reconnect_backoff_min': (0.05, 'first reconnect delay [s]', (0.001, 10.0)),
     'reconnect_backoff_max': (1.0, 'largest reconnect delay [s]', (0.001, 60.0)),
@@ -92,5 +95,6 @@ def link_config(values: dict, shifting_force_max: float) -> LinkConfig:
     return LinkConfig(
         path=v['port'], hello_timeout=v['hello_timeout'], stale_periods=v['stale_periods'],
         min_stale_timeout=v['min_stale_timeout'], command_timeout=v['command_timeout'],
+        pivot_command_timeout=v['pivot_command_timeout'],
         backoff_initial=v['reconnect_backoff_min'], backoff_max=v['reconnect_backoff_max'],
         ack_timeout=v['ack_timeout'], shifting_force_max=shifting_force_max)

@@ -115,15 +115,22 @@ def test_commands_refresh_while_active_and_time_out_to_hold():
     e.activate(0.0)
     e.shift_command(0.0, P.ShiftMode.FORCE, 1.0)
     e.pivot_command(0.0, P.PivotDirection.TO_PIVOT)
-    shifts, t = [], 0.0
+    shifts, pivot_cmds, t = [], [], 0.0
     while t < 0.3:
         t += 0.004
         e.receive(t, mcu.telemetry(4))
-        shifts += [(t, m) for _, m in sent(e.poll(t)) if isinstance(m, P.ShiftCommand)]
-    forces = [m for ts, m in shifts if ts <= 0.19]
-    holds = [m for ts, m in shifts if ts > 0.205]
-    assert len(forces) >= 8 and all(m.mode == P.ShiftMode.FORCE for m in forces)
-    assert holds and all(m.mode == P.ShiftMode.HOLD for m in holds)    # 200 ms gate
+        out = sent(e.poll(t))
+        shifts += [(t, m) for _, m in out if isinstance(m, P.ShiftCommand)]
+        pivot_cmds += [(t, m) for _, m in out]
+    # the shift command is refreshed until command_timeout, then HOLD goes out
+    to = P.SHIFT_COMMAND_TIMEOUT
+    forces = [m for ts, m in shifts if ts <= to - 0.004]
+    holds = [m for ts, m in shifts if ts > to + 0.005]
+    assert forces and all(m.mode == P.ShiftMode.FORCE for m in forces)
+    assert holds and all(m.mode == P.ShiftMode.HOLD for m in holds)
+    # the pivot command has its own, longer timeout
+    pivots = [(ts, m) for ts, m in pivot_cmds if isinstance(m, P.PivotCommand)]
+    assert any(m.direction == P.PivotDirection.TO_PIVOT and ts > 0.1 for ts, m in pivots)
 
 
 def test_stale_telemetry_latches_hold_until_a_newer_command():

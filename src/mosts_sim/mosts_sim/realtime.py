@@ -6,6 +6,14 @@ takes effect from the step at its arrival time, not at the next tick, as the rob
 microcontroller applies a command when it comes (the tick only batches the arithmetic).
 A tick integrates at most ``max_steps`` steps: a starved plant falls behind real time
 (the achieved factor is reported) instead of catching up in a burst on stale commands.
+
+A controller that falls behind: with a ``limit`` the plant integrates no further than
+that simulated time (the node gives the stamp of the state its newest shift command
+answers plus ``max_command_lag``). The simulated world then waits for the controller,
+as a co-simulation in lockstep does, but only once the controller is that far behind:
+on a loaded host the simulation slows down instead of running the unstable open loop
+(eq. 14) on an old force. A real robot does not wait; the simulation of the same
+controller on a busy machine is then the controller's, not the host's.
 """
 from __future__ import annotations
 
@@ -23,6 +31,7 @@ class RealTimeStepper:
                  max_steps: int = 20):
         self._pending: deque = deque()       # (wall arrival time, apply)
         self.lagged_steps = 0
+        self.waits = 0                       # ticks that waited for the controller
         self.retime(sim_time, wall_time, real_time_factor, max_steps)
 
     def retime(self, sim_time: float, wall_time: float, real_time_factor: float | None = None,
@@ -52,17 +61,25 @@ class RealTimeStepper:
         self._pending.append((float(wall_time), apply))
 
     def advance(self, t: float, step: float, wall_now: float,
-                do_step: Callable[[], float]) -> int:
+                do_step: Callable[[], float], limit: float | None = None) -> int:
         """Integrate from simulated time ``t`` up to what is due at ``wall_now`` with
         ``do_step()`` (one step of ``step`` s; returns the new simulated time), applying
-        each waiting command before the first step that starts at or after its arrival.
-        Returns the number of steps taken."""
+        each waiting command before the first step that starts at or after its arrival,
+        and not past the simulated time ``limit`` (None: no limit). Returns the number of
+        steps taken."""
         n = int((self.sim_time_at(wall_now) - t) / step + 1e-9)
         if n > self.max_steps:
             self.lagged_steps += n - self.max_steps
             n = self.max_steps
             # fall behind rather than catch up later in a burst
             self.retime(t + n * step, wall_now)
+        if limit is not None and n > 0:
+            allowed = max(int((limit - t) / step + 1e-9), 0)
+            if allowed < n:
+                # wait for the controller: the simulated time pauses here
+                self.waits += 1
+                n = allowed
+                self.retime(t + n * step, wall_now)
         pending = self._pending
         for _ in range(n):
             if pending:

@@ -38,7 +38,7 @@ def test_boot_delay_then_hello_then_telemetry():
     assert tel[-1].message.mcu_time_us == 11000
 
 
-def test_watchdog_holds_within_20ms_of_200ms():
+def test_watchdogs_hold_and_stop_the_switch_after_their_timeouts():
     e = _emu()
     enc = FrameEncoder()
     e.tick(0.0)
@@ -49,10 +49,15 @@ def test_watchdog_holds_within_20ms_of_200ms():
     while not e.shift_watchdog:
         t += 0.0005
         e.tick(t)
-    assert 0.200 <= t <= 0.220
-    assert e.plant.shift_mode == P.ShiftMode.HOLD and e.pivot_dir == 0
+    assert P.SHIFT_COMMAND_TIMEOUT <= t <= P.SHIFT_COMMAND_TIMEOUT + 0.002
+    assert e.plant.shift_mode == P.ShiftMode.HOLD and e.pivot_dir == 1    # pivot: later
     last = _frames(e.tick(t + 0.001))[-1].message
     assert last.status & P.Status.SHIFT_WATCHDOG and last.status & P.Status.SHIFT_HOLD
+    while not e.pivot_watchdog:
+        t += 0.0005
+        e.tick(t)
+    assert P.PIVOT_COMMAND_TIMEOUT <= t <= P.PIVOT_COMMAND_TIMEOUT + 0.002
+    assert e.pivot_dir == 0
 
 
 def test_heartbeat_does_not_extend_a_command():

@@ -45,3 +45,20 @@ def test_a_starved_plant_falls_behind_and_late_commands_still_apply():
 def test_bad_factor_is_refused():
     with pytest.raises(ValueError):
         RealTimeStepper(0.0, 0.0, real_time_factor=0.0)
+
+
+def test_a_late_controller_makes_the_simulation_wait_then_it_runs_in_real_time():
+    """With a limit (the answered state's time + max_command_lag) the plant integrates no
+    further: the simulated time pauses there, and once the limit moves on it runs from
+    the wall time of the wait at the real-time rate, without a burst."""
+    sim = Sim()
+    rt = RealTimeStepper(0.0, 0.0, max_steps=100)
+    assert rt.advance(sim.t, 0.001, 0.004, sim.step, limit=0.008) == 4
+    assert rt.advance(sim.t, 0.001, 0.012, sim.step, limit=0.008) == 4    # 8 due, 4 allowed
+    assert rt.waits == 1 and sim.t == pytest.approx(0.008)
+    assert rt.advance(sim.t, 0.001, 0.020, sim.step, limit=0.008) == 0    # still waiting
+    assert rt.waits == 2
+    # the command came: from the wall time of the last wait on, in real time
+    assert rt.advance(sim.t, 0.001, 0.024, sim.step, limit=0.030) == 4
+    assert rt.advance(sim.t, 0.001, 0.024, sim.step, limit=None) == 0
+    assert rt.waits == 2

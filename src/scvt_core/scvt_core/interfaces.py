@@ -23,7 +23,8 @@ __all__ = ['QoS', 'SENSOR', 'RELIABLE', 'LATCHED', 'Topic', 'Service', 'Action',
            'CONTROL_RATE', 'REFERENCE_RATE', 'SLOW_RATE', 'PIVOT_COMMAND_RATE', 'TOPICS',
            'SERVICES', 'ACTIONS', 'HARDWARE_PUBLISHED', 'HARDWARE_SUBSCRIBED',
            'recorded_topics', 'JOINT_NAMES', 'BASE_FRAME', 'ODOM_FRAME', 'topic',
-           'ODOM_POSE_COVARIANCE', 'ODOM_TWIST_COVARIANCE']
+           'ODOM_POSE_COVARIANCE', 'ODOM_TWIST_COVARIANCE', 'SHIFT_COMMAND_TIMEOUT',
+           'PIVOT_COMMAND_TIMEOUT']
 
 # the shift loop and the hardware interface's state [Hz]
 CONTROL_RATE = 250.0
@@ -33,6 +34,17 @@ REFERENCE_RATE = 100.0
 SLOW_RATE = 50.0
 # pivot_switch/command re-sent while a swing runs [Hz]
 PIVOT_COMMAND_RATE = 20.0
+
+# The hardware interface's watchdogs: HOLD when no shift command came for
+# SHIFT_COMMAND_TIMEOUT, the switch motor off without a pivot command for
+# PIVOT_COMMAND_TIMEOUT [s]. Open loop the variator runs off fast (the saddle at up to
+# 56 rad/s; from neutral with the wheels at rest it moves 0.026 rad in 20 ms and 0.5 rad
+# in 100 ms under a 0.44 N holding force), so the shift watchdog is 6 control periods:
+# a controller that dies leaves the variator within about 0.04 rad. A watchdog tripped by
+# a late command only holds until the next one. The pivot watchdog spans 4 periods of
+# PIVOT_COMMAND_RATE.
+SHIFT_COMMAND_TIMEOUT = 0.025
+PIVOT_COMMAND_TIMEOUT = 0.2
 
 # REP 105 frames, and the joints of joint_states (and of the robot description)
 BASE_FRAME = 'base_link'

@@ -53,13 +53,14 @@ def test_hold_locks_variator_and_watchdog(params):
         plant.set_shift_command(MODE_HOLD)
         plant.step()
     assert plant.state.variator_angle == 0.1 and plant.state.variator_velocity == 0.0
-    # force commands then silence: HOLD after 200 ms
+    # force commands then silence: HOLD after command_timeout
     plant.set_shift_command(MODE_FORCE, 0.5)
     t0 = plant.state.t
-    for _ in range(150):
+    timeout = plant.options.command_timeout
+    while plant.state.t - t0 < timeout - 0.002:
         plant.step()
     assert plant.state.shift_mode == MODE_FORCE and plant.state.variator_velocity != 0.0
-    while plant.state.t - t0 < 0.21:
+    while plant.state.t - t0 < timeout + 0.002:
         plant.step()
     assert plant.state.shift_mode == MODE_HOLD and plant.state.watchdog
     th = plant.state.variator_angle

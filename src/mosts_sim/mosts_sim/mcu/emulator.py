@@ -7,7 +7,8 @@ must get the SI values back.
 
 Behaves as PROTOCOL.md says the firmware must: HELLO after boot and on HELLO_REQUEST,
 telemetry at a fixed period (1 kHz: the MCU samples fast, the host filters), ACKs on
-request (heartbeats always), and the 200 ms command watchdog (shift HOLD, pivot OFF).
+request (heartbeats always), and the command watchdogs (shift HOLD after 25 ms, pivot
+OFF after 200 ms: protocol.SHIFT_COMMAND_TIMEOUT, PIVOT_COMMAND_TIMEOUT).
 ``receive(bytes, now) -> bytes`` and ``tick(now) -> bytes``; the pty runner
 (mosts_sim.mcu.port) moves the bytes. Fault injection: mosts_sim.mcu.faults.
 """
@@ -129,7 +130,8 @@ class EmulatorOptions:
     protocol_version: int = P.PROTOCOL_VERSION
     firmware_version: int = 0x0100
     boot_delay: float = 0.0                # silent time after (re)boot before the HELLO
-    command_timeout: float = P.COMMAND_TIMEOUT
+    command_timeout: float = P.SHIFT_COMMAND_TIMEOUT
+    pivot_command_timeout: float = P.PIVOT_COMMAND_TIMEOUT
     encoder_offset: int = 0                # counts added to every encoder (wrap tests)
     # plant steps (telemetry frames) run at most per tick when the emulator process was
     # descheduled; the rest of the missed time is skipped: the emulated world pauses, the
@@ -268,13 +270,12 @@ class McuEmulator:
                                   int(round(self.opt.telemetry_period * 1e6)), self.boot_id))
 
     def _watchdog(self, now) -> None:
-        to = self.opt.command_timeout
-        if now - self.t_shift > to and not self.shift_watchdog:
+        if now - self.t_shift > self.opt.command_timeout and not self.shift_watchdog:
             self.shift_watchdog = True
             self.rx['watchdog_trips'] += 1
             self.shift_mode, self.force = P.ShiftMode.HOLD, 0.0
             self.plant.set_shift_command(P.ShiftMode.HOLD, 0.0)
-        if now - self.t_pivot > to and not self.pivot_watchdog:
+        if now - self.t_pivot > self.opt.pivot_command_timeout and not self.pivot_watchdog:
             self.pivot_watchdog = True
             self.pivot_dir = 0
             self.plant.set_pivot_command(0)

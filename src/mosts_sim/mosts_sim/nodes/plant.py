@@ -7,7 +7,9 @@ steady-clock timer every ``tick_period`` integrates the simulated time that is d
 motor/state and the slow topics as they fall due (scvt_ros.hardware); /clock with the
 simulated time after each tick when ``publish_clock`` (the stamps are then simulated
 time: nodes with use_sim_time follow it). The plant's own watchdog holds the variator
-200 ms (simulated) after the last shift command.
+``command_timeout`` (simulated) after the last shift command. A controller more than
+``max_command_lag`` behind makes the simulation wait for it (mosts_sim.realtime), at
+most ``command_wait_limit`` of wall time per command.
 
 Services  ~/reset (std_srvs/Trigger), ~/pause (std_srvs/SetBool),
           ~/set_state (scvt_msgs/SetPlantState)
@@ -45,6 +47,12 @@ NODE_PARAMETERS = {
                          read_only=True),
     'max_steps_per_tick': Param(20, 'cap of RK4 steps per tick (beyond it the simulation '
                                 'falls behind real time)', (1, 1000000)),
+    'max_command_lag': Param(0.008, 'the simulation waits when the newest shift command '
+                             'answers a state older than this [s, sim]; 0: never waits',
+                             (0.0, 1.0)),
+    'command_wait_limit': Param(0.1, 'it waits at most this long for a command [s, wall]: '
+                                'then the controller is gone and the watchdog holds',
+                                (0.0, 10.0)),
     'publish_clock': Param(False, 'publish /clock with the simulated time; stamps are then '
                            'simulated time', read_only=True),
     'diagnostics_period': Param(1.0, 'period of /diagnostics [s, wall]', (0.1, 60.0),
@@ -60,10 +68,10 @@ NODE_PARAMETERS = {
                          " the open loop is the saddle of eq. 14) or 'contact' (scvt_core.plant)",
                          choices=FORCE_MODELS),
     'voltage': Param(-1.0, 'armature voltage [V]; < 0: motor.rated_voltage', (-1.0, 48.0)),
-    'command_timeout': Param(0.2, 'HOLD when no shift command for this long [s, sim]',
-                             (0.001, 10.0)),
-    'pivot_command_timeout': Param(0.2, 'switch motor off without pivot commands [s, sim]',
-                                   (0.001, 10.0)),
+    'command_timeout': Param(PlantOptions.command_timeout, 'HOLD when no shift command for '
+                             'this long [s, sim]', (0.001, 10.0)),
+    'pivot_command_timeout': Param(PlantOptions.pivot_command_timeout, 'switch motor off '
+                                   'without pivot commands [s, sim]', (0.001, 10.0)),
     'initial_variator_angle': Param(0.0, 'theta at start and reset [rad]', (-1.5, 1.5)),
     'initial_motor_speed': Param(-1.0, 'motor speed at start and reset [rad/s]; < 0: the '
                                  'no-load steady state', (-1.0, 2000.0)),
@@ -107,6 +115,8 @@ class PlantNode(Node):
                                         v['real_time_factor'], v['max_steps_per_tick'])
         self._wall_epoch = time.time() - time.monotonic()
         self._paused = False
+        self._answered = None           # (sim time of the state the newest command answers,
+        #                                  its wall arrival time)
         self._rejected, self._last_reject = 0, ''
         self._command_age = LatencyHistogram()
         self._rtf_window = (time.monotonic(), self.plant.state.t)
@@ -163,6 +173,7 @@ class PlantNode(Node):
     def _on_shift(self, msg: ShiftCommand) -> None:
         mode, force = int(msg.mode), float(msg.shifting_force)
         sent = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self._note_answered(sent)
 
         def apply():
             try:
@@ -183,6 +194,25 @@ class PlantNode(Node):
             except ValueError as exc:
                 self._reject(str(exc))
         self._stepper.command(time.monotonic(), apply)
+
+    def _note_answered(self, stamp: float) -> None:
+        """The state a shift command answers (its stamp), for the wait on a late
+        controller; stamps on another clock (or none) are not counted."""
+        if stamp <= 0.0:
+            return
+        t_sim = stamp if self._clock_pub is not None else \
+            self._stepper.sim_time_at(stamp - self._wall_epoch)
+        if 0.0 <= self.plant.state.t - t_sim <= 1.0:
+            self._answered = (t_sim, time.monotonic())
+
+    def _step_limit(self, wall_now: float) -> float | None:
+        lag = self._v['max_command_lag']
+        if lag <= 0.0 or self._answered is None:
+            return None
+        t_sim, wall = self._answered
+        if wall_now - wall > self._v['command_wait_limit']:
+            return None
+        return t_sim + lag
 
     # -- services ---------------------------------------------------------------------------
     def _srv_reset(self, request, response):
@@ -229,8 +259,9 @@ class PlantNode(Node):
     def _tick(self) -> None:
         plant = self.plant
         if not self._paused:
-            n = self._stepper.advance(plant.state.t, plant.options.step, time.monotonic(),
-                                      self._step)
+            now = time.monotonic()
+            n = self._stepper.advance(plant.state.t, plant.options.step, now, self._step,
+                                      self._step_limit(now))
             if n:
                 self._hw.publish_fast(plant.hardware_sample(self._clock_of(plant.state.t)))
         if self._clock_pub is not None:
@@ -256,6 +287,7 @@ class PlantNode(Node):
         kv = [('sim_time', f'{s.t:.3f}'), ('real_time_factor_target', f'{target:g}'),
               ('real_time_factor_achieved', f'{achieved:.3f}'),
               ('lagged_steps', str(self._stepper.lagged_steps)),
+              ('waits_for_controller', str(self._stepper.waits)),
               ('shift_mode', str(s.shift_mode)), ('watchdog_hold', str(s.watchdog)),
               ('slip', str(s.slip)), ('traction_margin', f'{s.traction_margin:.3f}'),
               ('pivot_mode', str(s.pivot_mode)), ('energy_abs_J', f'{s.absolute_energy:.2f}'),

@@ -237,6 +237,17 @@ class ShiftController(Node):
         arr.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(arr)
 
+    # -- safe stop (scvt_ros.spin) ---------------------------------------------------------
+    def safe_stop(self) -> None:
+        """Ctrl-C / SIGTERM: HOLD at once and for every state after (the hardware's
+        watchdog would hold only after its timeout, with the last force applied)."""
+        self._loop.set_hold(True)
+        cmd = ShiftCommand()
+        cmd.header.stamp = self.get_clock().now().to_msg()
+        cmd.mode = ShiftCommand.MODE_HOLD
+        self._cmd_pub.publish(cmd)
+        self.get_logger().info('shutting down: HOLD')
+
 
 def main(args=None):
     return run_node(ShiftController, 'shift_controller', args)

@@ -49,8 +49,9 @@ What it models (SI units, radians):
   current, pivot-switch current, with optional seeded Gaussian noise (off by default).
   :meth:`Plant.hardware_sample` is what the simulated hardware interface publishes: the
   sensor values where the hardware has sensors, the true state elsewhere.
-* Watchdog: HOLD when no shift command arrived for ``command_timeout`` (200 ms) of
-  simulated time; the pivot motor stops when no pivot command came for 200 ms.
+* Watchdog: HOLD when no shift command arrived for ``command_timeout`` (25 ms) of
+  simulated time; the pivot motor stops when no pivot command came for
+  ``pivot_command_timeout`` (200 ms): the contract's (scvt_core.interfaces).
 
 Modules: :mod:`.options` (PlantOptions, the mode constants), :mod:`.state` (PlantState,
 Sensors and the sensor model), :mod:`.dynamics` (the RK4 right-hand side, slip and

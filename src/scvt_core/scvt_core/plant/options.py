@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 
 from scvt_core import spin_loss, vehicle
+from scvt_core.interfaces import PIVOT_COMMAND_TIMEOUT, SHIFT_COMMAND_TIMEOUT
 
 __all__ = ['PlantOptions', 'MODE_FORCE', 'MODE_HOLD', 'PIVOT_DRIVE', 'PIVOT_PIVOT',
            'PIVOT_MOVING', 'DIRECTION_OFF', 'DIRECTION_TO_PIVOT', 'DIRECTION_TO_DRIVE',
@@ -34,8 +35,8 @@ class PlantOptions:
     load_model: str = 'paper'           # vehicle.load_torque model
     force_model: str = 'paper'          # F_i, F_o fed to eq. 3 (see scvt_core.plant)
     voltage: float | None = None        # armature voltage [V]; None = motor.rated_voltage
-    command_timeout: float = 0.2        # shift-command watchdog [s]
-    pivot_command_timeout: float = 0.2  # pivot-command watchdog [s]
+    command_timeout: float = SHIFT_COMMAND_TIMEOUT        # shift-command watchdog [s]
+    pivot_command_timeout: float = PIVOT_COMMAND_TIMEOUT  # pivot-command watchdog [s]
     # initial state
     initial_variator_angle: float = 0.0
     initial_motor_speed: float | None = None  # None = no-load steady state at `voltage`
