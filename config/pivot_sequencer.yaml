@@ -4,13 +4,15 @@
 # vehicle.wheel_gear_ratio).
 /**/pivot_sequencer:
   ros__parameters:
-    # The wheels count as stopped below 0.5 rad/s at the output shaft (0.125 rad/s at
-    # the wheel with the 4:1 gear, 10 mm/s at the rim) for stop_settle_time.
-    stopped_speed: 0.5            # [rad/s]
+    # The wheels count as stopped below 1 rad/s at the output shaft (0.25 rad/s at the
+    # wheel with the 4:1 gear, 18 mm/s at the rim) for stop_settle_time: at 7000 rpm that
+    # is a variator angle of 1.4 mrad, 3.6 counts of the 0.38 mrad angle sensor (half of
+    # that rests on a count's toggle). chosen
+    stopped_speed: 1.0            # [rad/s]
     # A switch request is refused outright while an output turns faster than this: the
     # planner must bring the variator to neutral first.
     refuse_speed: 5.0             # [rad/s]
-    # Short: the plan's 2 s switch period is the swing itself (pivot.switch_time) plus
+    # Short: the plan's switch period is the swing itself (pivot.switch_time) plus
     # this; the wheels are already at rest when the planner asks.
     stop_settle_time: 0.05        # [s]
     stop_timeout: 3.0             # give up waiting for the wheels [s]

@@ -13,6 +13,14 @@
     # (closed-loop pole |s| * period > 0.2) sets are refused with a reason.
     k1: 100.0                     # [1/s^2]
     k2: 20.0                      # [1/s]
+    # Integral term of the demand, nu = theta_dd_d - k1 e - k2 e' - ki int(e): eq. 23's
+    # feed-forward is exact only with exact forces, and the open loop's gain on a force
+    # error is large (1 mN of F_i leaves ~0.2 mrad with the PD alone; a recharging
+    # flywheel's falling F_i left 0.5-2 mrad, so the wheels crept at 0.4-1.5 rad/s where
+    # the plan stops them). ki = 100 adds a pole at -1.3 1/s (s^3 + 20 s^2 + 100 s + 100:
+    # -12.8, -5.9, -1.3). Batch, paper mission: 24.58 -> 23.45 s, tracking peak 0.30 ->
+    # 0.21 deg, pose 6.3 -> 4.7 cm. 0: the paper's law. chosen
+    integral_gain: 100.0          # [1/s^3]
     # HOLD (the safe action) when the newest scvt/state sample is older than this [s]:
     # by its stamp (a feed that arrives late is as stale as one that stops)
     state_timeout: 0.05

@@ -24,7 +24,7 @@
     # than switch_speed, the run or turn within its tolerance) this long without a break:
     # one low reading of a quantised speed while the wheels still turn is not enough.
     switch_settle: 0.05           # [s]
-    switch_speed: 0.5             # [rad/s] (below the sequencer's refusal threshold)
+    switch_speed: 1.0             # [rad/s] (the sequencer's stopped_speed)
     # A request the sequencer has not taken up after resend_after (the goal or its answer
     # lost) is sent again; switching to the mode engaged succeeds at once.
     resend_after: 1.0             # [s]

@@ -59,7 +59,7 @@ _SWITCH_MODE_OF = {SeqState.DRIVE: SWITCH_MODE_DRIVE, SeqState.PIVOT: SWITCH_MOD
 
 @dataclass(frozen=True)
 class SequencerConfig:
-    stopped_speed: float = 0.5       # |output speed| below which the wheels are stopped [rad/s]
+    stopped_speed: float = 1.0       # |output speed| below which the wheels are stopped [rad/s]
     refuse_speed: float = 5.0        # |output speed| above which a request is refused [rad/s]
     stop_settle_time: float = 0.05   # the wheels must stay stopped this long [s]
     stop_timeout: float = 3.0        # ... within this long after the request [s]

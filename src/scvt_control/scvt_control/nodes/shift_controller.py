@@ -48,6 +48,9 @@ NODE_PARAMETERS = {
                                 'half a period'),
     'command_latency': Param(0.001, 'expected time from a decision to the hardware taking the '
                              'command [s], predicted over with delay_compensation', (0.0, 0.05)),
+    'integral_gain': Param(LoopConfig.integral_gain, 'ki of the integral term of the demand, '
+                           'nu = ... - ki int(e) [1/s^3]; 0: the paper\'s law (eq. 26)',
+                           (0.0, 1.0e6)),
     'angle_margin': Param(0.0, 'keep the reference this far inside the variator range [rad]',
                           (0.0, 0.5)),
     'estimator.accel_filter_tau': Param(0.005, 'time constant of the force estimate\'s speed '
@@ -74,6 +77,7 @@ def _config(v: dict) -> LoopConfig:
         force_timeout=float(v['force_timeout']), force_source=v['force_source'],
         delay_compensation=bool(v['delay_compensation']),
         command_latency=float(v['command_latency']), angle_margin=float(v['angle_margin']),
+        integral_gain=float(v['integral_gain']),
         accel_filter_tau=float(v['estimator.accel_filter_tau']),
         motor_friction=bool(v['estimator.motor_friction']),
         estimator_method=v['estimator.method'], load_model=v['estimator.load_model'])

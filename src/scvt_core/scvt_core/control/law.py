@@ -149,7 +149,8 @@ class ShiftControlLaw:
 
     def __init__(self, scvt_params: ScvtParams, gains: Optional[Gains] = None,
                  case: str = 'A', angle_margin: float = 0.0,
-                 force_limit: float | None = None, lookahead: float = 0.0):
+                 force_limit: float | None = None, lookahead: float = 0.0,
+                 integral_gain: float = 0.0, integral_limit: float = 2.0):
         if gains is None:
             if case not in CASES:
                 raise ValueError(f"case must be 'A' or 'B', got {case!r}")
@@ -173,15 +174,27 @@ class ShiftControlLaw:
         if not (math.isfinite(lookahead) and lookahead >= 0):
             raise ValueError(f'lookahead must be finite and >= 0, got {lookahead!r}')
         self.lookahead = float(lookahead)
+        if not (math.isfinite(integral_gain) and integral_gain >= 0):
+            raise ValueError(f'integral_gain must be finite and >= 0, got {integral_gain!r}')
+        if integral_gain > 0 and np.max(np.roots([1.0, gains.k2, gains.k1, integral_gain]).real) >= 0:
+            raise ValueError(f'integral_gain {integral_gain:g} makes s^3 + k2 s^2 + k1 s + ki '
+                             'unstable (it must stay below k1 k2)')
+        if not (math.isfinite(integral_limit) and integral_limit >= 0):
+            raise ValueError(f'integral_limit must be finite and >= 0, got {integral_limit!r}')
+        self.integral_gain = float(integral_gain)
+        self.integral_limit = float(integral_limit)
         self._last_nu = 0.0
+        self._integral = 0.0
 
     def set_gains(self, gains: Gains, loop_period: float | None = None) -> None:
         validate_gains(gains, loop_period)
         self.gains = gains
 
     def reset(self) -> None:
-        """Forget the acceleration memory of the lookahead (after a HOLD)."""
+        """Forget the acceleration memory of the lookahead and the integral (after a
+        HOLD)."""
         self._last_nu = 0.0
+        self._integral = 0.0
 
     def feedforward(self, theta: float, input_force: float, output_force: float,
                     nu: float) -> float:
@@ -191,8 +204,16 @@ class ShiftControlLaw:
 
     def compute(self, theta: float, theta_dot: float, input_force: float, output_force: float,
                 theta_d: float, theta_dot_d: float = 0.0,
-                theta_ddot_d: float = 0.0) -> ControlOutput:
+                theta_ddot_d: float = 0.0, dt: float = 0.0) -> ControlOutput:
         """One control step; all inputs must be finite (the supervisor checks them).
+
+        With ``integral_gain`` ki > 0 and the step's period ``dt`` the demand gains an
+        integral term, ν = θ̈_d − k1 e − k2 ė − ki ∫e (error dynamics s³ + k2 s² + k1 s + ki):
+        it removes the static error a force known only approximately leaves (eq. 23's
+        feed-forward is exact only with exact forces; the open loop's gain on a force
+        error is large, so 1 mN of F_i leaves about 0.2 mrad with k1 = 100). Its share of
+        ν is limited to ±``integral_limit`` [rad/s²] and it is held while a limit acts.
+        ki = 0 is the paper's law (26).
 
         With ``lookahead`` h > 0 (a sampled loop holds F_s for one period T; h = T/2
         compensates that half-period delay to first order), state and reference are
@@ -224,6 +245,16 @@ class ShiftControlLaw:
         gains = self.gains
         k1, k2 = gains.k1, gains.k2
         nu = tddd - k1 * e - k2 * ed
+        ki = self.integral_gain
+        integral = self._integral
+        if ki > 0.0 and dt > 0.0:
+            integral += e * dt
+            bound = self.integral_limit / ki
+            if integral > bound:
+                integral = bound
+            elif integral < -bound:
+                integral = -bound
+            nu -= ki * integral
         rate_max = self.rate_max
         if theta_dot > rate_max:
             cap = -k2 * (theta_dot - rate_max)
@@ -245,6 +276,8 @@ class ShiftControlLaw:
         elif fs < -force_max:
             fs = -force_max
             limits.append('force')
+        if not limits:
+            self._integral = integral       # held (anti-windup) while a limit acts
         # tuple.__new__ = ControlOutput(...) without the NamedTuple's Python-level __new__
         return _new_tuple(ControlOutput, (
             fs, demand, bool(limits), e, ed, model.equilibrium_angle(input_force, output_force),

@@ -49,6 +49,7 @@ class LoopConfig:
     force_source: str = 'estimate'
     delay_compensation: bool = True
     command_latency: float = 0.001       # decision to the hardware taking it [s]
+    integral_gain: float = 100.0         # ki of the law's integral term [1/s^3]; 0: eq. 26
     angle_margin: float = 0.0            # [rad]
     accel_filter_tau: float = 0.005      # [s]
     motor_friction: bool = True
@@ -132,7 +133,8 @@ class ShiftLoop:
     # -- configuration -----------------------------------------------------------------
     def configure(self, params: MostsParams, config: LoopConfig) -> None:
         """Build the cores (raises ValueError); the supervisor's inputs carry over."""
-        law = ShiftControlLaw(params.scvt, config.gains, angle_margin=config.angle_margin)
+        law = ShiftControlLaw(params.scvt, config.gains, angle_margin=config.angle_margin,
+                              integral_gain=config.integral_gain)
         sup = ShiftSupervisor(params.scvt, state_timeout=config.state_timeout,
                               reference_timeout=config.reference_timeout,
                               force_timeout=config.force_timeout)
@@ -269,7 +271,8 @@ class ShiftLoop:
         period = 1.0 / cfg.rate
         law.lookahead = (min(age + cfg.command_latency + 0.5 * period, 2.0 * period)
                          if cfg.delay_compensation else 0.0)
-        c = law.compute(th, thd, out.input_force, out.output_force, td, tdd, tddd)
+        c = law.compute(th, thd, out.input_force, out.output_force, td, tdd, tddd,
+                        dt=period)
         if not math.isfinite(c.shifting_force):     # cannot happen with valid inputs
             out.state = SupervisorState.FAULT
             out.reason = 'non-finite shifting force computed'

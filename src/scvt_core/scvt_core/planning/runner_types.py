@@ -74,7 +74,7 @@ class RunnerConfig:
     # a switch is requested once the output shafts turn slower than switch_speed and the
     # run or turn before it is within tolerance, for switch_settle without a break
     switch_settle: float = 0.05           # [s]
-    switch_speed: float = 0.5             # [rad/s] output shaft
+    switch_speed: float = 1.0             # [rad/s] output shaft
     # a request the sequencer has not taken up this long after is asked again
     resend_after: float = 1.0             # [s]
     # position feedback: reference = plan + position_gain (planned - measured rotation),
