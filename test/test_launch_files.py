@@ -1,40 +1,111 @@
-"""Launch files are thin and declarative; `launch` is not installable here, so check them
-statically: they compile, define generate_launch_description, and every
-(package, executable) and config file they name exists in this workspace."""
-import ast
-import glob
+"""launch/mosts.launch.py builds what mosts_bringup.graph describes.
+
+``launch`` and ``launch_ros`` are not installable here, so the launch file runs against
+stand-ins of the classes it uses that record their arguments: the declared arguments
+are graph.ARGUMENTS with their defaults and choices, and the OpaqueFunction, given the
+launch configurations, returns one Node (LifecycleNode for the driver) per graph node
+with the name, the namespace and the parameter list [physical file, node file,
+overrides] that mosts_bringup.launcher gives the same node. What the nodes then do with
+that argv is test_launch_semantics.py.
+"""
+from __future__ import annotations
+
+import importlib.util
 import os
+import sys
+import types
 
 import pytest
 
-from test_packages import console_scripts  # noqa: E402  (same folder)
+from mosts_bringup import graph
+from mosts_bringup.launcher import share
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), '..'))
-LAUNCH = sorted(glob.glob(os.path.join(ROOT, 'src', '*', 'launch', '*.launch.py')))
+LAUNCH_FILE = os.path.join(ROOT, 'src', 'mosts_bringup', 'launch', 'mosts.launch.py')
 
 
-def test_there_are_launch_files():
-    assert LAUNCH, 'no launch files'
+class Recorded:
+    """A launch action or substitution: its arguments, kept."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
 
 
-@pytest.mark.parametrize('path', LAUNCH, ids=os.path.basename)
-def test_launch_file_is_consistent(path):
-    src = open(path).read()
-    tree = ast.parse(src, path)
-    compile(src, path, 'exec')
-    assert any(isinstance(n, ast.FunctionDef) and n.name == 'generate_launch_description'
-               for n in tree.body)
-    exes = {(p, e) for p in ('scvt_control', 'mosts_sim', 'mosts_driver', 'mosts_analysis')
-            for e, _ in console_scripts(p)}
-    nodes = 0
-    for call in [n for n in ast.walk(tree) if isinstance(n, ast.Call)]:
-        name = getattr(call.func, 'id', getattr(call.func, 'attr', ''))
-        kw = {k.arg: k.value for k in call.keywords}
-        if name in ('Node', 'LifecycleNode'):
-            nodes += 1
-            pkg, exe = kw['package'].value, kw['executable'].value
-            assert (pkg, exe) in exes, f'{pkg}/{exe} is not an executable of this workspace'
-        if name == 'cfg':  # cfg(file) helper → share/mosts_bringup/config/<file>
-            fname = call.args[0].value
-            assert os.path.isfile(os.path.join(ROOT, 'config', fname)), f'config/{fname} missing'
-    assert nodes >= 5
+def _stub_modules() -> dict:
+    names = {
+        'launch': ['LaunchDescription'],
+        'launch.actions': ['DeclareLaunchArgument', 'ExecuteProcess', 'OpaqueFunction',
+                           'SetEnvironmentVariable', 'TimerAction'],
+        'launch.conditions': ['IfCondition'],
+        'launch.substitutions': ['LaunchConfiguration'],
+        'launch_ros': [],
+        'launch_ros.actions': ['LifecycleNode', 'Node'],
+    }
+    mods = {}
+    for mod, classes in names.items():
+        m = types.ModuleType(mod)
+        for c in classes:
+            setattr(m, c, type(c, (Recorded,), {}))
+        mods[mod] = m
+    return mods
+
+
+@pytest.fixture()
+def launch_file(monkeypatch):
+    for name, module in _stub_modules().items():
+        monkeypatch.setitem(sys.modules, name, module)
+    spec = importlib.util.spec_from_file_location('mosts_launch', LAUNCH_FILE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _setup(launch_file, given: dict) -> list:
+    ld = launch_file.generate_launch_description()
+    opaque = [a for a in ld.args[0] if type(a).__name__ == 'OpaqueFunction']
+    assert len(opaque) == 1
+    configs = {name: a.default for name, a in graph.ARGUMENTS.items()}
+    configs.update(given)
+    context = types.SimpleNamespace(launch_configurations=configs)
+    return opaque[0].kwargs['function'](context)
+
+
+def test_every_graph_argument_is_declared_with_its_default_and_choices(launch_file):
+    ld = launch_file.generate_launch_description()
+    declared = {a.args[0]: a.kwargs for a in ld.args[0]
+                if type(a).__name__ == 'DeclareLaunchArgument'}
+    assert set(declared) == set(graph.ARGUMENTS)
+    for name, arg in graph.ARGUMENTS.items():
+        assert declared[name]['default_value'] == arg.default
+        assert declared[name].get('choices', []) == list(arg.choices)
+
+
+@pytest.mark.parametrize('given', [
+    {},
+    {'hardware': 'true', 'port': '/dev/ttyUSB3', 'namespace': 'robot1', 'rate': '500'},
+    {'record': 'true', 'bag': '/tmp/b', 'use_sim_time': 'true'},
+], ids=['sim', 'hardware-namespace', 'record-sim-time'])
+def test_the_nodes_are_the_graphs_with_their_parameter_files(launch_file, given):
+    actions = _setup(launch_file, given)
+    nodes = {a.kwargs['name']: a for a in actions if type(a).__name__ in ('Node', 'LifecycleNode')}
+    args = graph.resolve(given)
+    files = graph.Files(share=share, physical=args['params_file'])
+    want = graph.nodes_for(args)
+    assert set(nodes) - {'robot_state_publisher'} == {s.name for s, _ in want}
+    for spec, overrides in want:
+        n = nodes[spec.name]
+        assert type(n).__name__ == ('LifecycleNode' if spec.lifecycle else 'Node')
+        assert (n.kwargs['package'], n.kwargs['executable']) == (spec.package, spec.executable)
+        assert n.kwargs['namespace'] == args['namespace']
+        # the files in the order launcher gives them, the overrides (a dict) last
+        assert n.kwargs['parameters'] == [*files.of(spec), overrides], spec.name
+    if 'robot_state_publisher' in nodes:
+        desc = nodes['robot_state_publisher'].kwargs['parameters'][0]['robot_description']
+        assert '<robot' in desc and 'left_wheel_joint' in desc
+
+
+def test_an_unknown_argument_or_a_bad_namespace_stops_the_launch(launch_file):
+    with pytest.raises(graph.GraphError, match='unknown launch argument'):
+        _setup(launch_file, {'rates': '500'})
+    with pytest.raises(graph.GraphError, match='not a valid name'):
+        _setup(launch_file, {'namespace': 'robot-1'})

@@ -9,18 +9,24 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>scvt_core</exec_depend>
+  <!-- bag_from_batch: bags from the batch mode (mosts_sim.batch) -->
+  <exec_depend>mosts_sim</exec_depend>
   <exec_depend>scvt_ros</exec_depend>
   <exec_depend>scvt_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-distributed</exec_depend>
+  <!-- optional: the fleet on a Dask cluster (energy_fleet with a scheduler); a LocalCluster in the tests -->
+  <test_depend>python3-dask</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -12,6 +12,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
     ],
     install_requires=['setuptools'],
+    # the fleet's Dask path (energy_fleet --scheduler); pinned in tools/requirements.txt
+    extras_require={'dask': ['dask', 'distributed']},
     zip_safe=True,
     maintainer='MOSTS developers',
     maintainer_email='mosts-dev@example.com',
@@ -22,6 +24,9 @@ setup(
         'console_scripts': [
             'recorder = mosts_analysis.nodes.recorder:main',
             'energy_report = mosts_analysis.energy_report:main',
+            'fit_losses = mosts_analysis.fit_cli:main',
+            'energy_fleet = mosts_analysis.fleet:main',
+            'sim_bag = mosts_analysis.bag_from_batch:main',
             'bag_salvage = mosts_analysis.bag.salvage:main',
             'plot_shift_tracking = mosts_analysis.plots.shift_tracking:main',
             'plot_plan = mosts_analysis.plots.plan:main',

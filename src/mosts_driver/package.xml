@@ -11,9 +11,7 @@
   <exec_depend>scvt_core</exec_depend>
   <exec_depend>scvt_ros</exec_depend>
   <exec_depend>scvt_msgs</exec_depend>
-  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>python3-cobs</exec_depend>
   <test_depend>python3-pytest</test_depend>

@@ -11,6 +11,10 @@
   <exec_depend>scvt_core</exec_depend>
   <exec_depend>scvt_msgs</exec_depend>
   <exec_depend>python3-pytest</exec_depend>
+  <exec_depend>scvt_ros</exec_depend>
+  <exec_depend>mosts_bringup</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>unique_identifier_msgs</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

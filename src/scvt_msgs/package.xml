@@ -12,6 +12,8 @@
 
   <depend>std_msgs</depend>
   <depend>builtin_interfaces</depend>
+  <!-- the actions' goal, result and status types -->
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

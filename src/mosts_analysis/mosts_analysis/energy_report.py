@@ -1,6 +1,9 @@
 """energy_report: the energy account of a recorded MOSTS run, offline, from the bag alone.
 
     energy_report BAG [--json [FILE]] [--figures DIR] [--max-gap S] [--params FILE]
+    energy_report --fit BAG [--out FILE] [--fit-load] ...   the loss fit (fit_losses)
+    energy_report fleet DIR... [--out PREFIX] [--jobs N] [--scheduler tcp://...]
+                                                             many bags (energy_fleet)
 
 Reads bags written by the MOSTS recorder and by ``ros2 bag record`` (MCAP or sqlite3;
 a directory or one storage file; also a recording that was never closed). Prints one
@@ -16,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 
@@ -269,7 +273,16 @@ def _positive(name, x):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='energy_report', description=__doc__.split('\n\n')[0])
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] == 'fleet' and not (len(argv) == 1 and os.path.exists('fleet')):
+        from .fleet import main as fleet_main  # noqa: PLC0415
+        return fleet_main(argv[1:])
+    if '--fit' in argv:
+        from .fit_cli import main as fit_main  # noqa: PLC0415
+        return fit_main([a for a in argv if a != '--fit'])
+    ap = argparse.ArgumentParser(prog='energy_report', description=__doc__.split('\n\n')[0],
+                                 epilog='energy_report --fit BAG --help: the loss fit; '
+                                 'energy_report fleet --help: many bags at once')
     ap.add_argument('bag', help='bag directory, or one .mcap / .db3 file')
     ap.add_argument('--json', nargs='?', const='-', default=None, metavar='FILE',
                     help="write the account as JSON to FILE ('-' or no FILE: stdout)")

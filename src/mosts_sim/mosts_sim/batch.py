@@ -28,7 +28,7 @@ import sys
 import time as _time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 
@@ -39,8 +39,8 @@ from scvt_core.energy import flywheel_recharge, integrate_energy
 from scvt_core.interfaces import CONTROL_RATE, REFERENCE_RATE
 from scvt_core.params import MostsParams, ParameterError, load_parameters
 from scvt_core.planning import (Fault, MissionError, MissionResult, MissionRunner,
-                                MotorSpeedPredictor, RunnerConfig, default_missions_dir,
-                                plan_mission)
+                                MotorSpeedPredictor, RunnerConfig, RunnerOutput,
+                                default_missions_dir, plan_mission)
 from scvt_core.plant import FORCE_MODELS, MODE_FORCE, MODE_HOLD, Plant, PlantOptions
 from scvt_core.sequencer import PivotSequencer, SequencerConfig, SwitchFeedback
 
@@ -117,7 +117,8 @@ class BatchResult:
         return d
 
 
-def _default_mission() -> str:
+def default_mission() -> str:
+    """The paper's mission (config/missions/paper.yaml), the batch's default."""
     return os.path.join(default_missions_dir(), 'paper.yaml')
 
 
@@ -149,7 +150,9 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
                 reference_rate: float | None = REFERENCE_RATE,
                 control_rate: float = CONTROL_RATE, command_delay: float = 0.0,
                 runner_config: RunnerConfig | None = None,
-                sequencer_config: SequencerConfig | None = None) -> BatchResult:
+                sequencer_config: SequencerConfig | None = None,
+                on_step: Callable[[Plant], None] | None = None,
+                on_output: Callable[[float, RunnerOutput], None] | None = None) -> BatchResult:
     """Run a mission (path, YAML text or Mission) through runner + sequencer + law + plant.
 
     ``reference_rate`` [Hz] (default the variator planner's, interfaces.REFERENCE_RATE;
@@ -162,6 +165,9 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     t + command_delay. The mission ends when the runner finishes (the plan clock waits
     for each switch), or OVERTIME after the plan's duration.
 
+    Observers (a bag of the run, a trace): ``on_step(plant)`` after every plant step (and
+    once before the first), ``on_output(t, output)`` after every runner step.
+
     The differential drive is evaluated twice on the plan's wheel speeds: as the paper
     models it (its load is the 2.5215 Nm load torque and the motor inertia;
     ``diffdrive_vehicle_inertia=False``, the headline figure) and with the 50 kg
@@ -169,7 +175,7 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     carries the vehicle's inertia (reflected through the S-CVT ratio it costs little).
     """
     params = params or load_parameters()
-    mission = _default_mission() if mission is None else mission
+    mission = default_mission() if mission is None else mission
     plan = plan_mission(mission, params, predict=False)
     if options is None:
         options = PlantOptions(losses=losses)
@@ -208,6 +214,8 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     i_app, w_app, th_app = I.append, W.append, TH.append
     runner.observe_motor_speed(t0, s.motor_speed)
     runner.start(t0)
+    if on_step is not None:
+        on_step(plant)
     k = 0
     for k in range(n_max):
         t = s.t
@@ -221,6 +229,8 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
                                               s.pivot_motor_direction, s.pivot_current,
                                               s.end_stop))
             out = runner.step(t)
+            if on_output is not None:
+                on_output(t, out)
             if out.finished:
                 break
             req = out.switch_request
@@ -261,6 +271,8 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
                 set_pivot(value)
         xa, ya = s.x, s.y
         step()
+        if on_step is not None:
+            on_step(plant)
         dist += hypot(s.x - xa, s.y - ya)
         if s.slip:
             slip_steps += 1
@@ -324,7 +336,7 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     return res
 
 
-def _format(r: BatchResult) -> str:
+def format_result(r: BatchResult) -> str:
     pf = PAPER_FIGURES
     ref = 'every plant step' if r.reference_rate is None else f'{r.reference_rate:g} Hz'
     outcome = r.result.value if r.result is not None else 'unfinished'
@@ -402,7 +414,7 @@ def main(argv=None) -> int:
         if a.json:
             print(json.dumps(r.as_dict(), indent=1, default=float))
         else:
-            print(_format(r))
+            print(format_result(r))
     except BrokenPipeError:          # e.g. piped into `head`
         sys.stderr.close()
     return 0 if r.result == MissionResult.SUCCEEDED else 1

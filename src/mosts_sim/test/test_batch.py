@@ -22,7 +22,7 @@ def test_paper_mission_ideal(ideal):
     0.524), each within 5 %, MOSTS counted back to its starting motor speed; the motor
     within 6500-7000 rpm; the pose closed within 1 % of the 20 m and 1 deg."""
     r = ideal
-    print(batch._format(r))
+    print(batch.format_result(r))
     assert 6500 <= r.motor_speed_min_rpm and r.motor_speed_max_rpm <= 7000
     assert r.energy_counted_back == pytest.approx(727.86, rel=0.05)
     assert r.diffdrive_energy == pytest.approx(1389.61, rel=0.05)
@@ -47,7 +47,7 @@ def test_losses_on_is_the_measured_run(ideal):
     robot, 1294.92 J, within 10 % (raw and counted back), the spin loss most of the
     excess over the ideal run."""
     r = batch.run_mission(None, load_parameters(), losses=True)
-    print(batch._format(r))
+    print(batch.format_result(r))
     assert r.result == MissionResult.SUCCEEDED, r.message
     assert r.energy == pytest.approx(1294.92, rel=0.10)
     assert r.energy_counted_back == pytest.approx(1294.92, rel=0.10)
@@ -92,7 +92,7 @@ def test_the_paper_force_model_closes_the_pose_too():
     a disturbance to the law): each run ends short and is closed in the switch period
     after it, so the mission is late but ends on the planned pose."""
     r = batch.run_mission(options=PlantOptions(force_model='paper'))
-    print(batch._format(r))
+    print(batch.format_result(r))
     assert r.result == MissionResult.SUCCEEDED, r.message
     assert r.pose_error < 0.15 and abs(math.degrees(r.final_pose[2])) < 0.5
     assert r.duration > r.planned_duration + 1.0
