@@ -1,4 +1,5 @@
-"""docs/interfaces.md matches the .msg/.srv/.action files of scvt_msgs, both ways."""
+"""docs/interfaces.md matches the graph contract (scvt_core.interfaces) and the
+.msg/.srv/.action files of scvt_msgs, both ways."""
 import importlib
 import os
 import re
@@ -12,8 +13,8 @@ ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), '..'))
 DOC = open(os.path.join(ROOT, 'docs', 'interfaces.md'), encoding='utf-8').read()
 
 
-def test_generated_field_lists_are_current():
-    assert gen.splice(DOC, gen.render()) == DOC, \
+def test_generated_tables_and_field_lists_are_current():
+    assert gen.regenerate(DOC) == DOC, \
         'docs/interfaces.md is out of date: run python -m mosts_testing.interface_doc'
 
 
@@ -55,7 +56,7 @@ def test_documented_fields_match_the_generated_python_classes():
 def test_topic_names_in_the_doc_are_relative_or_global_by_design():
     rows = [ln for ln in DOC.splitlines() if ln.startswith('| `')]
     topics = [re.match(r'\| `([^`]+)`', ln).group(1) for ln in rows]
-    allowed_global = {'/diagnostics', '/clock'}
+    allowed_global = {'/diagnostics', '/clock', '/tf'}
     for t in topics:
         if t.startswith('/'):
             assert t in allowed_global, f'{t} should be relative (namespace-able)'

@@ -101,6 +101,7 @@ class Topic:
     subscribers: tuple = ()
     owner: str = ''
     recorded: bool = True
+    contents: str = ''
 
     @property
     def name(self) -> str:
@@ -142,38 +143,56 @@ _CTRL = f'{CONTROL_RATE:g} Hz'
 _SLOW = f'{SLOW_RATE:g} Hz'
 
 SCVT_STATE = Topic('scvt/state', 'scvt_msgs/msg/ScvtState', SENSOR, _CTRL, _HW,
-                   ('shift_controller', 'variator_planner', 'pivot_sequencer', 'recorder'))
+                   ('shift_controller', 'variator_planner', 'pivot_sequencer', 'recorder'),
+                   contents='theta, theta_dot, input and output shaft speeds, F_i and F_o '
+                   '(NaN on hardware), slip, traction margin')
 MOTOR_STATE = Topic('motor/state', 'scvt_msgs/msg/MotorState', SENSOR, _CTRL, _HW,
-                    ('shift_controller', 'variator_planner', 'recorder'))
+                    ('shift_controller', 'variator_planner', 'recorder'),
+                    contents='armature voltage and current, motor speed')
 PIVOT_SWITCH_STATE = Topic('pivot_switch/state', 'scvt_msgs/msg/PivotSwitchState', SENSOR,
-                           f'{_SLOW} and at each change', _HW, ('pivot_sequencer', 'recorder'))
+                           f'{_SLOW} and at each change', _HW, ('pivot_sequencer', 'recorder'),
+                           contents='switch mode, motor on and direction, current, end stop')
 JOINT_STATES = Topic('joint_states', 'sensor_msgs/msg/JointState', SENSOR, _SLOW, _HW,
-                     ('variator_planner', 'robot_state_publisher', 'recorder'))
+                     ('variator_planner', 'robot_state_publisher', 'recorder'),
+                     contents='the joints of JOINT_NAMES: position [rad] (shafts unwrapped), '
+                     'velocity [rad/s]')
 ODOM = Topic('odom', 'nav_msgs/msg/Odometry', RELIABLE, _SLOW, _HW,
-             ('pivot_sequencer', 'recorder'))
-TF = Topic('/tf', 'tf2_msgs/msg/TFMessage', RELIABLE, _SLOW, _HW, ('recorder',))
+             ('pivot_sequencer', 'recorder'),
+             contents='odom -> base_link from the wheel speeds, with the covariances below')
+TF = Topic('/tf', 'tf2_msgs/msg/TFMessage', RELIABLE, _SLOW, _HW, ('recorder',),
+           contents='odom -> base_link (publish_tf)')
 SHIFT_COMMAND = Topic('scvt/shift_command', 'scvt_msgs/msg/ShiftCommand', RELIABLE,
-                      f'{_CTRL} (one per state)', 'shift_controller', (_HW, 'recorder'))
+                      f'{_CTRL} (one per state)', 'shift_controller', (_HW, 'recorder'),
+                      contents='F_s [N] or HOLD, stamped with the state it answers')
 PIVOT_SWITCH_COMMAND = Topic('pivot_switch/command', 'scvt_msgs/msg/PivotSwitchCommand',
                              RELIABLE, f'{PIVOT_COMMAND_RATE:g} Hz while swinging, and at each '
-                             'change', 'pivot_sequencer', (_HW, 'recorder'))
+                             'change', 'pivot_sequencer', (_HW, 'recorder'),
+                             contents='switch motor direction: to pivot, to drive, off')
 SHIFT_REFERENCE = Topic('scvt/shift_reference', 'scvt_msgs/msg/ShiftReference', RELIABLE,
                         f'{REFERENCE_RATE:g} Hz while planning', 'variator_planner',
-                        ('shift_controller', 'recorder'))
+                        ('shift_controller', 'recorder'),
+                        contents='theta_d and its two derivatives, regulate or track')
 CONTROLLER_STATUS = Topic('status', 'scvt_msgs/msg/ShiftControllerStatus', SENSOR,
                           f'{_SLOW} and at each change of state', 'shift_controller',
-                          ('recorder',), owner='shift_controller')
+                          ('recorder',), owner='shift_controller',
+                          contents='state, tracking error, effort, saturation, phi')
 MISSION_STATE = Topic('mission/state', 'scvt_msgs/msg/MissionState', LATCHED,
-                      '10 Hz and at each change', 'variator_planner', ('recorder', 'user'))
+                      '10 Hz and at each change', 'variator_planner', ('recorder', 'user'),
+                      contents='segment index, type and label, progress, distance, elapsed')
 SEQUENCER_STATE = Topic('state', 'scvt_msgs/msg/PivotState', LATCHED,
                         '10 Hz and at each change', 'pivot_sequencer',
-                        ('variator_planner', 'recorder'), owner='pivot_sequencer')
+                        ('variator_planner', 'recorder'), owner='pivot_sequencer',
+                        contents='named state of the switch sequence, detail')
+# geometry_msgs/msg/TwistStamped instead with the planner's cmd_vel_stamped (Nav2 Jazzy)
 CMD_VEL = Topic('cmd_vel', 'geometry_msgs/msg/Twist', RELIABLE, 'user', 'user (teleop, Nav2)',
-                ('velocity_commander',))
+                ('variator_planner',),
+                contents='linear.x drives straight, angular.z turns on the spot')
 DIAGNOSTICS = Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', RELIABLE, '1 Hz',
-                    'every node', ('recorder', 'rqt_robot_monitor'))
+                    'every node', ('recorder', 'rqt_robot_monitor'),
+                    contents='link, loop and staleness status of each node')
 CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock', RELIABLE, 'every plant tick',
-              'plant (publish_clock)', ('every node with use_sim_time',), recorded=False)
+              'plant (publish_clock)', ('every node with use_sim_time',), recorded=False,
+              contents='the simulated time (simulation with use_sim_time only)')
 
 TOPICS = (SCVT_STATE, MOTOR_STATE, PIVOT_SWITCH_STATE, JOINT_STATES, ODOM, TF, SHIFT_COMMAND,
           PIVOT_SWITCH_COMMAND, SHIFT_REFERENCE, CONTROLLER_STATUS, MISSION_STATE,
