@@ -41,13 +41,24 @@
     command_latency: 0.001        # [s] decision -> hardware, measured 0.5-1 ms here
     angle_margin: 0.0             # keep the reference inside the variator range [rad]
     estimator:
-      # 'kinematic': |F| from the measurements, direction from the measured variator
-      # angle (while the contacts stick the forces obey eq. 2, so phi = theta).
+      # The estimate must read F_i, F_o as the plant's eq. 3 does:
+      # 'given': the paper's forces, the motor's net drive (K_t i - losses)/r_i and the
+      # load's reaction, inertia excluded: the plant's force_model 'paper' (the default
+      # of the simulated plant and the MCU emulator). On that plant the 'kinematic'
+      # estimate (below) loses the paper mission in its first run: it sees the
+      # vehicle's inertia as force, and the saddle of eq. 14 runs away (batch model,
+      # 250 Hz: 'given' 0.21 deg peak tracking error, 2 cm final pose).
+      # 'kinematic': |F| from the measurements with inertia, direction from the
+      # measured variator angle (while the contacts stick phi = theta): the plant's
+      # force_model 'contact'.
       # 'measured': F_i and F_o from independent signals; their small angle error,
       # delayed across processes, is amplified by the linearizing term.
-      method: kinematic
+      method: given
       accel_filter_tau: 0.005     # speed-derivative low-pass [s]
       motor_friction: true        # subtract motor.friction_torque (false: ideal plant)
+      # subtract the model's spin loss (eq. 10) in F_i: on for a plant with its losses
+      # on (the robot), where the spin loss is most of the motor's torque at rest
+      spin_loss: false
       load_model: paper           # 'paper' (2.5215 Nm) or 'rolling'
     status_rate: 50.0             # ~/status [Hz] (and at each change of state)
     diagnostics_period: 1.0       # [s]

@@ -41,10 +41,16 @@ from scvt_core.params import MostsParams, ParameterError, load_parameters
 from scvt_core.planning import (Fault, MissionError, MissionResult, MissionRunner,
                                 MotorSpeedPredictor, RunnerConfig, RunnerOutput,
                                 default_missions_dir, plan_mission)
-from scvt_core.plant import FORCE_MODELS, MODE_FORCE, MODE_HOLD, Plant, PlantOptions
+from scvt_core.plant import (FORCE_MODELS, MODE_FORCE, MODE_HOLD, PIVOT_DRIVE, PIVOT_MOVING,
+                              PIVOT_PIVOT, Plant, PlantOptions)
 from scvt_core.sequencer import PivotSequencer, SequencerConfig, SwitchFeedback
 
 __all__ = ['BatchResult', 'run_mission', 'main', 'PAPER_FIGURES']
+
+_SWITCH_MODES = {PIVOT_DRIVE: 'drive', PIVOT_PIVOT: 'pivot', PIVOT_MOVING: 'moving'}
+# the force estimate that reads F_i, F_o as the plant's force model does
+# (config/shift_controller.yaml, estimator.method)
+_ESTIMATOR = {'paper': 'given', 'contact': 'kinematic'}
 
 RPM = 60.0 / (2.0 * math.pi)
 # Table 3 of the paper [J]
@@ -152,7 +158,8 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
                 runner_config: RunnerConfig | None = None,
                 sequencer_config: SequencerConfig | None = None,
                 on_step: Callable[[Plant], None] | None = None,
-                on_output: Callable[[float, RunnerOutput], None] | None = None) -> BatchResult:
+                on_output: Callable[[float, RunnerOutput], None] | None = None,
+                force_source: str = 'state') -> BatchResult:
     """Run a mission (path, YAML text or Mission) through runner + sequencer + law + plant.
 
     ``reference_rate`` [Hz] (default the variator planner's, interfaces.REFERENCE_RATE;
@@ -164,6 +171,11 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     plant steps): shift and pivot-switch commands computed at t are applied from
     t + command_delay. The mission ends when the runner finishes (the plan clock waits
     for each switch), or OVERTIME after the plan's duration.
+
+    ``force_source`` 'state': the law takes the plant's F_i, F_o (as the simulated plant
+    publishes them); 'estimate': it estimates them from the motor current and the shaft
+    speeds, as on hardware (shift_controller.yaml's estimator settings, the spin loss
+    subtracted when the plant's is on).
 
     Observers (a bag of the run, a trace): ``on_step(plant)`` after every plant step (and
     once before the first), ``on_output(t, output)`` after every runner step.
@@ -188,8 +200,13 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     runner = MissionRunner(plan, runner_config, predictor=pred)
     seq = PivotSequencer(sequencer_config or SequencerConfig(
         current_limit=params.pivot.current_limit))
+    spin = options.losses and options.spin_loss
     loop = ShiftLoop(params, LoopConfig(gains=CASES[case], rate=control_rate,
-                                        force_source='state', command_latency=command_delay))
+                                        force_source=force_source, spin_loss=spin,
+                                        estimator_method=_ESTIMATOR[options.force_model],
+                                        command_latency=command_delay))
+    estimate = force_source == 'estimate'
+    on_motor, on_switch = loop.on_motor, loop.on_switch
     s = plant.state
     # traces as lists (a list append costs less than a numpy item store), arrays at the end.
     # Time and voltage are not recorded per step: the plant's clock advances by exactly
@@ -252,8 +269,14 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
             track = out.track
         th = s.variator_angle
         if k % ctl_every == 0:
-            step_out = on_state(t, 0.0, t, th, s.variator_velocity, s.output_speed_left,
-                                s.output_speed_right, s.input_force, s.output_force)
+            if estimate:
+                on_switch(_SWITCH_MODES[s.pivot_mode])
+                on_motor(t, t, s.armature_current, s.motor_speed)
+                step_out = on_state(t, 0.0, t, th, s.variator_velocity, s.output_speed_left,
+                                    s.output_speed_right)
+            else:
+                step_out = on_state(t, 0.0, t, th, s.variator_velocity, s.output_speed_left,
+                                    s.output_speed_right, s.input_force, s.output_force)
             if track and not step_out.hold:
                 err = abs(step_out.tracking_error)
                 if err > max_err:
@@ -386,6 +409,9 @@ def main(argv=None) -> int:
     ap.add_argument('--no-slip', action='store_true', help='no traction limit')
     ap.add_argument('--force-model', choices=FORCE_MODELS, default=PlantOptions.force_model,
                     help='F_i, F_o of eq. 3 in the plant (see scvt_core.plant)')
+    ap.add_argument('--force-source', choices=('state', 'estimate'), default='state',
+                    help="the law's F_i, F_o: the plant's ('state', the simulated plant) or "
+                    "estimated from current and speeds ('estimate', as on hardware)")
     ap.add_argument('--step', type=float, default=1e-3, help='RK4 step [s]')
     ap.add_argument('--case', choices=('A', 'B'), default='A')
     ap.add_argument('--control-rate', type=float, default=CONTROL_RATE,
@@ -406,7 +432,7 @@ def main(argv=None) -> int:
         r = run_mission(a.mission, params, options=opts, case=a.case,
                         diffdrive_vehicle_inertia=a.diffdrive_vehicle_inertia,
                         reference_rate=a.reference_rate, control_rate=a.control_rate,
-                        command_delay=a.command_delay)
+                        command_delay=a.command_delay, force_source=a.force_source)
     except (MissionError, ParameterError, ValueError, OSError) as exc:
         print(f'batch_mission: {exc}', file=sys.stderr)
         return 2

@@ -99,6 +99,20 @@ def test_the_paper_force_model_closes_the_pose_too():
     assert abs(r.energy_terms['residual']) < 0.005 * r.energy
 
 
+@pytest.mark.parametrize('losses', [False, True])
+def test_estimated_forces_close_the_mission_as_the_plants_do(ideal, losses):
+    """The hardware path: the law on forces estimated from current and speeds (no force
+    sensor) on the paper force model's saddle completes the mission as with the plant's
+    own forces: the pose within 1 % of 20 m and 1 deg, the energy within 2 %."""
+    ref = ideal if not losses else batch.run_mission(losses=True)
+    r = batch.run_mission(losses=losses, force_source='estimate')
+    print(batch.format_result(r))
+    assert r.result == MissionResult.SUCCEEDED, r.message
+    assert r.pose_error < 0.01 * 20.0 and abs(math.degrees(r.final_pose[2])) < 1.0
+    assert r.energy_counted_back == pytest.approx(ref.energy_counted_back, rel=0.02)
+    assert r.max_tracking_error < math.radians(1.0)
+
+
 def test_rates_and_command_delay():
     """The law at 1 kHz or with a 4 ms command delay: the same mission, a little more
     tracking error with the delay; rates that are not whole plant steps are refused."""

@@ -150,7 +150,8 @@ MOTOR_STATE = Topic('motor/state', 'scvt_msgs/msg/MotorState', SENSOR, _CTRL, _H
                     ('shift_controller', 'variator_planner', 'recorder'),
                     contents='armature voltage and current, motor speed')
 PIVOT_SWITCH_STATE = Topic('pivot_switch/state', 'scvt_msgs/msg/PivotSwitchState', SENSOR,
-                           f'{_SLOW} and at each change', _HW, ('pivot_sequencer', 'recorder'),
+                           f'{_SLOW} and at each change', _HW,
+                           ('shift_controller', 'pivot_sequencer', 'recorder'),
                            contents='switch mode, motor on and direction, current, end stop')
 JOINT_STATES = Topic('joint_states', 'sensor_msgs/msg/JointState', SENSOR, _SLOW, _HW,
                      ('variator_planner', 'robot_state_publisher', 'recorder'),

@@ -125,3 +125,32 @@ def test_bad_input_rejected_and_nothing_lost():
         ForceEstimator(PARAMS, load_model='magic')
     with pytest.raises(ValueError):
         ForceEstimator(PARAMS, input_inertia=-1.0)
+
+
+def test_given_forces_are_the_paper_plants_and_the_switch_mode_sets_the_frame():
+    """'given' reads eq. 3 as the plant's force_model 'paper': the motor's net torque and
+    the load's reaction, whatever the accelerations; the reported switch mode sets the
+    load's frame (pivot: the wheels counter-rotate) and no load while the switch swings."""
+    from scvt_core.plant import Plant, PlantOptions
+    plant = Plant(PARAMS, PlantOptions(force_model='paper', initial_variator_angle=0.1))
+    for _ in range(300):                               # accelerating from rest
+        plant.step()
+    s = plant.state
+    est = ForceEstimator(PARAMS, method='given', motor_friction=False)
+    est.update_switch('drive')
+    est.update_angle(s.variator_angle)
+    est.update_motor(0.0, s.armature_current, s.motor_speed)
+    est.update_outputs(0.0, s.output_speed_left, s.output_speed_right)
+    est.update_motor(0.01, s.armature_current, s.motor_speed - 5.0)   # a large decel
+    est.update_outputs(0.01, s.output_speed_left + 5.0, s.output_speed_right + 5.0)
+    e = est.estimate()
+    assert e.input_force == pytest.approx(s.input_force, rel=1e-6)
+    assert e.output_force == pytest.approx(s.output_force, rel=1e-3)
+    # pivot: the left wheel backwards carries the same load reaction, not its negative
+    est.update_switch('pivot')
+    est.update_outputs(0.02, -s.output_speed_left, s.output_speed_right)
+    assert est.estimate().output_force == pytest.approx(s.output_force, rel=1e-3)
+    est.update_switch('moving')
+    assert est.estimate().output_force == 0.0
+    with pytest.raises(ValueError):
+        est.update_switch('sideways')

@@ -5,7 +5,8 @@ step: the command answering it goes out on scvt/shift_command, stamped with that
 state's stamp, and the step's figures on ~/status. A steady-clock watchdog steps when
 states stop, so a stale feed gives HOLD (the safe action) within state_timeout.
 
-Subscribes  scvt/state, motor/state (sensor data), scvt/shift_reference (reliable)
+Subscribes  scvt/state, motor/state, pivot_switch/state (sensor data),
+            scvt/shift_reference (reliable)
 Publishes   scvt/shift_command (reliable), ~/status (sensor data), /diagnostics (1 Hz)
 Service     ~/hold (std_srvs/SetBool): force HOLD / release
 """
@@ -22,8 +23,8 @@ from scvt_core import interfaces as graph
 from scvt_core import params as mosts_params
 from scvt_core.control import (ESTIMATOR_METHODS, FORCE_SOURCES, Gains, LoopConfig, ShiftLoop,
                                SupervisorState)
-from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand, ShiftControllerStatus, \
-    ShiftReference
+from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand,
+                           ShiftControllerStatus, ShiftReference)
 from scvt_ros.parameters import Param, declare, declare_physical, watch
 from scvt_ros.qos import of
 from scvt_ros.spin import run_node
@@ -57,8 +58,11 @@ NODE_PARAMETERS = {
                                         'derivatives [s]', (0.0, 1.0)),
     'estimator.motor_friction': Param(True, 'subtract motor.friction_torque in the input '
                                       'force'),
-    'estimator.method': Param('kinematic', "'kinematic' (direction from the measured angle) "
+    'estimator.method': Param('given', "'given' (the paper's eq. 3 forces, inertia "
+                              "excluded), 'kinematic' (direction from the measured angle) "
                               "or 'measured'", choices=ESTIMATOR_METHODS),
+    'estimator.spin_loss': Param(False, "subtract the model's spin loss in the input force "
+                                 '(a plant with its losses on)'),
     'estimator.load_model': Param('paper', "vehicle load model of the output force: 'paper' "
                                   "or 'rolling'", choices=('paper', 'rolling')),
     'status_rate': Param(graph.SLOW_RATE, 'rate of ~/status [Hz] (also at each change of '
@@ -80,7 +84,12 @@ def _config(v: dict) -> LoopConfig:
         integral_gain=float(v['integral_gain']),
         accel_filter_tau=float(v['estimator.accel_filter_tau']),
         motor_friction=bool(v['estimator.motor_friction']),
+        spin_loss=bool(v['estimator.spin_loss']),
         estimator_method=v['estimator.method'], load_model=v['estimator.load_model'])
+
+
+_SWITCH_MODES = {PivotSwitchState.MODE_DRIVE: 'drive', PivotSwitchState.MODE_PIVOT: 'pivot',
+                 PivotSwitchState.MODE_MOVING: 'moving'}
 
 
 def _stamp(msg) -> float:
@@ -91,7 +100,10 @@ class ShiftController(Node):
 
     def __init__(self):
         super().__init__('shift_controller')
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        # the loop's clock: steady on wall time; the simulated time under use_sim_time,
+        # so a simulation slowed by a loaded machine is not a stale feed
+        self._loop_clock = (self.get_clock() if self.get_parameter('use_sim_time').value
+                        else Clock(clock_type=ClockType.STEADY_TIME))
         self._table = {**declare_physical(self), **NODE_PARAMETERS}
         v = declare(self, NODE_PARAMETERS)
         v.update({n: self.get_parameter(n).value for n in self._table})
@@ -113,11 +125,13 @@ class ShiftController(Node):
                                  of(graph.MOTOR_STATE))
         self.create_subscription(ShiftReference, graph.SHIFT_REFERENCE.name, self._on_reference,
                                  of(graph.SHIFT_REFERENCE))
+        self.create_subscription(PivotSwitchState, graph.PIVOT_SWITCH_STATE.name,
+                                 self._on_switch, of(graph.PIVOT_SWITCH_STATE))
         self.create_service(SetBool, '~/hold', self._on_hold)
         self._watchdog = self.create_timer(1.0 / graph.SLOW_RATE, self._on_watchdog,
-                                           clock=self._steady)
+                                           clock=self._loop_clock)
         self.create_timer(float(v['diagnostics_period']), self._publish_diagnostics,
-                          clock=self._steady)
+                          clock=self._loop_clock)
         g = self._loop.config.gains
         self.get_logger().info(f'shift_controller stepping on scvt/state ({v["rate"]:g} Hz '
                                f'nominal), k1={g.k1:g}, k2={g.k2:g}, '
@@ -138,7 +152,7 @@ class ShiftController(Node):
 
     # -- callbacks ------------------------------------------------------------------------
     def _now(self) -> float:
-        return self._steady.now().nanoseconds * 1e-9
+        return self._loop_clock.now().nanoseconds * 1e-9
 
     def _warn(self, text: str) -> None:
         self.get_logger().warning(text, throttle_duration_sec=self._throttle)
@@ -163,6 +177,9 @@ class ShiftController(Node):
                                      msg.armature_current, msg.speed)
         if reason:
             self._warn(reason)
+
+    def _on_switch(self, msg: PivotSwitchState) -> None:
+        self._loop.on_switch(_SWITCH_MODES.get(msg.mode))
 
     def _on_reference(self, msg: ShiftReference) -> None:
         reason = self._loop.on_reference(self._now(), msg.mode, msg.variator_angle,

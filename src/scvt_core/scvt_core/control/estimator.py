@@ -25,6 +25,12 @@ pivot; :mod:`scvt_core.vehicle`); its output shaft carries τ_w / G
 In steady forward drive this gives F_i = F_o tan θ (ideal transmission), i.e. φ = θ.
 Accelerations are the filtered derivative of the measured speeds (first-order low-pass
 with time constant ``accel_filter_tau``) unless given directly.
+
+Methods: 'measured' takes both balances as they are; 'kinematic' keeps their magnitude
+and takes the direction from the measured variator angle (φ = θ while the contacts
+stick); 'given' drops the inertia terms (J_in ω̇_m, J_w ω̇_w): F_i = (K_t i − T_f)/r_i and
+F_o the load's reaction, the paper's reading of eq. 3 that the simulated plant's
+``force_model: paper`` integrates, with its open-loop saddle about φ.
 """
 from __future__ import annotations
 
@@ -32,6 +38,7 @@ import math
 from typing import NamedTuple, Optional
 
 from .. import model, vehicle
+from .. import spin_loss as spin_loss_module
 from ..motor import MotorModel
 from ..params import MostsParams
 
@@ -83,7 +90,7 @@ def _check(name: str, v: float) -> float:
     return float(v)
 
 
-METHODS = ('measured', 'kinematic')
+METHODS = ('measured', 'kinematic', 'given')
 
 
 class ForceEstimator:
@@ -97,7 +104,8 @@ class ForceEstimator:
     def __init__(self, params: MostsParams, input_inertia: Optional[float] = None,
                  wheel_inertia: Optional[float] = None, load_model: str = 'paper',
                  accel_filter_tau: float = 0.005, include_grade: bool = True,
-                 motor_friction: bool = True, method: str = 'measured'):
+                 motor_friction: bool = True, method: str = 'measured',
+                 spin_loss: bool = False):
         if method not in METHODS:
             raise ValueError(f'unknown estimator method {method!r} (one of {METHODS})')
         self.method = method
@@ -105,6 +113,8 @@ class ForceEstimator:
         self.p = params
         self._motor = MotorModel(params.motor)
         self.motor_friction = bool(motor_friction)
+        self.spin_loss = bool(spin_loss)
+        self._spin_c = spin_loss_module.spin_constants(params.scvt)
         self.j_in = params.motor.equivalent_inertia if input_inertia is None else input_inertia
         self.j_w = vehicle.wheel_inertia(params.vehicle) if wheel_inertia is None \
             else wheel_inertia
@@ -131,11 +141,16 @@ class ForceEstimator:
         self.motor = None     # (current, speed)
         self.outputs = None   # (left, right)
         self.pivot = False
+        self.switch_mode = None   # the pivot switch's reported mode, None: not known
 
     # -- pure part -----------------------------------------------------------------
     def input_torque(self, motor_current: float, motor_speed: float,
-                     motor_accel: float) -> float:
+                     motor_accel: float, theta: Optional[float] = None) -> float:
+        """K_t i - T_f - J_in a, less the model's spin loss at ``theta`` when
+        ``spin_loss`` is on (a plant with its losses on)."""
         friction = self._motor.friction_torque(motor_speed, self.motor_friction)
+        if self.spin_loss and theta is not None:
+            friction += spin_loss_module.input_loss_torque_c(theta, motor_speed, self._spin_c)
         return self._motor.torque(motor_current) - friction - self.j_in * motor_accel
 
     def output_torque(self, left_speed: float, right_speed: float, left_accel: float,
@@ -179,7 +194,9 @@ class ForceEstimator:
         self._d_left.update(t, left_speed)
         self._d_right.update(t, right_speed)
         self.outputs = (left_speed, right_speed)
-        if pivot is None:
+        if pivot is None and self.switch_mode in ('drive', 'pivot'):
+            self.pivot = self.switch_mode == 'pivot'
+        elif pivot is None:
             s, d = abs(left_speed + right_speed), abs(right_speed - left_speed)
             if max(s, d) > 0.5:  # rad/s at the shaft: below, keep the last mode
                 if d > 4.0 * s:
@@ -188,6 +205,16 @@ class ForceEstimator:
                     self.pivot = False
         else:
             self.pivot = bool(pivot)
+
+    def update_switch(self, mode: Optional[str]) -> None:
+        """The pivot switch's reported mode: 'drive', 'pivot', 'moving' (the wheels
+        disengaged: no load reaches the sphere) or None (unknown: the mode is inferred
+        from the output-shaft speeds)."""
+        if mode not in (None, 'drive', 'pivot', 'moving'):
+            raise ValueError(f'unknown pivot switch mode {mode!r}')
+        self.switch_mode = mode
+        if mode in ('drive', 'pivot'):
+            self.pivot = mode == 'pivot'
 
     @property
     def ready(self) -> bool:
@@ -205,8 +232,14 @@ class ForceEstimator:
         left, right = self.outputs
         am, al, ar = self._d_motor.value, self._d_left.value, self._d_right.value
         sp = self.p.scvt
-        t_in = self.input_torque(cur, spd, am)
+        if self.method == 'given':
+            # The paper's reading of eq. 3 (the plant's force_model 'paper'): F_i the
+            # motor's net driving force, F_o the load's reaction, inertia excluded.
+            am = al = ar = 0.0
+        t_in = self.input_torque(cur, spd, am, self.theta)
         t_out = self.output_torque(left, right, al, ar, self.pivot)
+        if self.switch_mode == 'moving':
+            t_out = 0.0                   # the output shaft swings free of the wheels
         fi, fo = t_in / sp.input_contact_radius, t_out / sp.output_contact_radius
         if self.method == 'kinematic':
             # While the contacts stick, the forces they carry obey eq. 2 (T_out/T_in =

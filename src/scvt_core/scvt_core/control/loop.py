@@ -7,7 +7,8 @@ estimate (:meth:`ShiftLoop.on_motor`), scvt/shift_reference the reference
 (:meth:`ShiftLoop.on_reference`). When states stop coming, :meth:`ShiftLoop.watchdog`
 steps without one, so the supervisor commands HOLD on the stale feed.
 
-Times: ``now`` is the node's steady clock (staleness of arrivals, the loop period);
+Times: ``now`` is the node's loop clock (staleness of arrivals, the loop period): steady
+on wall time, the simulated time under use_sim_time;
 ``age`` is how old the state's sample is on the node clock (its stamp to the node's
 ROS time), so a feed that arrives late is as stale as one that stopped
 (:func:`scvt_core.control.supervisor.sample_time`).
@@ -53,7 +54,8 @@ class LoopConfig:
     angle_margin: float = 0.0            # [rad]
     accel_filter_tau: float = 0.005      # [s]
     motor_friction: bool = True
-    estimator_method: str = 'kinematic'
+    spin_loss: bool = False              # the estimate subtracts the model's spin loss
+    estimator_method: str = 'given'
     load_model: str = 'paper'
 
     def __post_init__(self):
@@ -144,7 +146,10 @@ class ShiftLoop:
                                  load_model=config.load_model,
                                  motor_friction=config.motor_friction,
                                  method=config.estimator_method)
+            if self._est is not None:
+                est.update_switch(self._est.switch_mode)
         est.motor_friction = config.motor_friction
+        est.spin_loss = config.spin_loss
         if self._sup is not None:
             sup.carry_over(self._sup)
         self.params, self.config, self._law, self._sup, self._est = params, config, law, sup, est
@@ -166,6 +171,12 @@ class ShiftLoop:
                 if self._sup.update_forces(now, e.input_force, e.output_force) is None:
                     self.force_source_used = 'estimate'
         return None
+
+    def on_switch(self, mode: str | None) -> None:
+        """pivot_switch/state: 'drive', 'pivot', 'moving' or None (unknown), for the
+        force estimate (the frame of the wheels' load, and none while the switch
+        swings)."""
+        self._est.update_switch(mode)
 
     def on_reference(self, now: float, mode: int, theta: float, theta_dot: float,
                      theta_ddot: float) -> str | None:
