@@ -1,48 +1,58 @@
-"""Hardware-in-the-loop: the same mission through mosts_driver + the MCU emulator (driven
-by the plant model) over a pseudo-terminal, compared with the pure-sim run: same final
-pose within 2 % of the path length, same energy within 5 % (issue 8).
+"""Hardware in the loop: the paper's mission through mosts_driver's driver and the MCU
+emulator (the plant model behind the serial protocol, on a pseudo-terminal), in real
+time, no simulated clock: the graph a robot runs, with the emulator in the robot's
+place.
 
-Part of `make test` since the seventh session (``MOSTS_HIL_TEST=0`` leaves it out, e.g.
-on a machine known to be too slow to emulate an MCU in real time). Before, it was
-opt-in: a loaded or slowed machine broke the loop (the README's "Known limits" has the
-history). After the fixes since (staleness by sample age, the emulator's clock, the
-planner's and sequencer's executor), on this 2-core machine: before the executor mend
-12 of 12 within the targets beside two to four busy loops at normal priority; after it
-2 of 2 alone, 2 of 2 beside one and 2 of 2 beside two busy loops at the graph's own
-priority (nice -10: about one core left), pose 0.28-0.68 % of 20 m from the sim run's,
-energy +1.1 to +2.0 %. The assertions are the issue's targets.
+One run for the whole module. The targets: the mission succeeds, ends within 2 % of the
+20 m path of the plan's end pose, with the MOSTS energy counted back within 5 % of the
+batch reference (mosts_sim.batch, the same cores in one process), and every process
+ends cleanly on SIGINT.
 """
 import math
-import os
-import tempfile
 
 import pytest
 
-from e2e_support import PAPER_MISSION, expected_pose, run_mission, uncovered_segments
-from test_mission_e2e import _bag_summary
-
-pytestmark = pytest.mark.skipif(os.environ.get('MOSTS_HIL_TEST') == '0',
-                                reason='left out with MOSTS_HIL_TEST=0')
+from e2e_support import remove_unless_failed, run_mission, uncovered_segments, wrap
 
 
-def _pose(bag):
-    _, odom, _ = _bag_summary(bag)
-    p, q = odom.pose.pose.position, odom.pose.pose.orientation
-    return p.x, p.y, 2.0 * math.atan2(q.z, q.w)
+@pytest.fixture(scope='module')
+def hil_run(request):
+    failed = request.session.testsfailed
+    run = run_mission('hil', use_sim_time=False)
+    yield run
+    remove_unless_failed(run.folder, request, failed)
 
 
-def test_hil_matches_sim():
-    sim = run_mission(tempfile.mkdtemp(prefix='mosts-hil-ref-'), hardware='sim')
-    hil = run_mission(tempfile.mkdtemp(prefix='mosts-hil-'), hardware='hil', timeout=150.0)
-    assert sim.outcome.success, sim.outcome.message
-    assert hil.outcome.success, f'{hil.outcome.message}\n{hil.logs[-6000:]}'
-    for run in (sim, hil):        # both bags hold the whole mission (energy from the start)
-        assert not uncovered_segments(run.report), uncovered_segments(run.report)
-    length = expected_pose(PAPER_MISSION)[3]
-    (xs, ys, _), (xh, yh, _) = _pose(sim.bag), _pose(hil.bag)
-    es, eh = sim.report['mission_energy'], hil.report['mission_energy']
-    print(f'HIL vs sim: final pose {math.hypot(xs - xh, ys - yh):.3f} m apart '
-          f'({100 * math.hypot(xs - xh, ys - yh) / length:.2f} % of {length:.1f} m), energy '
-          f'{eh:.1f} J vs {es:.1f} J ({100 * (eh - es) / es:+.2f} %)')
-    assert math.hypot(xs - xh, ys - yh) <= 0.02 * length
-    assert abs(eh - es) <= 0.05 * es
+def test_hil_mission_succeeds(hil_run):
+    o = hil_run.outcome
+    assert o is not None and o.finished, 'no result from follow_mission\n' + hil_run.logs
+    assert o.success, f'{o.message}\n{hil_run.logs}'
+
+
+def test_hil_final_pose_is_the_plans_end_within_2_percent(hil_run, paper_plan):
+    x, y, yaw = hil_run.final_pose()
+    px, py, pyaw = paper_plan.pose
+    err = math.hypot(x - px, y - py)
+    print(f'HIL final pose ({x:.3f}, {y:.3f}, {math.degrees(yaw):.2f} deg), plan ({px:.3f}, '
+          f'{py:.3f}, {math.degrees(pyaw):.2f} deg): {err:.3f} m = '
+          f'{100 * err / paper_plan.length:.2f} % of {paper_plan.length:.1f} m, heading '
+          f'{math.degrees(abs(wrap(yaw - pyaw))):.2f} deg')
+    assert err <= 0.02 * paper_plan.length
+
+
+def test_hil_energy_counted_back_matches_the_batch(hil_run, batch_reference):
+    rows = hil_run.mission_rows()
+    assert len(rows) == 1, [(r['number'], r['end']) for r in rows]
+    assert not uncovered_segments(hil_run.report), \
+        ('the bag misses part of the mission', uncovered_segments(hil_run.report))
+    e, ref = rows[0]['energy_at_start_speed'], batch_reference.energy_counted_back
+    print(f"HIL MOSTS energy counted back {e:.1f} J (raw {rows[0]['energy']:.1f} J), batch "
+          f'{ref:.1f} J ({100 * (e - ref) / ref:+.2f} %)')
+    assert abs(e - ref) <= 0.05 * ref
+
+
+def test_hil_every_process_exits_cleanly_on_sigint(hil_run):
+    print('exit codes', hil_run.codes)
+    assert set(hil_run.codes) >= {'driver', 'mcu_emulator'}, hil_run.codes
+    assert all(c == 0 for c in hil_run.codes.values()), (hil_run.codes, hil_run.logs)
+    assert not hil_run.tracebacks, (hil_run.tracebacks, hil_run.logs)

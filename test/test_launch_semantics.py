@@ -87,7 +87,14 @@ def test_each_role_is_one_node_under_the_namespace(launched):
         return found if all((r, NAMESPACE) in found for r in ROLES) else None
     found = _wait(executor, roles, 60.0)
     assert found, f'not every node came up: {node.get_node_names_and_namespaces()}'
-    assert sorted(found) == sorted((r, NAMESPACE) for r in ROLES), found
+    # the namespace holds the roles and nothing else, each once; nowhere else is a node
+    # of a role's name or a hidden helper (another test's client may linger in the
+    # domain until its discovery lease ends: it is neither)
+    assert sorted(x for x in found if x[1] == NAMESPACE) == \
+        sorted((r, NAMESPACE) for r in ROLES), found
+    strays = [(n, ns) for n, ns in found if ns != NAMESPACE
+              and (n.startswith('_') or any(n.startswith(r) for r in ROLES))]
+    assert not strays, found
 
 
 def test_a_launch_argument_wins_over_the_nodes_own_file(launched):

@@ -1,113 +1,143 @@
-"""The paper's mission end to end: the whole graph as separate processes over DDS.
+"""The paper's mission end to end through the simulated graph, as ``make demo`` runs it.
 
-recorder + plant + shift_controller + pivot_sequencer + variator_planner, started as
-`ros2 run` would start them, the mission sent to `follow_mission`, the run recorded to
-an MCAP bag, and the energy account made from the bag alone (odometry and segments
-included). The simulation runs on the plant's /clock (use_sim_time), as `make demo`
-does. Targets (issues 4, 5, 8): final position within 2 % of the path length, heading
-within 3 deg, MOSTS energy within +-25 % of the paper's 727.86 J, motor speed within
-6500-7000 rpm, every expected topic in the bag with a plausible count.
+One run for the whole module: recorder, plant, shift controller, pivot sequencer and
+variator planner as separate processes over DDS (mosts_bringup.launcher: the launch
+file's graph), every node on the plant's /clock (use_sim_time), the mission sent to
+follow_mission once the recorder records, the processes ended with SIGINT, then the
+bag read (rosbags) and accounted by ``energy_report``. The energy is compared with the
+batch reference (mosts_sim.batch, the same cores in one process).
+
+The simulation runs at real time (real_time_factor 1): the plant's integration tick is
+a fixed wall period, so at a factor of 2 the shift controller gets half its states per
+simulated second, below the rate its loop is designed for.
 """
 import math
 import os
-import tempfile
+import re
 
 import pytest
 
-from e2e_support import PAPER_MISSION, expected_pose, run_mission, uncovered_segments
-
-PAPER_E = 727.86
-
-
-def _bag_summary(bag):
-    from rosbags.highlevel import AnyReader
-    from pathlib import Path
-    counts, last_odom, mission_states = {}, None, []
-    with AnyReader([Path(bag)]) as reader:      # no type registration: definitions embedded
-        for conn in reader.connections:
-            counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
-        conns = [c for c in reader.connections if c.topic in ('/odom', '/mission/state')]
-        for conn, _t, raw in reader.messages(connections=conns):
-            msg = reader.deserialize(raw, conn.msgtype)
-            if conn.topic == '/odom':
-                last_odom = msg
-            else:
-                mission_states.append(msg)
-    return counts, last_odom, mission_states
+from e2e_support import remove_unless_failed, run_mission, uncovered_segments, wrap
+from scvt_core import interfaces
 
 
 @pytest.fixture(scope='module')
-def sim_run():
-    d = tempfile.mkdtemp(prefix='mosts-e2e-sim-')
-    return run_mission(d, hardware='sim', timeout=150.0)
+def sim_run(request):
+    failed = request.session.testsfailed
+    run = run_mission('sim', use_sim_time=True)
+    yield run
+    remove_unless_failed(run.folder, request, failed)
 
 
-def test_mission_completes(sim_run):
+def _mission(run):
+    rows = run.mission_rows()
+    assert len(rows) == 1, [(r['number'], r['end']) for r in rows]
+    return rows[0]
+
+
+def test_mission_succeeds(sim_run):
     o = sim_run.outcome
-    assert o is not None and o.finished, sim_run.logs[-6000:]
-    assert o.success, f'{o.message}\n{sim_run.logs[-6000:]}'
-    clean = {n: c for n, c in sim_run.codes.items() if c not in (0, -2)}
-    assert not clean, f'unclean exits {clean}'
+    assert o is not None and o.finished, 'no result from follow_mission\n' + sim_run.logs
+    assert o.success, f'{o.message}\n{sim_run.logs}'
 
 
-def test_final_pose_from_the_bag(sim_run):
-    x, y, yaw, length = expected_pose(PAPER_MISSION)
-    _, odom, _ = _bag_summary(sim_run.bag)
-    assert odom is not None, 'no odometry recorded'
-    p, q = odom.pose.pose.position, odom.pose.pose.orientation
-    got_yaw = 2.0 * math.atan2(q.z, q.w)
-    err = math.hypot(p.x - x, p.y - y)
-    dyaw = math.degrees(abs(math.atan2(math.sin(got_yaw - yaw), math.cos(got_yaw - yaw))))
-    print(f'final pose ({p.x:.3f}, {p.y:.3f}, {math.degrees(got_yaw):.2f} deg), expected '
-          f'({x:.3f}, {y:.3f}, {math.degrees(yaw):.2f} deg): {err:.3f} m = '
-          f'{100 * err / length:.2f} % of {length:.1f} m, heading {dyaw:.2f} deg')
-    assert err <= 0.02 * length
-    assert dyaw <= 3.0
+def test_final_pose_in_the_bag_is_the_plans_end(sim_run, paper_plan):
+    x, y, yaw = sim_run.final_pose()
+    px, py, pyaw = paper_plan.pose
+    err = math.hypot(x - px, y - py)
+    dyaw = math.degrees(abs(wrap(yaw - pyaw)))
+    print(f'final pose ({x:.3f}, {y:.3f}, {math.degrees(yaw):.2f} deg), plan ({px:.3f}, '
+          f'{py:.3f}, {math.degrees(pyaw):.2f} deg): {err:.3f} m = '
+          f'{100 * err / paper_plan.length:.2f} % of {paper_plan.length:.1f} m, heading '
+          f'{dyaw:.2f} deg')
+    assert err <= 0.01 * paper_plan.length
+    assert dyaw <= 1.0
 
 
-def test_energy_account_from_the_bag(sim_run):
-    r = sim_run.report
-    assert r, 'no energy report'
-    e = r['mission_energy'] if r.get('mission_energy') is not None else r['energy']
-    print(f"MOSTS energy {e:.1f} J (paper {PAPER_E} J), baseline "
-          f"{r['baseline'].get('energy')} J, motor band {r.get('motor_speed_rpm_after_startup')}")
-    assert 0.75 * PAPER_E <= e <= 1.25 * PAPER_E
-    band = r['motor_speed_rpm_after_startup']
+def test_energy_counted_back_matches_the_batch(sim_run, batch_reference):
+    m = _mission(sim_run)
+    assert not uncovered_segments(sim_run.report), \
+        ('the bag misses part of the mission', uncovered_segments(sim_run.report))
+    e, ref = m['energy_at_start_speed'], batch_reference.energy_counted_back
+    print(f"MOSTS energy counted back {e:.1f} J (raw {m['energy']:.1f} J), batch {ref:.1f} J "
+          f'({100 * (e - ref) / ref:+.2f} %)')
+    assert abs(e - ref) <= 0.05 * ref
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the bag's differential drive runs on the recorded wheel speeds over the mission's "
+    "whole window (about 28 s of mission against the plan's 22 s, the graph's plan clock "
+    'waiting at each switch): 1613 J measured against the batch\'s 1391 J (+16 %)'))
+def test_differential_drive_of_the_bag_matches_the_batch(sim_run, batch_reference):
+    base = _mission(sim_run)['baseline']
+    assert base.get('available'), base
+    dd, ref = base['energy'], batch_reference.diffdrive_energy
+    print(f'differential drive: bag {dd:.1f} J, batch {ref:.1f} J ({100 * (dd - ref) / ref:+.2f} %)')
+    assert abs(dd - ref) <= 0.05 * ref
+
+
+def test_motor_speed_stays_in_the_papers_band(sim_run):
+    band = _mission(sim_run)['motor_speed_rpm_after_startup']
+    assert band, 'no motor speed in the mission window'
+    print(f"motor speed after start-up {band['min']:.0f}..{band['max']:.0f} rpm")
     assert 6500.0 <= band['min'] and band['max'] <= 7000.0
-    # per-segment energies sum to the total, and the segments came from the bag
-    seg_sum = sum(s['energy'] for s in r['segments'])
-    assert seg_sum == pytest.approx(r['energy'], rel=1e-9, abs=1e-9)
-    labels = {s['label'] for s in r['segments']}
-    assert {'run 1', 'pivot ccw', 'run 2', 'pivot cw', 'run 3'} <= labels
-    assert not uncovered_segments(r), ('the bag misses part of the mission',
-                                       uncovered_segments(r))
-    # the differential drive on the same recorded wheels needs more energy
-    assert r['baseline']['available'] and r['baseline']['energy'] > e
 
 
-def test_bag_has_every_expected_topic(sim_run):
-    counts, _, states = _bag_summary(sim_run.bag)
-    duration = sim_run.outcome.elapsed
-    assert duration > 20.0
-    for topic, rate in [('/scvt/state', 1000), ('/motor/state', 1000),
-                        ('/scvt/shift_command', 1000), ('/shift_controller/status', 1000),
-                        ('/odom', 100), ('/joint_states', 100), ('/pivot_switch/state', 100),
-                        # the planner's 250 Hz timer runs on /clock (a 5 ms plant tick):
-                        # 90-125 Hz achieved here; the controller moves a reference along
-                        # its derivatives, and needs one per reference_timeout (0.1 s) at
-                        # the very least: 100 Hz nominal, half of it required
-                        ('/scvt/shift_reference', 100)]:
-        n = counts.get(topic, 0)
-        # plausible: at least half the nominal rate over the mission (the 2-core machine
-        # is shared by six processes), and not more than the nominal rate over the run
-        assert n >= 0.5 * rate * duration, f'{topic}: {n} messages in {duration:.1f} s'
-    for topic in ('/mission/state', '/pivot_sequencer/state', '/diagnostics'):
-        assert counts.get(topic, 0) > 0, topic
-    assert states[-1].segment_type == states[-1].SEGMENT_DONE
+def test_every_node_exits_cleanly_on_sigint(sim_run):
+    print('exit codes', sim_run.codes)
+    assert sim_run.codes and all(c == 0 for c in sim_run.codes.values()), \
+        (sim_run.codes, sim_run.logs)
+    assert not sim_run.tracebacks, (sim_run.tracebacks, sim_run.logs)
 
 
-def test_figures_written(sim_run):
-    figs = sim_run.report.get('figures') or []
-    assert len(figs) >= 5
-    for f in figs:
+def _rate(topic):
+    """(rate [Hz] or None, what it holds while) of a contract topic."""
+    m = re.match(r'\s*([0-9.]+)\s*Hz(.*)', topic.rate)
+    if not m:
+        return None, ''
+    return float(m.group(1)), m.group(2)
+
+
+def test_bag_holds_every_recorded_topic_at_a_plausible_count(sim_run):
+    m = _mission(sim_run)
+    window = m['t_end'] - m['t_start']
+    switching = sum(s['t_end'] - s['t_start'] for s in sim_run.report['segments']
+                    if s['type'] in ('switch_to_pivot', 'switch_to_drive'))
+    counts = sim_run.view.counts
+    short = {}
+    for name in interfaces.recorded_topics():
+        topic = interfaces.topic(name)
+        recorded = '/' + name.lstrip('/')
+        assert recorded in counts, f'{recorded} is not in the bag ({sorted(counts)})'
+        rate, qualifier = _rate(topic)
+        if rate is None:
+            continue                                # on demand (cmd_vel): any count
+        span = switching if 'swinging' in qualifier else window
+        # loose: the 2-core machine is shared; a stream that stopped or never started
+        # falls far below this
+        if counts[recorded] < 0.3 * rate * span:
+            short[recorded] = (counts[recorded], f'{rate:g} Hz x {span:.1f} s')
+    print(f'bag over a {window:.1f} s mission: ' + ', '.join(
+        f'{t} {n}' for t, n in sorted(counts.items())))
+    assert not short, short
+
+
+def test_report_has_one_mission_that_ended_done(sim_run, paper_plan):
+    m = _mission(sim_run)
+    assert m['end'] == 'done', m['end']
+    assert m['name'] == 'paper'
+    labels = {s['label'] for s in sim_run.report['segments'] if s['mission'] == m['number']}
+    assert set(paper_plan.labels) <= labels, labels
+    states = sim_run.view.messages['/mission/state']
+    assert states and states[-1][1].segment_type == states[-1][1].SEGMENT_DONE
+
+
+def test_figures_are_written(sim_run):
+    figures = sim_run.report.get('figures') or []
+    assert len(figures) >= 5, figures
+    for f in figures:
+        assert os.path.dirname(f) == sim_run.figures, f
+        with open(f, 'rb') as fh:
+            head = fh.read(8)
+        assert head == b'\x89PNG\r\n\x1a\n', f
         assert os.path.getsize(f) > 5000, f

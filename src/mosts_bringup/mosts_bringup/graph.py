@@ -57,8 +57,6 @@ ARGUMENTS: dict = {
     'record': Argument('false', 'record the run to a rosbag2 (MCAP) bag', ('true', 'false')),
     'bag': Argument('mosts_bag', 'output bag directory for record:=true'),
     'mission': Argument('', 'mission YAML to send to follow_mission once the graph is up'),
-    'cmd_vel': Argument('false', 'start the velocity commander: drive with geometry_msgs/Twist '
-                        'on cmd_vel', ('true', 'false')),
     'loopback_udp': Argument('true', 'Fast DDS over UDP on 127.0.0.1, no shared memory '
                              '(config/fastdds_localhost_udp.xml)', ('true', 'false')),
 }
@@ -119,9 +117,6 @@ NODES: tuple = (
              order=2, overrides=_sim_time),
     NodeSpec('variator_planner', 'scvt_control', 'variator_planner', 'variator_planner.yaml',
              order=1, overrides=_sim_time),
-    NodeSpec('velocity_commander', 'scvt_control', 'velocity_commander',
-             'velocity_commander.yaml', order=0, when=lambda a: _flag(a, 'cmd_vel'),
-             overrides=_sim_time),
 )
 
 _NS_TOKEN = re.compile(r'^[A-Za-z_][A-Za-z0-9_]*$')

@@ -39,7 +39,6 @@ class GraphOptions:
     rate: float | None = None        # None: the launch argument's default
     record: bool = True
     bag: str = ''
-    cmd_vel: bool = False
     log_dir: str = ''
     domain_id: int | None = None
     extra_params: dict = field(default_factory=dict)   # {'plant': {...}, ...}
@@ -66,7 +65,7 @@ class Graph:
         given = {'hardware': 'false' if o.hardware == 'sim' else 'true',
                  'namespace': o.namespace, 'use_sim_time': str(o.use_sim_time).lower(),
                  'real_time_factor': f'{o.real_time_factor:g}',
-                 'record': str(o.record).lower(), 'cmd_vel': str(o.cmd_vel).lower(),
+                 'record': str(o.record).lower(),
                  'bag': o.bag or os.path.join(self.log_dir, 'bag')}
         if o.hardware != 'sim':
             given['port'] = o.port or os.path.join(self.log_dir, 'mosts-mcu')

@@ -36,6 +36,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from mosts_driver.nodes.driver import MostsDriver  # noqa: E402
 from mosts_sim.mcu import control_request  # noqa: E402
+from scvt_core.params import load_parameters  # noqa: E402
 from scvt_ros.spin import make_executor  # noqa: E402
 from scvt_core import interfaces  # noqa: E402
 from rclpy.parameter import Parameter as RosParameter  # noqa: E402
@@ -413,7 +414,10 @@ def test_end_stop_of_a_swing_reaches_pivot_switch_state(ros, tmp):
         assert end_stop_seen(), [(m.mode, m.motor_on, m.end_stop) for _, m in got]
         hit = next(m for _, m in got if m.end_stop)
         assert hit.mode == PivotSwitchState.MODE_PIVOT
-        assert 1.5 < swing < 4.0                        # the ~2 s swing of the device
+        # the device's swing (pivot.switch_time of config/mosts.yaml) in wall time: never
+        # shorter; longer by what the emulator loses when descheduled
+        switch_time = load_parameters().pivot.switch_time
+        assert 0.9 * switch_time < swing < switch_time + 3.0
         assert got[-1][1].mode == PivotSwitchState.MODE_PIVOT and not got[-1][1].motor_on
         assert sum(1 for _, m in got if m.end_stop) <= 3     # each edge once, no flood
         # 5 Hz samples plus a few edges, not the 250 Hz telemetry

@@ -1,25 +1,31 @@
-"""plant node in its own process: topics, services, watchdog, /clock, and closed loop with
-the shift_controller node (H-MODEL's) in another process (a regulation test).
+"""plant node in its own process: the hardware-interface topics, services, the command
+watchdog, run-time parameters, /clock, the open-loop instability of the paper force
+model, and regulation with the shift_controller node in another process.
 
-Nothing is asserted on wall-clock timing (shared 2-core machine): counts and values only.
+Values and counts are asserted, no wall-clock timing (shared 2-core machine).
 """
 import math
 import os
-import threading
-import time
+import signal
 
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
+import mosts_testing as testing
 
+DOMAIN = testing.free_domain_id()
+
+rclpy = pytest.importorskip('rclpy')
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
-import mosts_testing as testing  # noqa: E402
-from mosts_testing import call_service, wait_until  # noqa: E402
+from mosts_testing.ros_helpers import (PROCESS_STARTUP, Probe, current, stamp_of,  # noqa: E402
+                                       stop_cleanly)
+from scvt_core import interfaces  # noqa: E402
+from scvt_core.params import load_parameters  # noqa: E402
 from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand,  # noqa: E402
                            ShiftReference)
 from scvt_msgs.srv import SetPlantState  # noqa: E402
@@ -28,209 +34,282 @@ ROOT = testing.workspace_root()
 MOSTS_YAML = os.path.join(ROOT, 'config', 'mosts.yaml')
 PLANT_YAML = os.path.join(ROOT, 'config', 'plant.yaml')
 CTRL_YAML = os.path.join(ROOT, 'config', 'shift_controller.yaml')
-DOMAIN = testing.free_domain_id()
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+SCVT = load_parameters().scvt
 
 
-class Probe:
+class PlantProbe(Probe):
+    """Records the plant's topics (the newest message and a count of each); publishes
+    shift commands and references; the plant's service clients."""
+
     def __init__(self):
-        self.node = rclpy.create_node('plant_probe')
-        self.lock = threading.Lock()
-        self.n = {'scvt': 0, 'motor': 0, 'pivot': 0, 'odom': 0, 'clock': 0}
-        self.scvt = self.motor = self.odom = self.pivot = self.clock = None
+        super().__init__('plant_probe')
         n = self.node
-        n.create_subscription(ScvtState, 'scvt/state', self._cb('scvt'), qos_profile_sensor_data)
-        n.create_subscription(MotorState, 'motor/state', self._cb('motor'), qos_profile_sensor_data)
-        n.create_subscription(PivotSwitchState, 'pivot_switch/state', self._cb('pivot'),
-                              qos_profile_sensor_data)
-        n.create_subscription(Odometry, 'odom', self._cb('odom'), qos_profile_sensor_data)
-        n.create_subscription(Clock, '/clock', self._cb('clock'), 10)
-        self.cmd = n.create_publisher(ShiftCommand, 'scvt/shift_command', RELIABLE)
-        self.ref = n.create_publisher(ShiftReference, 'scvt/shift_reference', RELIABLE)
+        self.n, self.last = {}, {}
+        self.since = 0.0                # the running test's start (ros_helpers.current)
+        self.diagnostics = []
+        sensor = qos_profile_sensor_data
+        for key, typ, name, qos in (
+                ('scvt', ScvtState, 'scvt/state', sensor),
+                ('motor', MotorState, 'motor/state', sensor),
+                ('pivot', PivotSwitchState, 'pivot_switch/state', sensor),
+                ('joints', JointState, 'joint_states', sensor),
+                # reliable: matches a reliable publisher only
+                ('odom', Odometry, 'odom', RELIABLE),
+                ('clock', Clock, '/clock', RELIABLE)):
+            self.n[key] = 0
+            n.create_subscription(typ, name, self._recorder(key), qos)
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError:
+            self.tf_available = False
+        else:
+            self.tf_available = True
+            self.n['tf'] = 0
+            n.create_subscription(TFMessage, '/tf', self._recorder('tf'), RELIABLE)
+        n.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
+        self.cmd_pub = n.create_publisher(ShiftCommand, 'scvt/shift_command', RELIABLE)
+        self.ref_pub = n.create_publisher(ShiftReference, 'scvt/shift_reference', RELIABLE)
         self.reset = n.create_client(Trigger, 'plant/reset')
         self.pause = n.create_client(SetBool, 'plant/pause')
         self.set_state = n.create_client(SetPlantState, 'plant/set_state')
-        self.ex = SingleThreadedExecutor()
-        self.ex.add_node(n)
-        self.running = True
-        self.th = threading.Thread(target=self._spin, daemon=True)
-        self.th.start()
+        self.command = None            # (mode, force) sent at 100 Hz while set
+        self.reference = None          # a REGULATE angle sent at 20 Hz while set
+        n.create_timer(0.01, self._send_command)
+        n.create_timer(0.05, self._send_reference)
 
-    def _cb(self, key):
+    def _recorder(self, key):
         def cb(msg):
-            with self.lock:
-                self.n[key] += 1
-                setattr(self, key, msg)
+            if hasattr(msg, 'header') and not current(msg, self.since):
+                return                  # an earlier test's plant, delivered late
+            self.n[key] += 1
+            self.last[key] = msg
         return cb
 
-    def _spin(self):
-        while self.running:
-            self.ex.spin_once(timeout_sec=0.05)
+    def _on_diag(self, msg):
+        self.diagnostics.extend(s for s in msg.status if s.name.startswith('plant'))
 
-    def wait(self, pred, timeout=20.0):
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            with self.lock:
-                if pred():
-                    return True
-            time.sleep(0.02)
-        return False
+    def _send_command(self):
+        if self.command is not None:
+            mode, force = self.command
+            self.cmd_pub.publish(ShiftCommand(mode=mode, shifting_force=force))
 
-    def call(self, client, req, timeout=30.0):
-        return call_service(client, req, lambda pred, t: wait_until(pred, t, 0.02), timeout)
+    def _send_reference(self):
+        if self.reference is not None:
+            self.ref_pub.publish(ShiftReference(mode=ShiftReference.MODE_REGULATE,
+                                                variator_angle=self.reference))
 
-    def close(self):
-        self.running = False
-        self.th.join(2.0)
-        self.node.destroy_node()
+    def theta(self):
+        return self.last['scvt'].variator_angle
+
+    def counts_beyond(self, **least):
+        """A predicate: every topic's count passed the given number."""
+        start = dict(self.n)
+        return lambda: all(self.n[k] > start[k] + v for k, v in least.items())
+
+    def clock(self):
+        """The newest /clock [s]."""
+        c = self.last['clock'].clock
+        return c.sec + c.nanosec * 1e-9
+
+    def set_theta(self, theta):
+        """plant/set_state to ``theta`` at rest, the motor at its current speed."""
+        speed = self.last['scvt'].input_speed
+        return self.call(self.set_state, SetPlantState.Request(variator_angle=theta,
+                                                                input_speed=speed))
 
 
 @pytest.fixture(scope='module')
 def probe():
-    os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
     rclpy.init()
-    p = Probe()
+    p = PlantProbe()
     yield p
     p.close()
     rclpy.try_shutdown()
 
 
-def plant_proc(*extra):
+@pytest.fixture
+def fresh(probe):
+    """The probe with nothing of an earlier test: no command or reference sent, no
+    messages kept."""
+    probe.command = probe.reference = None
+    probe.since = probe.node.get_clock().now().nanoseconds * 1e-9
+    probe.last.clear()
+    probe.diagnostics.clear()
+    yield probe
+    probe.command = probe.reference = None
+
+
+def plant_proc(*extra, name='plant'):
     return testing.NodeProcess('mosts_sim', 'plant', ['--ros-args', '--params-file', MOSTS_YAML,
                                                       '--params-file', PLANT_YAML, *extra],
-                               domain_id=DOMAIN)
+                               domain_id=DOMAIN, name=name)
 
 
-def test_topics_services_watchdog_and_clean_exit(probe):
-    proc = plant_proc('-p', 'plant:publish_clock:=true', '-p', 'plant:initial_variator_angle:=0.05')
+def test_topics_services_watchdog_and_clock(fresh):
+    probe = fresh
+    proc = plant_proc('-p', 'plant:publish_clock:=true',
+                      '-p', 'plant:initial_variator_angle:=0.05', name='plant_topics')
     try:
-        assert probe.wait(lambda: probe.n['scvt'] > 50 and probe.n['odom'] > 5
-                          and probe.n['pivot'] > 5 and probe.n['clock'] > 5), proc.output()
-        with probe.lock:
-            s, c = probe.scvt, probe.clock
-        # stamps are sim time: close to /clock, far from the epoch
-        assert abs((s.header.stamp.sec + s.header.stamp.nanosec * 1e-9)
-                   - (c.clock.sec + c.clock.nanosec * 1e-9)) < 1.0
-        assert s.variator_angle == pytest.approx(0.05)    # HOLD (no commands): locked
-        assert s.right_output_speed > 0 and s.left_output_speed == pytest.approx(s.right_output_speed)
-        assert probe.motor.armature_voltage == pytest.approx(12.0)
-        # set_state refuses bad values, accepts good ones
-        r = probe.call(probe.set_state, SetPlantState.Request(variator_angle=3.0, input_speed=700.0))
+        assert probe.wait(probe.counts_beyond(scvt=50, motor=50, pivot=5, joints=5, odom=5,
+                                              clock=5), PROCESS_STARTUP), proc.output()
+        s, c = probe.last['scvt'], probe.clock()
+        # with publish_clock the stamps are simulated time: near /clock, far from the epoch
+        assert abs(stamp_of(s) - c) < 1.0 and c < 1e6
+        # no shift command yet: the watchdog holds the variator where it started
+        assert s.variator_angle == pytest.approx(0.05, abs=1e-9)
+        assert s.right_output_speed > 0.0
+        assert s.left_output_speed == pytest.approx(s.right_output_speed)
+        assert probe.last['motor'].armature_voltage == pytest.approx(12.0)
+        assert probe.wait(lambda: any(d.level == DiagnosticStatus.WARN and 'watchdog' in
+                                      d.message for d in probe.diagnostics), 10.0), \
+            [d.message for d in probe.diagnostics]
+
+        # joint_states names the joints of the graph contract
+        j = probe.last['joints']
+        assert tuple(j.name) == interfaces.JOINT_NAMES
+        assert len(j.position) == len(j.velocity) == len(interfaces.JOINT_NAMES)
+        # odom: reliable (the probe's reliable subscription gets it), a real covariance
+        o = probe.last['odom']
+        assert o.header.frame_id == interfaces.ODOM_FRAME
+        assert o.child_frame_id == interfaces.BASE_FRAME
+        assert any(v != 0.0 for v in o.pose.covariance)
+        assert any(v != 0.0 for v in o.twist.covariance)
+        assert tuple(o.pose.covariance) == pytest.approx(interfaces.ODOM_POSE_COVARIANCE)
+        infos = probe.node.get_publishers_info_by_topic('odom')
+        assert infos and all(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                             for i in infos)
+        if probe.tf_available:
+            assert probe.wait(lambda: probe.n['tf'] > 5, 10.0), proc.output()
+            t = probe.last['tf'].transforms[0]
+            assert (t.header.frame_id, t.child_frame_id) == (interfaces.ODOM_FRAME,
+                                                             interfaces.BASE_FRAME)
+        # set_state refuses bad values with a reason, takes good ones
+        r = probe.call(probe.set_state, SetPlantState.Request(variator_angle=3.0,
+                                                               input_speed=700.0))
         assert not r.success and 'variator_angle' in r.message
-        r = probe.call(probe.set_state, SetPlantState.Request(variator_angle=0.1, input_speed=700.0,
-                                                              x=1.0, y=2.0, yaw=0.5))
-        assert r.success
-        assert probe.wait(lambda: abs(probe.scvt.variator_angle - 0.1) < 1e-9)
-        # a force command moves theta; silence -> watchdog HOLD locks it again
-        for _ in range(20):
-            probe.cmd.publish(ShiftCommand(mode=ShiftCommand.MODE_FORCE, shifting_force=0.3))
-            time.sleep(0.005)
-        assert probe.wait(lambda: abs(probe.scvt.variator_angle - 0.1) > 1e-3)
-        time.sleep(1.0)
-        with probe.lock:
-            th1 = probe.scvt.variator_angle
-        time.sleep(0.5)
-        with probe.lock:
-            assert probe.scvt.variator_angle == th1
-        # pause stops the sim clock; reset goes back to the initial state
+        r = probe.call(probe.set_state, SetPlantState.Request(variator_angle=0.1,
+                                                               input_speed=math.nan))
+        assert not r.success and 'motor_speed' in r.message
+        # at neutral the wheels stand still: the pose stays where it was set
+        pose = dict(x=1.0, y=2.0, yaw=0.5)
+        r = probe.call(probe.set_state, SetPlantState.Request(variator_angle=0.0,
+                                                               input_speed=700.0, **pose))
+        assert r.success, r.message
+
+        def at(x, y, yaw):
+            p = probe.last['odom'].pose.pose
+            return abs(p.position.x - x) < 1e-9 and abs(p.position.y - y) < 1e-9 and \
+                abs(2.0 * math.atan2(p.orientation.z, p.orientation.w) - yaw) < 1e-9
+        assert probe.wait(lambda: at(**pose) and probe.theta() == 0.0, 10.0), \
+            probe.last['odom'].pose.pose
+
+        # a force command moves theta; without commands the watchdog locks it again
+        r = probe.call(probe.set_state, SetPlantState.Request(variator_angle=0.1,
+                                                               input_speed=700.0, **pose))
+        assert r.success, r.message
+        assert probe.wait(lambda: abs(probe.theta() - 0.1) < 1e-9, 10.0)
+        probe.command = (ShiftCommand.MODE_FORCE, 0.3)
+        assert probe.wait(lambda: abs(probe.theta() - 0.1) > 1e-3, 10.0), proc.output()
+        probe.command = None
+        probe.spin_for(1.0)
+        th1, n1 = probe.theta(), probe.n['scvt']
+        probe.spin_for(0.5)
+        assert probe.n['scvt'] > n1 and probe.theta() == th1
+
+        # pause stops simulated time (and /clock); reset goes back to the initial state
         assert probe.call(probe.pause, SetBool.Request(data=True)).success
-        time.sleep(0.3)
-        with probe.lock:
-            c1 = probe.clock.clock.sec + probe.clock.clock.nanosec * 1e-9
-        time.sleep(0.5)
-        with probe.lock:
-            c2 = probe.clock.clock.sec + probe.clock.clock.nanosec * 1e-9
-        assert c2 == c1
+        probe.spin_for(0.3)
+        c1 = probe.clock()
+        probe.spin_for(0.5)
+        assert probe.clock() == c1
         assert probe.call(probe.pause, SetBool.Request(data=False)).success
+        assert probe.wait(lambda: probe.clock() > c1, 10.0)
         assert probe.call(probe.reset, Trigger.Request()).success
-        assert probe.wait(lambda: abs(probe.scvt.variator_angle - 0.05) < 1e-9)
-        assert probe.wait(lambda: abs(probe.odom.pose.pose.position.x) < 0.5)
-        with probe.lock:
-            c3 = probe.clock.clock.sec + probe.clock.clock.nanosec * 1e-9
-        assert c3 >= c2                                    # sim time never goes back
+        assert probe.wait(lambda: abs(probe.theta() - 0.05) < 1e-9, 10.0)
+        # the pose from the origin again: it drives along x only (y was 2 and more)
+        assert probe.wait(lambda: abs(probe.last['odom'].pose.pose.position.y) < 1e-9
+                          and probe.last['odom'].pose.pose.orientation.z == 0.0, 10.0), \
+            probe.last['odom'].pose.pose
+        assert probe.clock() >= c1                         # sim time never goes back
     finally:
-        rc = proc.stop()
-    out = open(proc.log_path, encoding='utf-8', errors='replace').read()
-    assert rc == 0 and 'Traceback' not in out, out
+        stop_cleanly(proc)
 
 
-def test_regulation_with_shift_controller_node(probe):
-    """plant + shift_controller, two processes: the variator is regulated to 8 deg.
+def test_open_loop_of_the_paper_force_model_is_unstable(fresh):
+    """force_model 'paper' (the default): the forces are the paper's given F_i, F_o, and
+    the open loop of eq. 3 is the saddle of eq. 14. At a small theta with the wheels
+    loaded, HOLD keeps the variator where it is, while FORCE with zero shifting force
+    lets theta run off to an end of its range."""
+    probe = fresh
+    proc = plant_proc(name='plant_open_loop')
+    try:
+        assert probe.wait(probe.counts_beyond(scvt=20), PROCESS_STARTUP), proc.output()
+        theta0 = 0.1
+        probe.command = (ShiftCommand.MODE_HOLD, 0.0)
+        assert probe.set_theta(theta0).success
+        assert probe.wait(lambda: abs(probe.theta() - theta0) < 1e-9, 10.0)
+        # the wheels are loaded: the output turns and the load's force is there
+        s = probe.last['scvt']
+        assert s.right_output_speed > 1.0 and abs(s.output_force) > 1.0, s
+        start = probe.n['scvt']
+        probe.spin_for(1.5)
+        assert probe.n['scvt'] > start + 20
+        assert probe.theta() == pytest.approx(theta0, abs=1e-9)   # HOLD: it stays
 
-    The controller uses the plant's contact forces (force_source state); with its own
-    estimate (force_source estimate) the loop does not converge against this plant
-    (reported to the lead: lag of the estimated inertial forces).
-    """
-    plant = plant_proc()
+        probe.command = (ShiftCommand.MODE_FORCE, 0.0)
+        limits = (SCVT.variator_angle_min, SCVT.variator_angle_max)
+        assert probe.wait(lambda: min(abs(probe.theta() - lim) for lim in limits) < 1e-6,
+                          20.0), (probe.last['scvt'], proc.output())
+    finally:
+        stop_cleanly(proc)
+
+
+def test_parameters_refused_with_reasons_and_sigterm(fresh):
+    probe = fresh
+    proc = plant_proc(name='plant_params')
+    try:
+        assert probe.wait(probe.counts_beyond(scvt=10), PROCESS_STARTUP), proc.output()
+        r = probe.set_parameter('plant', 'real_time_factor', math.nan)
+        assert not r.successful and 'real_time_factor' in r.reason
+        r = probe.set_parameter('plant', 'scvt.mu_kinetic', 0.5)     # > mu_static
+        assert not r.successful and 'mu_kinetic' in r.reason
+        r = probe.set_parameter('plant', 'force_model', 'magic')
+        assert not r.successful and 'force_model' in r.reason
+        r = probe.set_parameter('plant', 'initial_variator_angle', 1.4)  # beyond the range
+        assert not r.successful and 'variator_angle' in r.reason
+        r = probe.set_parameter('plant', 'step', 0.002)                 # fixed at start
+        assert not r.successful and r.reason
+        assert probe.set_parameter('plant', 'real_time_factor', 2.0).successful
+        assert probe.set_parameter('plant', 'vehicle.road_grade', math.radians(10)).successful
+        # still running after the rebuild
+        assert probe.wait(probe.counts_beyond(scvt=50), 20.0), proc.output()
+        proc.signal(signal.SIGTERM)
+        proc.proc.wait(30.0)
+    finally:
+        stop_cleanly(proc)
+
+
+def test_regulation_with_the_shift_controller_node(fresh):
+    """plant + shift_controller, two processes: the variator is regulated to 8 deg and
+    stays near it while the robot speeds up."""
+    probe = fresh
+    plant = plant_proc(name='plant_regulation')
     ctrl = testing.NodeProcess('scvt_control', 'shift_controller',
-                               ['--ros-args', '--params-file', MOSTS_YAML, '--params-file', CTRL_YAML,
-                                '-p', 'shift_controller:force_source:=state'],
-                               domain_id=DOMAIN)
+                               ['--ros-args', '--params-file', MOSTS_YAML,
+                                '--params-file', CTRL_YAML], domain_id=DOMAIN)
     target = math.radians(8.0)
     try:
-        assert probe.wait(lambda: probe.n['scvt'] > 10), plant.output()
-        end = time.monotonic() + 30.0
-        ok = False
-        while time.monotonic() < end:
-            probe.ref.publish(ShiftReference(mode=ShiftReference.MODE_REGULATE, variator_angle=target))
-            with probe.lock:
-                th = probe.scvt.variator_angle if probe.scvt else 0.0
-                wout = probe.scvt.right_output_speed if probe.scvt else 0.0
-            if abs(th - target) < math.radians(0.2):
-                ok = True
-                break
-            time.sleep(0.05)
-        print(f'theta {math.degrees(th):.3f} deg (target 8), output speed {wout:.1f} rad/s')
-        assert ok, ctrl.output()[-2000:] + plant.output()[-2000:]
-        # stays near it while the robot speeds up (the output contacts may slip briefly)
-        worst = 0.0
-        end = time.monotonic() + 1.5
-        while time.monotonic() < end:
-            probe.ref.publish(ShiftReference(mode=ShiftReference.MODE_REGULATE, variator_angle=target))
-            with probe.lock:
-                worst = max(worst, abs(probe.scvt.variator_angle - target))
-            time.sleep(0.02)
-        print(f'worst error over 1.5 s after reaching: {math.degrees(worst):.3f} deg')
+        assert probe.wait(probe.counts_beyond(scvt=10), PROCESS_STARTUP), plant.output()
+        probe.reference = target
+        assert probe.wait(lambda: abs(probe.theta() - target) < math.radians(0.2),
+                          PROCESS_STARTUP), ctrl.output()[-3000:] + plant.output()[-3000:]
+        worst, end = 0.0, probe.n['scvt'] + 300
+        while probe.n['scvt'] < end:
+            probe.spin_for(0.02)
+            worst = max(worst, abs(probe.theta() - target))
+        print(f'\nworst error after reaching 8 deg: {math.degrees(worst):.3f} deg')
         assert worst < math.radians(1.0)
-        with probe.lock:
-            assert probe.odom.twist.twist.linear.x > 0.5
+        assert probe.last['odom'].twist.twist.linear.x > 0.5
     finally:
-        rc_c = ctrl.stop()
-        rc_p = plant.stop()
-    out = open(plant.log_path, encoding='utf-8', errors='replace').read()
-    assert rc_p == 0 and 'Traceback' not in out, out
-    assert rc_c == 0
-
-
-def test_runtime_parameters_and_sigterm(probe):
-    import signal
-
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
-    proc = plant_proc()
-    cli = probe.node.create_client(SetParameters, 'plant/set_parameters')
-    try:
-        assert probe.wait(lambda: probe.n['scvt'] > 10), proc.output()
-
-        def set_double(name, value):
-            req = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
-                type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
-            return probe.call(cli, req).results[0]
-
-        r = set_double('real_time_factor', float('nan'))
-        assert not r.successful and 'real_time_factor' in r.reason
-        r = set_double('scvt.mu_kinetic', 0.5)             # > mu_static: physically refused
-        assert not r.successful and 'mu_kinetic' in r.reason
-        assert set_double('real_time_factor', 2.0).successful
-        assert set_double('vehicle.road_grade', math.radians(10)).successful
-        n0 = probe.n['scvt']
-        assert probe.wait(lambda: probe.n['scvt'] > n0 + 50)   # still running after rebuild
-    finally:
-        probe.node.destroy_client(cli)
-        proc.signal(signal.SIGTERM)
-        try:
-            proc.proc.wait(10)
-        finally:
-            rc = proc.stop()
-    out = open(proc.log_path, encoding='utf-8', errors='replace').read()
-    assert rc == 0 and 'Traceback' not in out, out
+        stop_cleanly(ctrl, plant)

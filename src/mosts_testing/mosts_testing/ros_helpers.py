@@ -1,51 +1,195 @@
-"""rclpy helpers shared by the node tests of this folder (spinning, diagnostics, logs)."""
-import threading
+"""rclpy helpers of the process-level node tests: a probe node spun by the test's own
+thread, action goals, parameters, the graph's node names, and test-only node modules
+run as processes.
+
+Everything of a probe runs on the thread that calls it: it spins its executor only
+while it waits (:meth:`Probe.wait`, :meth:`Probe.spin_for`). rclpy 7.1.6's
+``ActionClient.send_goal_async`` sends the request before it registers the response's
+future, so a goal sent from one thread while another spins the client's node can lose
+its response; with one thread that cannot happen.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
 import time
-from contextlib import contextmanager
+import uuid
 
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+
+from mosts_bringup.process import NodeProcess, ros_env
+
+from . import call_service
+
+__all__ = ['Probe', 'ModuleProcess', 'log_of', 'stamp_of', 'current', 'parameter_value',
+           'stop_cleanly', 'PROCESS_STARTUP', 'SIM_TIME_LIMIT']
+
+# how long a node process may take to start on a loaded machine (imports, discovery) [s]
+PROCESS_STARTUP = 40.0
 
 
-def log_of(proc):
+def log_of(proc) -> str:
     """Everything a NodeProcess wrote so far (also after it stopped)."""
     return proc.output()
 
 
-@contextmanager
-def spinning(*nodes, threads=3):
-    """``nodes`` spun by a MultiThreadedExecutor on a background thread while the block
-    runs (the executor is yielded); shut down at its end."""
-    ex = MultiThreadedExecutor(num_threads=threads)
-    for n in nodes:
-        ex.add_node(n)
-    threading.Thread(target=ex.spin, daemon=True).start()
-    try:
-        yield ex
-    finally:
-        ex.shutdown(timeout_sec=2.0)
+def stop_cleanly(*procs) -> None:
+    """Stop every process (Ctrl-C, escalating), then assert that each exited 0 without
+    a traceback."""
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.stop())
+        except Exception as exc:  # noqa: BLE001 - the others must be stopped too
+            codes.append(exc)
+    for p, rc in zip(procs, codes):
+        out = p.output()
+        assert rc == 0, f'{p.name} exited {rc}:\n{out}'
+        assert 'Traceback' not in out, f'{p.name}:\n{out}'
 
 
-def spin_until(node, cond, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.02)
-        if cond():
-            return True
-    return cond()
+def stamp_of(msg) -> float:
+    """A message's header stamp [s]."""
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-def wait_diagnostics_ok(node, names, timeout=30.0):
-    """Wait until every node in ``names`` reports /diagnostics level OK (inputs fresh)."""
-    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-    ok = set()
+# stamps below this are simulated time (seconds since a simulation started), not the
+# machine's clock [s]
+SIM_TIME_LIMIT = 1.0e6
 
-    def cb(msg):
-        for st in msg.status:
-            if st.name in names and st.level == DiagnosticStatus.OK:
-                ok.add(st.name)
-    sub = node.create_subscription(DiagnosticArray, '/diagnostics', cb, 10)
-    try:
-        return spin_until(node, lambda: ok >= set(names), timeout)
-    finally:
-        node.destroy_subscription(sub)
+
+def current(msg, since: float) -> bool:
+    """Whether a message is of the test that began at ``since`` (the machine's clock,
+    [s]): stamped since then, or on a simulated clock. A process of an earlier test can
+    have its last messages delivered late on a loaded machine, and its entries linger in
+    the graph for a while; the tests go by stamps and namespaces, not by arrival."""
+    t = stamp_of(msg)
+    return t >= since or t < SIM_TIME_LIMIT
+
+
+def parameter_value(value) -> ParameterValue:
+    """The ParameterValue of a Python bool, int, float or str."""
+    if isinstance(value, bool):
+        return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
+    if isinstance(value, int):
+        return ParameterValue(type=ParameterType.PARAMETER_INTEGER, integer_value=value)
+    if isinstance(value, float):
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+    return ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=str(value))
+
+
+class Probe:
+    """The test's node with its own single-threaded executor, spun while it waits."""
+
+    def __init__(self, name: str):
+        self.node = rclpy.create_node(name)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self._param_clients = {}
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=min(0.02, left))
+
+    def wait(self, pred, timeout: float) -> bool:
+        """Spin until ``pred()`` is true (True) or ``timeout`` s passed (its last answer)."""
+        deadline = time.monotonic() + timeout
+        while not pred():
+            if time.monotonic() >= deadline:
+                return bool(pred())
+            self.executor.spin_once(timeout_sec=0.02)
+        return True
+
+    def call(self, client, request, timeout: float = 30.0):
+        """The response to an idempotent service request (mosts_testing.call_service)."""
+        return call_service(client, request, self.wait, timeout)
+
+    def set_parameters(self, node_name: str, values: dict, timeout: float = 30.0) -> list:
+        """SetParameters of ``values`` ({name: value}) on ``node_name`` (as this probe
+        resolves it) in one request; the SetParametersResults."""
+        client = self._param_clients.get(node_name)
+        if client is None:
+            client = self.node.create_client(SetParameters, f'{node_name}/set_parameters')
+            self._param_clients[node_name] = client
+        req = SetParameters.Request(parameters=[
+            Parameter(name=k, value=parameter_value(v)) for k, v in values.items()])
+        return list(self.call(client, req, timeout).results)
+
+    def set_parameter(self, node_name: str, name: str, value, timeout: float = 30.0):
+        """The SetParametersResult of one parameter."""
+        return self.set_parameters(node_name, {name: value}, timeout)[0]
+
+    def node_names(self) -> list:
+        """(name, namespace) of every node of the graph this probe sees (itself too)."""
+        return list(self.node.get_node_names_and_namespaces())
+
+    def nodes_named(self, name: str, namespace: str, timeout: float = 10.0,
+                    settle: float = 1.0) -> list:
+        """The graph's nodes ``name`` in ``namespace``, once one is seen and the graph
+        stayed ``settle`` s more."""
+        def found():
+            return [(n, ns) for n, ns in self.node_names() if (n, ns) == (name, namespace)]
+        self.wait(found, timeout)
+        self.spin_for(settle)
+        return found()
+
+    # -- actions ---------------------------------------------------------------------
+    def send_goal(self, client, goal, timeout: float = 30.0, feedback_callback=None,
+                  settle: float = 0.5):
+        """The goal handle (accepted or not) of ``goal`` sent by ``client``.
+
+        The server (rmw_fastrtps) drops a response when the client's response reader
+        has not matched yet, and ``wait_for_server`` only says that the client has seen
+        the server: after it, the probe spins ``settle`` s before it sends. A goal is
+        not idempotent and is sent once."""
+        assert self.wait(client.server_is_ready, timeout), \
+            f'action server not available in {timeout} s'
+        self.spin_for(settle)
+        goal_id = _uuid()
+        fut = client.send_goal_async(goal, feedback_callback=feedback_callback,
+                                     goal_uuid=goal_id)
+        assert self.wait(fut.done, timeout), f'no goal response in {timeout} s'
+        return fut.result()
+
+    def result(self, goal_handle, timeout: float):
+        """The result response (``.status``, ``.result``) of an accepted goal."""
+        fut = goal_handle.get_result_async()
+        assert self.wait(fut.done, timeout), f'no result in {timeout} s'
+        return fut.result()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+def _uuid():
+    from unique_identifier_msgs.msg import UUID
+    return UUID(uuid=list(uuid.uuid4().bytes))
+
+
+class ModuleProcess(NodeProcess):
+    """A test-only Python module run as ``python -m <module> <args>`` in its own
+    process, with the graph's environment, as :class:`NodeProcess` runs an executable
+    (the same output, signal and stop methods)."""
+
+    def __init__(self, module: str, args=(), domain_id: int | None = None,
+                 env: dict | None = None, log_dir: str | None = None,
+                 name: str | None = None):
+        import tempfile
+        self.package, self.executable = 'python', module
+        self.name = name or module.rsplit('.', 1)[-1]
+        self.log_dir = log_dir or tempfile.mkdtemp(prefix='mosts-test-')
+        self.log_path = os.path.join(self.log_dir, f'{self.name}.log')
+        self._log = open(self.log_path, 'wb')
+        full_env = ros_env(domain_id if domain_id is not None else 0, env)
+        self.proc = subprocess.Popen([sys.executable, '-m', module, *args], stdout=self._log,
+                                     stderr=subprocess.STDOUT, env=full_env,
+                                     start_new_session=True)

@@ -1,48 +1,62 @@
 #!/usr/bin/env python3
-"""Test-only plant process: integrates eq. 3 (scvt_core.model) in real time and
-publishes scvt/state and motor/state at ``--rate``; subscribes scvt/shift_command.
+"""Test-only plant process: integrates eq. 3 (scvt_core.model, RK4 at 1 ms) and
+publishes scvt/state and motor/state; subscribes scvt/shift_command. Run as ``python -m
+mosts_testing.shift_test_plant [options] [--ros-args ...]``.
 
 Not the project's plant (that is mosts_sim); a minimal stand-in so the shift controller
-can be tested across processes over DDS. The shifting actuator: MODE_FORCE applies F_s,
-MODE_HOLD locks θ (θ̇ = 0); HOLD also after 200 ms without a command and at start.
+can be tested across processes over DDS, with the forces, stamps and timing the test
+chooses. The shifting actuator: MODE_FORCE applies F_s, MODE_HOLD locks θ (θ̇ = 0);
+HOLD also at start and after 200 ms without a command. The variator stops at its
+mechanical range.
 
-Time: real time by default (a 1 kHz steady timer integrates up to the wall clock, at
-most 50 ms per tick). ``--lockstep``: one 1 ms step per received command stamped after the
-last published state (the state is published after each step, and at 100 Hz while no
-command comes), so CPU starvation on a
-loaded machine slows the closed loop down instead of letting the unstable open loop run
-with a stale force; stamps are then the simulated time.
+Time. Real time by default: a steady timer at ``--rate`` (the contract's 250 Hz)
+integrates up to the wall clock (at most 50 ms per tick) and publishes the state,
+stamped with the node clock (``--stamp-lag``: that much in the past, a feed that
+arrives late). ``--lockstep``: the plant advances one ``--period`` (4 ms) for each
+command that answers the newest state (the controller stamps its command with the
+stamp of the state it answers) and then publishes the next state, so a starved
+process slows the closed loop down instead of letting the unstable open loop run on a
+stale force. Without such a command for 10 ms it publishes the same state again with a
+new stamp (a lost state does not end the exchange). Lockstep stamps are the node clock
+at publication, or with ``--sim-stamps`` the simulated time + 1 s (another clock than
+the controller's).
 
 ``--track-paper``: the plant also publishes the paper's tracking reference (MODE_TRACK,
-θ_d = (π/3) sin(π t/2 + φ)) on scvt/shift_reference after every step, its clock t
+θ_d = (π/3) sin(π t/2 + φ)) on scvt/shift_reference just before each state, its clock t
 starting at the first FORCE command (before that θ_d(0)); ``--trace FILE`` writes
-(t, θ, θ_d, mode) after every step (not the keep-alive re-publications) to FILE (CSV)
-at exit. Reference and plant share one
-process and one simulated clock, so process stalls cannot skew them.
+(t, θ, θ_d, mode, the state's stamp) after every step to FILE (CSV) at SIGINT or
+SIGTERM. Reference and plant share one process and one simulated clock, so process
+stalls cannot skew them.
 
 Forces: ``--forces state`` publishes the constant F_i, F_o (``--fi``, ``--fo``) in
 ScvtState; ``--forces estimate`` publishes NaN there (like hardware) and a motor current
-and output-shaft speeds from which scvt_core.estimator.ForceEstimator (ideal motor,
-no friction) recovers exactly the F_i, F_o the plant integrates with.
+and output-shaft speeds from which scvt_core's ForceEstimator (ideal motor, no friction,
+the 'measured' method) recovers the F_i, F_o the plant integrates with.
 """
 import argparse
 import math
 import sys
 
-import rclpy
-from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-
 from builtin_interfaces.msg import Time
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
 
+from scvt_core import interfaces as graph
 from scvt_core import model, vehicle
-from scvt_core.params import load_parameters
 from scvt_core.control import paper_reference
+from scvt_core.params import load_parameters
 from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand, ShiftReference
+from scvt_ros.qos import of
+from scvt_ros.spin import run_node
 
-STEP = 1e-3
+STEP = 1e-3                 # RK4 step [s]
+KEEPALIVE = 0.01            # lockstep: the state is sent again after this long [s]
+COMMAND_TIMEOUT = 0.2       # HOLD without a command this long [s]
+SIM_STAMP_OFFSET = 1.0      # --sim-stamps: stamp = simulated time + this (0 is 'unstamped')
+
+
+def _time_msg(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 class TestPlant(Node):
@@ -67,34 +81,36 @@ class TestPlant(Node):
             self.fo = a.fo
             self.out_speed = model.speed_ratio(self.theta, sp) * self.motor_speed
             self.current = 0.0
-        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.last_cmd = None
-        self.t_sim = 0.0
-        self.start = self.steady.now().nanoseconds * 1e-9
-        self.state_pub = self.create_publisher(ScvtState, 'scvt/state', qos_profile_sensor_data)
-        self.motor_pub = self.create_publisher(MotorState, 'motor/state',
-                                               qos_profile_sensor_data)
-        self.create_subscription(ShiftCommand, 'scvt/shift_command', self.on_cmd,
-                                 QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        self.track_paper = a.track_paper
-        self.track_start = None
-        self.trace_path = a.trace
-        self.trace = []
         self.phi = model.equilibrium_angle(self.fi, self.fo)
-        self.ref_pub = self.create_publisher(
-            ShiftReference, 'scvt/shift_reference',
-            QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        self.lockstep = a.lockstep
+        self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.start = self.now()
+        self.last_cmd = None             # steady time of the last command
+        self.t_sim = 0.0
+        self.lockstep, self.sim_stamps = a.lockstep, a.sim_stamps
+        self.period = a.period
+        self.log_every = a.log_every
         self.stamp_lag = a.stamp_lag
-        self.last_publish = 0.0
-        self.last_publish_ros = 0
+        self.track_paper, self.track_start = a.track_paper, None
+        self.trace_path, self.trace = a.trace, []
+        self.last_stamp = None           # (sec, nanosec) of the newest state published
+        self.last_publish = -math.inf    # its steady time
+        self.steps = 0
+        self.state_pub = self.create_publisher(ScvtState, graph.SCVT_STATE.name,
+                                               of(graph.SCVT_STATE))
+        self.motor_pub = self.create_publisher(MotorState, graph.MOTOR_STATE.name,
+                                               of(graph.MOTOR_STATE))
+        self.ref_pub = self.create_publisher(ShiftReference, graph.SHIFT_REFERENCE.name,
+                                             of(graph.SHIFT_REFERENCE))
+        self.create_subscription(ShiftCommand, graph.SHIFT_COMMAND.name, self.on_cmd,
+                                 of(graph.SHIFT_COMMAND))
         if self.lockstep:
-            self.create_timer(0.01, self.keepalive, clock=self.steady)
+            self.create_timer(KEEPALIVE / 2, self.keepalive, clock=self.steady)
         else:
             self.create_timer(1.0 / a.rate, self.tick, clock=self.steady)
-        self.get_logger().info(f'test plant up: theta0={self.theta} F_i={self.fi} F_o={self.fo}')
+        self.get_logger().info(f'test plant up: theta0={self.theta} F_i={self.fi} '
+                               f'F_o={self.fo} ({"lockstep" if self.lockstep else "real time"})')
 
-    def now(self):
+    def now(self) -> float:
         return self.steady.now().nanoseconds * 1e-9
 
     def on_cmd(self, msg):
@@ -106,24 +122,27 @@ class TestPlant(Node):
         if self.track_paper and self.track_start is None and \
                 msg.mode == ShiftCommand.MODE_FORCE:
             self.track_start = self.t_sim
-        if self.lockstep:
-            # step only for commands stamped after our last state went out: commands
-            # that queued up while this process was stalled were computed from an old
-            # state and would each be taken as a 1 ms step (time that never passed here)
-            stamp = msg.header.stamp.sec * 1000000000 + msg.header.stamp.nanosec
-            if stamp >= self.last_publish_ros:
+        if self.lockstep and (msg.header.stamp.sec, msg.header.stamp.nanosec) == \
+                self.last_stamp:
+            # the answer to the newest state: one period, then the next state. Other
+            # commands (answers to older states, the controller's watchdog steps) only
+            # set the actuator.
+            for _ in range(max(1, round(self.period / STEP))):
                 self.step(STEP)
-                self.publish()
+            self.steps += 1
+            if self.log_every and self.steps % self.log_every == 0:
+                self.get_logger().info(f'lockstep period {self.steps}')
+            self.publish()
 
     def keepalive(self):
-        if self.now() - self.last_publish > 0.009:
-            if self.last_cmd is None or self.now() - self.last_cmd > 0.2:
+        if self.now() - self.last_publish > KEEPALIVE:
+            if self.last_cmd is None or self.now() - self.last_cmd > COMMAND_TIMEOUT:
                 self.mode = ShiftCommand.MODE_HOLD
             self.publish(record=False)
 
     def tick(self):
         now = self.now()
-        if self.last_cmd is None or now - self.last_cmd > 0.2:
+        if self.last_cmd is None or now - self.last_cmd > COMMAND_TIMEOUT:
             self.mode = ShiftCommand.MODE_HOLD
         target = now - self.start
         n = 0
@@ -134,18 +153,37 @@ class TestPlant(Node):
             self.t_sim = target
         self.publish()
 
+    def stamp(self) -> Time:
+        if self.lockstep and self.sim_stamps:
+            return _time_msg(int(round((self.t_sim + SIM_STAMP_OFFSET) * 1e9)))
+        ns = self.get_clock().now().nanoseconds
+        if not self.lockstep:
+            ns -= int(round(self.stamp_lag * 1e9))
+        return _time_msg(ns)
+
     def publish(self, record=True):
+        stamp = self.stamp()
+        if self.lockstep and self.sim_stamps and \
+                (stamp.sec, stamp.nanosec) == self.last_stamp:
+            # the same state again: a stamp of its own, a nanosecond on
+            stamp = _time_msg(stamp.sec * 1_000_000_000 + stamp.nanosec + 1)
+        self.last_stamp = (stamp.sec, stamp.nanosec)
         self.last_publish = self.now()
-        self.last_publish_ros = self.get_clock().now().nanoseconds
-        if self.lockstep:
-            t = self.t_sim + 1.0   # simulated time (offset: stamp 0 means 'unstamped')
-            ns = int(round(t * 1e9))
-        else:
-            ns = self.get_clock().now().nanoseconds - int(round(self.stamp_lag * 1e9))
-        stamp = Time(sec=ns // 1000000000, nanosec=ns % 1000000000)
+        if self.track_paper:
+            # before the state: the controller steps on the state with this reference
+            tr = 0.0 if self.track_start is None else self.t_sim - self.track_start
+            r = ShiftReference()
+            r.header.stamp = stamp
+            r.mode = ShiftReference.MODE_TRACK
+            r.variator_angle, r.variator_velocity, r.variator_acceleration = \
+                paper_reference(tr, self.phi)
+            self.ref_pub.publish(r)
+            if record and self.trace_path and self.track_start is not None:
+                self.trace.append((tr, self.theta, r.variator_angle, self.mode,
+                                   stamp.sec + stamp.nanosec * 1e-9))
         s = ScvtState()
         s.header.stamp = stamp
-        s.header.frame_id = 'base_link'
+        s.header.frame_id = graph.BASE_FRAME
         s.variator_angle, s.variator_velocity = self.theta, self.theta_dot
         s.input_speed = self.motor_speed
         s.left_output_speed = s.right_output_speed = self.out_speed
@@ -162,23 +200,18 @@ class TestPlant(Node):
         m.armature_current = self.current
         m.speed = self.motor_speed
         self.motor_pub.publish(m)
-        if self.track_paper:
-            tr = 0.0 if self.track_start is None else self.t_sim - self.track_start
-            r = ShiftReference()
-            r.header.stamp = stamp
-            r.mode = ShiftReference.MODE_TRACK
-            r.variator_angle, r.variator_velocity, r.variator_acceleration = \
-                paper_reference(tr, self.phi)
-            self.ref_pub.publish(r)
-            if record and self.trace_path and self.track_start is not None:
-                self.trace.append((tr, self.theta, r.variator_angle, self.mode))
+
+    def safe_stop(self):
+        """At SIGINT / SIGTERM (scvt_ros.spin.run_node): the trace goes to its file."""
+        self.get_logger().info(f'test plant: {self.steps} lockstep periods')
+        self.write_trace()
 
     def write_trace(self):
         if self.trace_path:
             with open(self.trace_path, 'w') as fh:
-                fh.write('t,theta,theta_d,mode\n')
+                fh.write('t,theta,theta_d,mode,stamp\n')
                 for row in self.trace:
-                    fh.write('%.6f,%.9f,%.9f,%d\n' % row)
+                    fh.write('%.6f,%.9f,%.9f,%d,%.9f\n' % row)
 
     def step(self, h):
         self.t_sim += h
@@ -187,16 +220,16 @@ class TestPlant(Node):
             return
         p, fs, fi, fo = self.p.scvt, self.fs, self.fi, self.fo
 
-        def acc(th):
-            return model.shift_dynamics(th, 0.0, fs, fi, fo, p)[0]
+        def acc(th, thd):
+            return model.shift_dynamics(th, thd, fs, fi, fo, p)[0]
         th, v = self.theta, self.theta_dot
-        a1 = acc(th)
-        a2 = acc(th + 0.5 * h * v)
+        a1 = acc(th, v)
         v2 = v + 0.5 * h * a1
-        a3 = acc(th + 0.5 * h * v2)
+        a2 = acc(th + 0.5 * h * v, v2)
         v3 = v + 0.5 * h * a2
-        a4 = acc(th + h * v3)
+        a3 = acc(th + 0.5 * h * v2, v3)
         v4 = v + h * a3
+        a4 = acc(th + h * v3, v4)
         self.theta = th + h / 6.0 * (v + 2 * v2 + 2 * v3 + v4)
         self.theta_dot = v + h / 6.0 * (a1 + 2 * a2 + 2 * a3 + a4)
         if not p.variator_angle_min <= self.theta <= p.variator_angle_max:   # end stops
@@ -212,25 +245,23 @@ def main(argv=None):
     ap.add_argument('--forces', choices=('state', 'estimate'), default='state')
     ap.add_argument('--motor-speed', type=float, default=700.0)
     ap.add_argument('--output-speed', type=float, default=40.0)
-    ap.add_argument('--rate', type=float, default=1000.0)
+    ap.add_argument('--rate', type=float, default=graph.CONTROL_RATE,
+                    help='real time: state rate [Hz]')
     ap.add_argument('--lockstep', action='store_true')
+    ap.add_argument('--period', type=float, default=1.0 / graph.CONTROL_RATE,
+                    help='lockstep: simulated time per answered state [s]')
+    ap.add_argument('--log-every', type=int, default=0,
+                    help="lockstep: log 'lockstep period N' every this many periods")
+    ap.add_argument('--sim-stamps', action='store_true',
+                    help='lockstep: stamps are the simulated time (another clock)')
     ap.add_argument('--track-paper', action='store_true')
     ap.add_argument('--stamp-lag', type=float, default=0.0,
-                    help='real-time mode: stamp every state this much in the past [s] '
+                    help='real time: stamp every state this much in the past [s] '
                          '(a feed that arrives late)')
     ap.add_argument('--trace', default='')
-    a, ros_args = ap.parse_known_args(argv)
-    rclpy.init(args=[sys.argv[0]] + ros_args)
-    node = TestPlant(a)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.write_trace()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    a, ros_args = ap.parse_known_args(sys.argv[1:] if argv is None else argv)
+    return run_node(lambda: TestPlant(a), 'shift_test_plant', [sys.argv[0]] + ros_args)
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(main())

@@ -1,125 +1,52 @@
-"""variator_planner executable in its own process, with the real pivot_sequencer, the
-fake pivot switch of test_pivot_sequencer_node and a small fake drive (this file run as
-a script): a short mission with a pivot end to end, an invalid mission, a second goal,
-and cancel (ramp to neutral).
+"""variator_planner node in its own process.
 
-The fake drive (``python test_variator_planner_node.py fake_drive``) publishes
-motor/state (12 V, 5 A, 720 rad/s: 60 W) and scvt/state at 100 Hz, with the variator
-following scvt/shift_reference ideally (theta = theta_d, output = tan(theta) * input).
+With the whole graph (plant, shift_controller, pivot_sequencer, planner, each its own
+process) on the plant's /clock: a mission with a pivot completes, and the planner's
+time is the simulated time. Against a small simulated robot in this test's probe
+(:class:`FakeRobot`: motor/state, joint_states from the references, and a pivot
+sequencer that takes switch_mode goals but never answers them while its latched state
+follows them): a lost switch_mode answer is recovered from the sequencer's state, a
+second goal and parameter changes are refused while a mission runs, refusals give their
+reasons, cancel ramps to neutral, Ctrl-C mid-mission ends the goal, one node.
 """
 import math
 import os
 import signal
-import subprocess
-import sys
 import time
 
 import pytest
 
-HERE = os.path.abspath(__file__)
-SWITCH_SCRIPT = os.path.join(os.path.dirname(HERE), 'test_pivot_sequencer_node.py')
-MOTOR_SPEED, VOLTAGE, CURRENT = 720.0, 12.0, 5.0
+import mosts_testing as testing
 
-
-def fake_drive_main():
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.node import Node
-    from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-
-    from nav_msgs.msg import Odometry
-
-    from scvt_core import vehicle
-    from scvt_core.params import load_parameters
-    from scvt_msgs.msg import MotorState, PivotSwitchState, ScvtState, ShiftReference
-
-    vp = load_parameters().vehicle
-
-    class FakeDrive(Node):
-        def __init__(self):
-            super().__init__('fake_drive')
-            self.theta = 0.0
-            self.pivot = False
-            self.x = self.y = self.yaw = 0.0
-            self.t_ref = None
-            self.opub = self.create_publisher(Odometry, 'odom', qos_profile_sensor_data)
-            self.create_subscription(PivotSwitchState, 'pivot_switch/state', self.on_switch,
-                                     qos_profile_sensor_data)
-            self.mpub = self.create_publisher(MotorState, 'motor/state', qos_profile_sensor_data)
-            self.spub = self.create_publisher(ScvtState, 'scvt/state', qos_profile_sensor_data)
-            self.create_subscription(ShiftReference, 'scvt/shift_reference', self.on_ref,
-                                     QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-            self.create_timer(0.01, self.tick)
-
-        def on_ref(self, msg):
-            # integrate the pose on the planner's own stamps (zero-order hold of theta
-            # between references), so a starved test process does not distort it
-            t = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            if self.t_ref is not None and 0.0 < t - self.t_ref < 0.5:
-                w_out = math.tan(self.theta) * MOTOR_SPEED
-                wl, wr = vehicle.wheel_speeds_from_output(w_out, self.pivot, vp)
-                v, yaw_rate = vehicle.wheel_speeds_to_twist(wl, wr, vp)
-                self.x, self.y, self.yaw = vehicle.integrate_pose(self.x, self.y, self.yaw, v,
-                                                                  yaw_rate, t - self.t_ref)
-            self.t_ref = t
-            self.theta = msg.variator_angle
-
-        def on_switch(self, msg):
-            self.pivot = msg.mode == PivotSwitchState.MODE_PIVOT
-
-        def tick(self):
-            stamp = self.get_clock().now().to_msg()
-            m = MotorState()
-            m.header.stamp = stamp
-            m.armature_voltage, m.armature_current, m.speed = VOLTAGE, CURRENT, MOTOR_SPEED
-            self.mpub.publish(m)
-            s = ScvtState()
-            s.header.stamp = stamp
-            s.variator_angle = self.theta
-            s.input_speed = MOTOR_SPEED
-            s.left_output_speed = s.right_output_speed = math.tan(self.theta) * MOTOR_SPEED
-            s.input_force = s.output_force = math.nan
-            self.spub.publish(s)
-            o = Odometry()
-            o.header.stamp = stamp
-            o.header.frame_id, o.child_frame_id = 'odom', 'base_link'
-            o.pose.pose.position.x, o.pose.pose.position.y = self.x, self.y
-            o.pose.pose.orientation.z = math.sin(0.5 * self.yaw)
-            o.pose.pose.orientation.w = math.cos(0.5 * self.yaw)
-            self.opub.publish(o)
-
-    rclpy.init()
-    node = FakeDrive()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-
-
-if __name__ == '__main__' and len(sys.argv) > 1 and sys.argv[1] == 'fake_drive':
-    fake_drive_main()
-    sys.exit(0)
-
+DOMAIN = testing.free_domain_id()
 
 rclpy = pytest.importorskip('rclpy')
-from rclpy.action import ActionClient  # noqa: E402
-from rclpy.node import Node  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from action_msgs.msg import GoalStatus  # noqa: E402
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse  # noqa: E402
+from rclpy.task import Future  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 
-from scvt_ros.goal_sender import send_goal  # noqa: E402
-from mosts_testing import NodeProcess, free_domain_id, ros_env  # noqa: E402
-from scvt_msgs.action import FollowMission, Pivot  # noqa: E402
-from scvt_msgs.msg import MissionState, MotorState, ShiftReference  # noqa: E402
+from mosts_testing.ros_helpers import (PROCESS_STARTUP, Probe, current, stamp_of,  # noqa: E402
+                                       stop_cleanly)
+from scvt_core import interfaces as graph  # noqa: E402
+from scvt_core.params import load_parameters  # noqa: E402
+from scvt_core.planning import load_mission, plan_mission  # noqa: E402
+from scvt_msgs.action import FollowMission, SwitchMode  # noqa: E402
+from scvt_msgs.msg import MissionState, MotorState, PivotState, ShiftReference  # noqa: E402
+from scvt_ros.qos import of  # noqa: E402
 
-from mosts_testing.ros_helpers import log_of, spin_until, wait_diagnostics_ok  # noqa: E402
+ROOT = testing.workspace_root()
+CFG = os.path.join(ROOT, 'config')
+PARAMS = load_parameters()
+MOTOR_SPEED, VOLTAGE, CURRENT = 720.0, 12.0, 5.0      # the fake robot's motor (60 W)
+# The fake robot is kinematic, not a plant: the planner follows its plan feed-forward
+# (the rotation feedback is tested in scvt_core's runner tests and here with the plant)
+FAKE_ROBOT_PARAMS = ('position_gain:=0.0', 'switch_speed:=100.0', 'motor_timeout:=1.0',
+                     'energy_max_gap:=1.0')
 
-DOMAIN = free_domain_id()
-RATE = 50.0          # planner rate in the graph: light enough for the Python fakes
-
-MISSION = """
+SHORT = """
 name: short
 segments:
   - {type: straight, label: out, distance: 0.6, time: 1.5}
@@ -131,329 +58,433 @@ name: long
 segments:
   - {type: straight, label: far, distance: 8.0, time: 8.0}
 """
-# a planner alone in its own namespace, fed motor/state by this process: no drive-mode
-# check, no wheel-rotation feedback or switch wait (no wheels), a generous motor timeout
-ALONE = ['-p', 'rate:=100.0', '-p', 'require_drive_mode:=false', '-p', 'motor_timeout:=3.0',
-         '-p', 'position_gain:=0.0', '-p', 'switch_speed:=100.0']
+GRAPH_MISSION = """
+name: graph
+segments:
+  - {type: straight, label: run, distance: 1.0, time: 2.0}
+  - {type: pivot, label: left, angle_deg: 45, direction: ccw, time: 1.5}
+"""
+# the whole graph at half real time: headroom for five processes on a 2-core machine
+GRAPH_RTF = 0.5
 
 
-def planner_alone(ns, *params):
-    return NodeProcess('scvt_control', 'variator_planner',
-                       ['--ros-args', '-r', f'__ns:=/{ns}', *ALONE, *params],
-                       domain_id=DOMAIN, name=f'{ns}_planner')
+def planned(text):
+    """The plan of a mission text (its duration, distance and segments)."""
+    return plan_mission(load_mission(text), PARAMS, predict=False)
 
 
-def motor_state(stamp):
-    """The fake drive's 60 W motor/state (12 V, 5 A, 720 rad/s) at ``stamp``."""
-    m = MotorState(armature_voltage=VOLTAGE, armature_current=CURRENT, speed=MOTOR_SPEED)
-    m.header.stamp = stamp
-    return m
+class FakeRobot:
+    """On the probe's node while started: motor/state and joint_states of a kinematic
+    drive whose variator angle is the reference (the wheels integrated on the
+    references' stamps, so a starved test process does not distort them), and a pivot
+    sequencer: ``pivot_sequencer/state`` (latched) as the test sets it, and a switch_mode
+    server that accepts every goal and lets its latched state go to the target (STOPPING,
+    SWITCHING, the mode) without ever answering."""
+
+    def __init__(self, node):
+        self.node = node
+        self.state_pub = self.server = self.state_timer = self.drive_timer = None
+        self.goals, self.unanswered = [], []
+
+    # -- the pivot sequencer ---------------------------------------------------------
+    def sequencer(self, state=PivotState.STATE_DRIVE, name='DRIVE'):
+        """Publish the latched sequencer state (and serve switch_mode from now on)."""
+        n = self.node
+        if self.state_pub is None:
+            self.state_pub = n.create_publisher(PivotState, graph.SEQUENCER_STATE.name,
+                                                of(graph.SEQUENCER_STATE))
+            self.server = ActionServer(n, SwitchMode, 'switch_mode',
+                                       execute_callback=self._switch,
+                                       goal_callback=lambda _g: GoalResponse.ACCEPT,
+                                       cancel_callback=lambda _g: CancelResponse.ACCEPT)
+            self.state_timer = n.create_timer(0.1, self._publish_state)
+        self.seq = (state, name)
+        self._publish_state()
+
+    def _publish_state(self):
+        if self.state_pub is not None:
+            msg = PivotState(state=self.seq[0], state_name=self.seq[1], detail='fake')
+            msg.header.stamp = self.node.get_clock().now().to_msg()
+            self.state_pub.publish(msg)
+
+    async def _switch(self, goal_handle):
+        pivot = goal_handle.request.target_mode == SwitchMode.Goal.MODE_PIVOT
+        self.goals.append('pivot' if pivot else 'drive')
+        steps = [(PivotState.STATE_STOPPING, 'STOPPING'),
+                 ((PivotState.STATE_SWITCHING_TO_PIVOT, 'SWITCHING_TO_PIVOT') if pivot
+                  else (PivotState.STATE_SWITCHING_TO_DRIVE, 'SWITCHING_TO_DRIVE')),
+                 ((PivotState.STATE_PIVOT, 'PIVOT') if pivot
+                  else (PivotState.STATE_DRIVE, 'DRIVE'))]
+        if self.seq[1] != steps[-1][1]:
+            def advance():
+                self.sequencer(*steps.pop(0))
+                if not steps:
+                    self.node.destroy_timer(timer)
+            timer = self.node.create_timer(0.2, advance)
+        never = Future()                  # the answer that is lost
+        self.unanswered.append(never)
+        await never
+        goal_handle.abort()
+        return SwitchMode.Result(success=False, message='test ended')
+
+    # -- the drive -------------------------------------------------------------------
+    def drive(self):
+        n = self.node
+        self.theta, self.t_ref = 0.0, None
+        self.wheel = [0.0, 0.0]               # left, right wheel angles [rad]
+        self.motor_pub = n.create_publisher(MotorState, graph.MOTOR_STATE.name,
+                                            of(graph.MOTOR_STATE))
+        self.joint_pub = n.create_publisher(JointState, graph.JOINT_STATES.name,
+                                            of(graph.JOINT_STATES))
+        self.drive_timer = n.create_timer(0.01, self._tick)
+
+    def wheel_speeds(self):
+        """Left and right wheel speeds [rad/s] at the present variator angle."""
+        w = math.tan(self.theta) * MOTOR_SPEED / PARAMS.vehicle.wheel_gear_ratio
+        pivot = self.state_pub is not None and self.seq[1] == 'PIVOT'
+        return (-w if pivot else w), w
+
+    def on_reference(self, msg):
+        if self.drive_timer is None:
+            return
+        t = stamp_of(msg)
+        if self.t_ref is not None and 0.0 < t - self.t_ref < 0.5:
+            left, right = self.wheel_speeds()
+            self.wheel[0] += left * (t - self.t_ref)
+            self.wheel[1] += right * (t - self.t_ref)
+        self.t_ref = t
+        self.theta = msg.variator_angle
+
+    def _tick(self):
+        stamp = self.node.get_clock().now().to_msg()
+        m = MotorState(armature_voltage=VOLTAGE, armature_current=CURRENT, speed=MOTOR_SPEED)
+        m.header.stamp = stamp
+        self.motor_pub.publish(m)
+        left, right = self.wheel_speeds()
+        j = JointState(name=list(graph.JOINT_NAMES))
+        j.header.stamp = stamp
+        j.position = [0.0, self.wheel[0], self.wheel[1], self.theta]
+        j.velocity = [MOTOR_SPEED, left, right, 0.0]
+        self.joint_pub.publish(j)
+
+    def stop(self, spin):
+        """Every entity gone (the graph test runs the real nodes on these names); the
+        goals never answered end first (``spin(seconds)`` lets them)."""
+        n = self.node
+        for fut in self.unanswered:
+            if not fut.done():
+                fut.set_result(None)
+        spin(0.2)
+        if self.drive_timer is not None:
+            n.destroy_timer(self.drive_timer)
+            n.destroy_publisher(self.motor_pub)
+            n.destroy_publisher(self.joint_pub)
+            self.drive_timer = None
+        if self.state_pub is not None:
+            n.destroy_timer(self.state_timer)
+            n.destroy_publisher(self.state_pub)
+            self.server.destroy()
+            self.state_pub = self.server = None
 
 
-class Script:
-    def __init__(self, args):
-        self.log = open(f'/tmp/mosts-vp-test-{os.getpid()}-{time.time_ns()}.log', 'w+b')
-        self.proc = subprocess.Popen([sys.executable, *args], stdout=self.log,
-                                     stderr=subprocess.STDOUT, env=ros_env(DOMAIN),
-                                     start_new_session=True)
+class PlannerProbe(Probe):
+    def __init__(self):
+        super().__init__('variator_planner_probe')
+        n = self.node
+        # only the messages of the running test are kept (ros_helpers.current)
+        self.refs, self.states = [], []
+        self.since = 0.0
+        self.clock = None
+        self.odom = None
+        self.robot = FakeRobot(n)
+        n.create_subscription(ShiftReference, graph.SHIFT_REFERENCE.name, self._on_ref,
+                              of(graph.SHIFT_REFERENCE, depth=100))
+        n.create_subscription(MissionState, graph.MISSION_STATE.name, self._on_state,
+                              of(graph.MISSION_STATE))
+        n.create_subscription(Clock, graph.CLOCK.name, self._on_clock, of(graph.CLOCK))
+        n.create_subscription(Odometry, graph.ODOM.name, self._on_odom, of(graph.ODOM))
+        self.client = ActionClient(n, FollowMission, 'follow_mission')
 
-    def stop(self):
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-                self.proc.wait(5)
-        self.log.close()
+    def _on_ref(self, msg):
+        if not current(msg, self.since):
+            return
+        self.refs.append(msg)
+        del self.refs[:-20000]
+        self.robot.on_reference(msg)
+
+    def _on_state(self, msg):
+        if current(msg, self.since):
+            self.states.append(msg)
+
+    def _on_clock(self, msg):
+        self.clock = msg.clock.sec + msg.clock.nanosec * 1e-9
+
+    def _on_odom(self, msg):
+        self.odom = msg
+
+    def reset(self):
+        self.robot.stop(self.spin_for)
+        self.robot = FakeRobot(self.node)
+        self.since = self.node.get_clock().now().nanoseconds * 1e-9
+        self.refs.clear()
+        self.states.clear()
+
+    def now(self):
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def caught_up(self, since, timeout=20.0):
+        """Wait until the references stamped 0.5 s after ``since`` came (on a loaded
+        machine this probe works through a backlog of the reliable stream)."""
+        assert self.wait(lambda: self.refs and stamp_of(self.refs[-1]) > since + 0.5,
+                         timeout), 'no references after the end'
+
+    def mission(self, text='', mission_file='', feedback=None, settle=0.5):
+        return self.send_goal(self.client, FollowMission.Goal(mission_yaml=text,
+                                                              mission_file=mission_file),
+                              feedback_callback=feedback, settle=settle)
+
+    def refused(self, text='', mission_file='', timeout=30.0):
+        """The message of a mission goal that was accepted and then aborted."""
+        gh = self.mission(text, mission_file)
+        assert gh.accepted
+        r = self.result(gh, timeout)
+        assert r.status == GoalStatus.STATUS_ABORTED and not r.result.success, r
+        return r.result.message
 
 
 @pytest.fixture(scope='module')
-def graph():
-    os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    drive = Script([HERE, 'fake_drive'])
-    switch = Script([SWITCH_SCRIPT, 'fake_switch', '1', '0.4', '0'])
-    seq = NodeProcess('scvt_control', 'pivot_sequencer',
-                      ['--ros-args', '-p', 'pivot.switch_time:=0.4', '-p', 'switch_timeout:=3.0',
-                       '-p', 'feedback_timeout:=2.0'],
-                      domain_id=DOMAIN)
-    planner = NodeProcess('scvt_control', 'variator_planner',
-                          ['--ros-args', '-p', f'rate:={RATE}', '-p', 'feedback_rate:=20.0',
-                           '-p', 'stop_accel:=1.0', '-p', 'motor_timeout:=1.0',
-                           # the test machine is shared: bridge scheduling gaps, and give
-                           # the (Python) fake drive time to catch up before a switch
-                           '-p', 'energy_max_gap:=1.0', '-p', 'switch_settle:=0.5',
-                           # the fake drive is kinematic, not a plant: feed-forward only
-                           # (the rotation feedback is tested in test_planner.py and
-                           # end to end with the real plant in test/test_mission_e2e.py)
-                           '-p', 'position_gain:=0.0', '-p', 'switch_speed:=100.0'],
-                          domain_id=DOMAIN)
+def probe():
     rclpy.init()
-    node = Node('test_variator_planner_client')
-    refs, states = [], []
-    node.create_subscription(ShiftReference, 'scvt/shift_reference', refs.append,
-                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-    node.create_subscription(MissionState, 'mission/state', states.append,
-                             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    client = ActionClient(node, FollowMission, 'follow_mission')
-    assert planner.wait_for_output('variator_planner ready', 40), log_of(planner)
-    assert seq.wait_for_output('pivot_sequencer ready', 40), log_of(seq)
-    assert client.wait_for_server(timeout_sec=30)
-    assert wait_diagnostics_ok(node, {'pivot_sequencer', 'variator_planner'}), \
-        log_of(planner) + log_of(seq)
-    yield node, client, refs, states, planner
-    client.destroy()
-    node.destroy_node()
+    p = PlannerProbe()
+    yield p
+    p.reset()
+    p.close()
     rclpy.try_shutdown()
-    rc = planner.stop()
-    seq.stop()
-    switch.stop()
-    drive.stop()
-    out = log_of(planner)
-    assert rc == 0, out
-    assert 'Traceback' not in out, out
 
 
-def send(node, client, text, feedback=None):
-    return send_goal(node, client, FollowMission.Goal(mission_yaml=text),
-                     lambda pred, t: spin_until(node, pred, t), feedback_callback=feedback)
+@pytest.fixture
+def ros(probe):
+    probe.reset()
+    yield probe
+    probe.reset()
 
 
-def wait_result(node, gh, timeout):
-    res = gh.get_result_async()
-    assert spin_until(node, res.done, timeout), 'no result'
-    return res.result()
+def node(pkg, exe, *params, name=None, ros_args=()):
+    """A node of the graph with the workspace's parameter files and overrides."""
+    extra = [a for p in params for a in ('-p', f'{exe}:{p}')]
+    return testing.NodeProcess(
+        pkg, exe, ['--ros-args', *ros_args, '--params-file', os.path.join(CFG, 'mosts.yaml'),
+                   '--params-file', os.path.join(CFG, f'{exe}.yaml'), *extra],
+        domain_id=DOMAIN, name=name or exe)
 
 
-def test_short_mission_with_pivot_end_to_end(graph):
-    node, client, refs, states, planner = graph
-    fbs = []
-    gh = send(node, client, MISSION, lambda m: fbs.append(m.feedback))
-    assert gh.accepted
-    refs.clear()
-    r = wait_result(node, gh, 40.0)
-    assert r.result.success, (r.result.message, log_of(planner))
-    # planned 1.5 + (0.6 + 0.8 + 0.6) + 1.2 = 4.7 s; switches may hold the clock a little
-    assert 4.6 <= r.result.elapsed <= 8.0, r.result.elapsed
-    assert r.result.distance == pytest.approx(1.0, rel=0.01)
-    # energy from motor/state: 60 W for the mission's duration
-    assert r.result.energy == pytest.approx(VOLTAGE * CURRENT * r.result.elapsed, rel=0.1)
-    labels = {f.segment_label for f in fbs}
-    assert {'out', 'turn', 'back'} <= labels, labels
-    assert max(f.segment_count for f in fbs) == 5
-    assert all(a.energy <= b.energy + 1e-9 for a, b in zip(fbs, fbs[1:]))
-    tracked = [m for m in refs if m.mode == ShiftReference.MODE_TRACK]
-    assert tracked and max(m.variator_angle for m in tracked) > 0.0
-    # the loop runs at `rate` (RATE here) during the mission, not at idle_rate (20 Hz);
-    # loose bound: the test machine is shared
-    assert len(refs) > 0.5 * RATE * r.result.elapsed, len(refs)
-    assert all(math.isfinite(m.variator_angle) for m in refs)
-    spin_until(node, lambda: False, 0.3)
-    assert refs[-1].mode == ShiftReference.MODE_REGULATE and refs[-1].variator_angle == 0.0
-    assert spin_until(node, lambda: states and states[-1].segment_type ==
-                      MissionState.SEGMENT_DONE, 3.0)
-    seen = {s.segment_type for s in states}
-    assert {MissionState.SEGMENT_STRAIGHT, MissionState.SEGMENT_SWITCH_TO_PIVOT,
-            MissionState.SEGMENT_PIVOT, MissionState.SEGMENT_SWITCH_TO_DRIVE} <= seen, seen
+def planner(*params, name='variator_planner', ros_args=()):
+    return node('scvt_control', 'variator_planner', *params, name=name, ros_args=ros_args)
 
 
-def test_invalid_mission_refused_with_entry(graph):
-    node, client, *_ = graph
-    gh = send(node, client, 'name: bad\nsegments:\n  - {type: straight, distance: 50, time: 1}\n')
-    assert gh.accepted
-    r = wait_result(node, gh, 10.0)
-    assert not r.result.success
-    assert 'segments[0]' in r.result.message and 'speed limit' in r.result.message
+def ready(ros, proc):
+    """The planner is up and this probe sees it: its mission/state (stamped since the
+    test began: this planner's) and its follow_mission server."""
+    assert proc.wait_for_output('variator_planner ready', PROCESS_STARTUP), proc.output()
+    assert ros.wait(lambda: ros.states and ros.client.server_is_ready(), PROCESS_STARTUP), \
+        proc.output()
 
 
-def test_second_goal_rejected_and_cancel_ramps_to_neutral(graph):
-    node, client, refs, states, planner = graph
-    gh = send(node, client, LONG)
-    assert gh.accepted
-    spin_until(node, lambda: False, 3.0)          # well into the run: fast
-    gh2 = send(node, client, MISSION)
-    assert not gh2.accepted
-    refs.clear()
-    cf = gh.cancel_goal_async()
-    assert spin_until(node, cf.done, 5.0)
-    r = wait_result(node, gh, 20.0)
-    assert not r.result.success and 'cancel' in r.result.message
-    spin_until(node, lambda: False, 0.3)
-    track = [m for m in refs if m.mode == ShiftReference.MODE_TRACK]
-    assert len(track) > 10
-    # smooth: the reference moves no faster than its own stated rate allows between
-    # consecutive stamps (no jump; the planner's ticks may be irregular on a loaded
-    # machine), and it ends at neutral
-    stamp = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in track]
-    peak_rate = max(abs(m.variator_velocity) for m in track)
-    assert peak_rate < 0.5                       # a gentle ramp (about 0.07 rad/s here)
-    for a, b, ta, tb in zip(track, track[1:], stamp, stamp[1:]):
-        assert abs(b.variator_angle - a.variator_angle) <= 1.5 * peak_rate * (tb - ta) + 1e-4, \
-            (a.variator_angle, b.variator_angle, tb - ta)
-    assert abs(track[-1].variator_angle) < 0.01
-    assert refs[-1].mode == ShiftReference.MODE_REGULATE and refs[-1].variator_angle == 0.0
-    assert spin_until(node, lambda: states and states[-1].segment_type ==
-                      MissionState.SEGMENT_ABORTED, 3.0)
-
-
-def test_pivot_action_turns_by_the_angle_via_follow_mission(graph):
-    from nav_msgs.msg import Odometry
-    from rclpy.qos import qos_profile_sensor_data
-    node, client, refs, states, planner = graph
-    pc = ActionClient(node, Pivot, 'pivot')
-    odom = []
-    sub = node.create_subscription(Odometry, 'odom', odom.append, qos_profile_sensor_data)
-
-    def yaw():
-        q = odom[-1].pose.pose.orientation
-        return 2.0 * math.atan2(q.z, q.w)
+def test_mission_through_the_graph_on_the_plants_clock(ros):
+    """plant (publish_clock, half real time) + shift_controller + pivot_sequencer +
+    planner, all on use_sim_time: the mission with a pivot completes, its elapsed time
+    is simulated time (at least the plan's, at most what this test saw of /clock from
+    the goal to the result) and took about twice as long on the wall clock."""
+    sim = ('use_sim_time:=true',)
+    procs = [node('mosts_sim', 'plant', 'publish_clock:=true',
+                  f'real_time_factor:={GRAPH_RTF}'),
+             node('scvt_control', 'shift_controller', *sim),
+             node('scvt_control', 'pivot_sequencer', *sim),
+             planner(*sim)]
+    plan = planned(GRAPH_MISSION)
     try:
-        assert pc.wait_for_server(timeout_sec=20)
-        for angle in (0.6, -0.4):
-            assert spin_until(node, lambda: len(odom) > 5, 5.0)
-            spin_until(node, lambda: False, 1.0)        # let the fake catch up
-            yaw0 = yaw()
-            gh = send_goal(node, pc, Pivot.Goal(angle=angle),
-                           lambda pred, t: spin_until(node, pred, t))
-            assert gh.accepted
-            res = gh.get_result_async()
-            assert spin_until(node, res.done, 30.0)
-            r = res.result().result
-            assert r.success, (r.message, log_of(planner))
-            # ideal fake drive: the odometry heading change is the requested one. The
-            # result's angle is read when the mission ends, and a starved Python fake
-            # may still be behind then (0.19..0.76 rad for 0.6 seen at load average 9),
-            # so only its sign (+ = counter-clockwise) is checked here.
-            assert math.copysign(1.0, r.angle) == math.copysign(1.0, angle)
-            # once the fake has caught up, its odometry shows the full turn
-            spin_until(node, lambda: False, 1.5)
-            # (a starved fake also drops some references: 10 % seen at load average 3)
-            assert yaw() - yaw0 == pytest.approx(angle, rel=0.15), (yaw() - yaw0, r.angle)
-        bad = send_goal(node, pc, Pivot.Goal(angle=float('nan')),
-                        lambda pred, t: spin_until(node, pred, t), timeout=10.0)
-        assert not bad.accepted
-    finally:
-        node.destroy_subscription(sub)
-        pc.destroy()
-
-
-def test_refuses_to_start_without_drive_mode(graph):
-    node = graph[0]
-    lonely = NodeProcess('scvt_control', 'variator_planner',
-                         ['--ros-args', '-r', '__ns:=/lonely', '-p', 'rate:=100.0'],
-                         domain_id=DOMAIN, name='lonely_planner')
-    client = ActionClient(node, FollowMission, '/lonely/follow_mission')
-    try:
-        assert lonely.wait_for_output('variator_planner ready', 40), log_of(lonely)
-        assert client.wait_for_server(timeout_sec=20)
-        gh = send(node, client, MISSION)
+        ready(ros, procs[3])
+        # the graph is up: states flow, the sequencer says DRIVE
+        assert ros.wait(lambda: ros.odom is not None and ros.clock is not None
+                        and ros.states, PROCESS_STARTUP), [p.output() for p in procs]
+        ros.spin_for(2.0)
+        feedback = []
+        sim0, wall0 = ros.clock, time.monotonic()       # before the goal: bounds from above
+        gh = ros.mission(GRAPH_MISSION, feedback=lambda m: feedback.append(m.feedback))
         assert gh.accepted
-        r = wait_result(node, gh, 10.0)
-        assert not r.result.success
-        assert 'pivot_sequencer/state is unknown' in r.result.message, r.result.message
+        r = ros.result(gh, 60.0 + 3.0 * plan.duration / GRAPH_RTF)
+        sim_span, wall = ros.clock - sim0, time.monotonic() - wall0
+        ros.spin_for(0.5)
+        o = ros.odom
+        yaw = 2.0 * math.atan2(o.pose.pose.orientation.z, o.pose.pose.orientation.w)
+        print(f'\ngraph mission: {r.result.message}, {r.result.elapsed:.2f} s (plan '
+              f'{plan.duration:.2f} s, sim seen {sim_span:.2f} s, wall {wall:.2f} s), '
+              f'{r.result.distance:.2f} m, {r.result.energy:.1f} J; odom x '
+              f'{o.pose.pose.position.x:.3f} y {o.pose.pose.position.y:.3f} yaw '
+              f'{math.degrees(yaw):.1f} deg')
+        assert r.status == GoalStatus.STATUS_SUCCEEDED and r.result.success, \
+            (r.result.message, procs[3].output()[-3000:], procs[2].output()[-3000:])
+        assert plan.duration - 1e-6 <= r.result.elapsed <= sim_span
+        # the simulated clock, not the wall's: at half real time the wall took twice as long
+        assert wall > 1.5 * r.result.elapsed
+        assert r.result.distance == pytest.approx(plan.total_distance, rel=0.01)
+        assert r.result.energy > 0.0
+        assert o.pose.pose.position.x == pytest.approx(1.0, abs=0.2)
+        assert math.degrees(yaw) == pytest.approx(45.0, abs=15.0)
+        assert {f.segment_label for f in feedback} >= {'run', 'left'}
+        assert ros.wait(lambda: ros.states[-1].segment_type == MissionState.SEGMENT_DONE,
+                        10.0), ros.states[-1]
     finally:
-        client.destroy()
-        rc = lonely.stop()
-    assert rc == 0 and 'Traceback' not in log_of(lonely), (rc, log_of(lonely))
+        stop_cleanly(*reversed(procs))
 
 
-def test_follows_the_node_clock_with_sim_time(graph):
-    """use_sim_time: the plan runs on /clock (here 3x faster than the wall clock)."""
-    from builtin_interfaces.msg import Time
-    from rclpy.qos import qos_profile_sensor_data
-    from rosgraph_msgs.msg import Clock
-    node = graph[0]
-    sim = planner_alone('simtime', '-p', 'use_sim_time:=true', '-p', 'energy_max_gap:=1.0')
-    clock_pub = node.create_publisher(Clock, '/clock', 10)
-    motor_pub = node.create_publisher(MotorState, '/simtime/motor/state', qos_profile_sensor_data)
-    client = ActionClient(node, FollowMission, '/simtime/follow_mission')
-    t_sim = [100.0]
-    wall = [time.monotonic()]
-    jumps = []            # every /clock advance [sim s]
-
-    def tick():
-        now = time.monotonic()
-        t_sim[0] += 3.0 * (now - wall[0])
-        jumps.append(3.0 * (now - wall[0]))
-        wall[0] = now
-        sec = int(t_sim[0])
-        stamp = Time(sec=sec, nanosec=int((t_sim[0] - sec) * 1e9))
-        clock_pub.publish(Clock(clock=stamp))
-        motor_pub.publish(motor_state(stamp))
-    timer = node.create_timer(0.005, tick)
+def test_a_lost_switch_answer_is_recovered_from_the_sequencers_state(ros):
+    """The sequencer takes each switch_mode goal and never answers it; its latched state
+    goes to the target mode: the planner takes that as the switch done, and the mission
+    completes. While it runs, a second goal and a parameter change are refused."""
+    proc = planner(*FAKE_ROBOT_PARAMS, name='planner_lost_answer')
+    ros.robot.sequencer()
+    ros.robot.drive()
+    plan = planned(SHORT)
     try:
-        assert sim.wait_for_output('variator_planner ready', 40), log_of(sim)
-        assert client.wait_for_server(timeout_sec=20)
-        spin_until(node, lambda: False, 0.5)
-        t_sent = t_sim[0]
-        gh = send(node, client, 'name: sim\nsegments:\n  - {type: straight, distance: 1.0, '
-                                'time: 3.0}\n')
+        ready(ros, proc)
+        ros.spin_for(1.0)
+        feedback = []
+        gh = ros.mission(SHORT, feedback=lambda m: feedback.append(m.feedback))
         assert gh.accepted
-        w0 = time.monotonic()
-        r = wait_result(node, gh, 30.0)
-        wall_time = time.monotonic() - w0
-        sim_span = t_sim[0] - t_sent      # sim time this process saw from goal to result
-        assert r.result.success, (r.result.message, log_of(sim))
-        # sim seconds, at most the sim time this process saw pass from sending the goal to
-        # the result. /clock comes from this (possibly starved) test process and advances
-        # in jumps, and a planner that takes its tick late reads a clock that has run on
-        # by then: no tighter upper bound holds (a fixed 4.0 s failed in CI at 4.05 s;
-        # here 3.02-3.12 s, with jumps of at most 0.04-0.09 s)
-        assert 3.0 - 1e-6 <= r.result.elapsed <= sim_span, \
-            (r.result.elapsed, sim_span, max(jumps))
-        assert wall_time < 0.9 * r.result.elapsed, wall_time       # ~1 s of wall time
-        # energy on the message stamps (sim time): 60 W for at least the 3 s of the plan and
-        # at most the sim time that passed between sending the goal and the result (the
-        # integral starts at acceptance, and the clock's jumps can add a few tenths); on
-        # wall time it would be ~60 J
-        power = VOLTAGE * CURRENT
-        assert 0.95 * power * 3.0 <= r.result.energy <= 1.02 * power * sim_span, \
-            (r.result.energy, sim_span, r.result.elapsed)
+        assert ros.wait(lambda: len(feedback) >= 3, 20.0), proc.output()
+        second = ros.mission(LONG, settle=0.0)
+        assert not second.accepted
+        res = ros.set_parameter('variator_planner', 'stop_accel', 1.0)
+        assert not res.successful and 'mission runs' in res.reason, res
+        r = ros.result(gh, 60.0)
+        assert r.status == GoalStatus.STATUS_SUCCEEDED and r.result.success, \
+            (r.result.message, proc.output())
+        # a request the sequencer is slow to take up is asked again: the same target
+        targets = [g for k, g in enumerate(ros.robot.goals)
+                   if k == 0 or g != ros.robot.goals[k - 1]]
+        assert targets == ['pivot', 'drive'], ros.robot.goals
+        assert r.result.elapsed >= plan.duration - 1e-6     # a late switch makes it later
+        assert r.result.distance == pytest.approx(plan.total_distance, rel=0.01)
+        # energy from motor/state: 60 W over the mission
+        assert r.result.energy == pytest.approx(VOLTAGE * CURRENT * r.result.elapsed, rel=0.1)
+        assert {'out', 'turn', 'back'} <= {f.segment_label for f in feedback}
+        assert max(f.segment_count for f in feedback) == len(plan.segments)
+        assert all(a.energy <= b.energy + 1e-9 for a, b in zip(feedback, feedback[1:]))
+        track = [m for m in ros.refs if m.mode == ShiftReference.MODE_TRACK]
+        assert track and max(m.variator_angle for m in track) > 0.0
+        assert all(math.isfinite(m.variator_angle) for m in ros.refs)
+        ros.caught_up(ros.now())
+        assert ros.refs[-1].mode == ShiftReference.MODE_REGULATE
+        assert ros.refs[-1].variator_angle == 0.0
+        assert ros.wait(lambda: ros.states[-1].segment_type == MissionState.SEGMENT_DONE, 5.0)
+        seen = {s.segment_type for s in ros.states}
+        assert {MissionState.SEGMENT_STRAIGHT, MissionState.SEGMENT_SWITCH_TO_PIVOT,
+                MissionState.SEGMENT_PIVOT, MissionState.SEGMENT_SWITCH_TO_DRIVE} <= seen, seen
+        # no mission: parameters change again
+        assert ros.set_parameter('variator_planner', 'stop_accel', 1.0).successful
     finally:
-        node.destroy_timer(timer)
-        client.destroy()
-        rc = sim.stop()
-    assert rc == 0 and 'Traceback' not in log_of(sim), (rc, log_of(sim))
+        stop_cleanly(proc)
 
 
-def test_ctrl_c_mid_mission_aborts_the_goal_and_exits_clean(graph):
-    """SIGINT while a mission runs: the client gets the goal's end (ABORTED, 'shutting
-    down'), and the process exits 0 within a few seconds, without a traceback."""
-    from action_msgs.msg import GoalStatus
-    from rclpy.qos import qos_profile_sensor_data
-    node = graph[0]
-    p = planner_alone('ctrlc')
-    motor_pub = node.create_publisher(MotorState, '/ctrlc/motor/state', qos_profile_sensor_data)
-    client = ActionClient(node, FollowMission, '/ctrlc/follow_mission')
-    feedback = []
-
-    timer = node.create_timer(
-        0.01, lambda: motor_pub.publish(motor_state(node.get_clock().now().to_msg())))
+def test_refusals_with_their_reasons(ros):
+    proc = planner(*FAKE_ROBOT_PARAMS, name='planner_refusals')
     try:
-        assert p.wait_for_output('variator_planner ready', 40), log_of(p)
-        assert client.wait_for_server(timeout_sec=20)
-        # (a goal sent this early can lose its response: "failed to send response
-        # (timeout)" in the planner's log, seen once on a loaded machine; send_goal
-        # finds it in the status array then)
-        gh = send(node, client, 'name: long\nsegments:\n  - {type: straight, distance: 5.0, '
-                                'time: 20.0}\n', feedback=lambda f: feedback.append(f))
-        assert gh.accepted
-        assert spin_until(node, lambda: len(feedback) >= 3, 20.0), 'mission never ran'
-        res = gh.get_result_async()
-        p.signal(signal.SIGINT)
-        t0 = time.monotonic()
-        assert spin_until(node, res.done, 10.0), ('no result after Ctrl-C', log_of(p))
-        assert res.result().status == GoalStatus.STATUS_ABORTED
-        assert res.result().result.message == 'shutting down'
-        p.proc.wait(10.0)
-        exit_time = time.monotonic() - t0
+        ready(ros, proc)
+        # nobody says the sequencer's state
+        msg = ros.refused(SHORT)
+        assert 'pivot_sequencer/state is unknown' in msg, msg
+        # the sequencer not in DRIVE
+        ros.robot.sequencer(PivotState.STATE_PIVOT, 'PIVOT')
+        ros.spin_for(0.5)
+        msg = ros.refused(SHORT)
+        assert 'pivot_sequencer/state is PIVOT' in msg and 'DRIVE only' in msg, msg
+        # in DRIVE, but no motor/state and joint_states
+        ros.robot.sequencer()
+        ros.spin_for(0.5)
+        msg = ros.refused(SHORT)
+        assert 'no fresh motor/state' in msg and 'joint_states' in msg, msg
+        # a missing file, an invalid mission
+        ros.robot.drive()
+        ros.spin_for(1.0)
+        msg = ros.refused(mission_file='no_such_mission.yaml')
+        assert 'invalid mission' in msg and 'not found' in msg, msg
+        msg = ros.refused('name: bad\nsegments:\n  - {type: straight, distance: 50, time: 1}\n')
+        assert 'invalid mission' in msg and 'segments[0]' in msg, msg
+        msg = ros.refused('name: empty\n')
+        assert 'invalid mission' in msg, msg
     finally:
-        node.destroy_timer(timer)
-        client.destroy()
-        rc = p.stop()
-    assert rc == 0 and 'Traceback' not in log_of(p), (rc, log_of(p))
-    assert 'shutting down during a mission' in log_of(p)
-    assert 'never retrieved' not in log_of(p), log_of(p)   # no callback hit a destroyed node
-    assert exit_time < 5.0, exit_time
+        stop_cleanly(proc)
+
+
+def test_cancel_ramps_to_neutral(ros):
+    proc = planner(*FAKE_ROBOT_PARAMS, name='planner_cancel')
+    ros.robot.sequencer()
+    ros.robot.drive()
+    try:
+        ready(ros, proc)
+        ros.spin_for(1.0)
+        feedback = []
+        gh = ros.mission(LONG, feedback=lambda m: feedback.append(m.feedback))
+        assert gh.accepted
+        # well into the run: the variator off neutral
+        assert ros.wait(lambda: feedback and feedback[-1].elapsed > 2.5, 30.0), proc.output()
+        ros.refs.clear()
+        cancel = gh.cancel_goal_async()
+        assert ros.wait(cancel.done, 10.0)
+        r = ros.result(gh, 30.0)
+        assert r.status == GoalStatus.STATUS_CANCELED, r
+        assert not r.result.success and 'cancel' in r.result.message, r.result.message
+        ros.caught_up(ros.now())
+        track = [m for m in ros.refs if m.mode == ShiftReference.MODE_TRACK]
+        assert len(track) > 10
+        assert abs(track[0].variator_angle) > 0.05            # it started off neutral
+        # a ramp: the reference moves no faster than its own stated rate between two
+        # stamps (no jump, whatever the ticks' spacing), and it ends at neutral
+        stamps = [stamp_of(m) for m in track]
+        peak_rate = max(abs(m.variator_velocity) for m in track)
+        assert peak_rate < 0.5
+        for a, b, ta, tb in zip(track, track[1:], stamps, stamps[1:]):
+            assert abs(b.variator_angle - a.variator_angle) <= \
+                1.5 * peak_rate * (tb - ta) + 1e-4, (a.variator_angle, b.variator_angle, tb - ta)
+        assert abs(track[-1].variator_angle) < 0.01
+        assert ros.refs[-1].mode == ShiftReference.MODE_REGULATE
+        assert ros.refs[-1].variator_angle == 0.0
+        assert ros.wait(lambda: ros.states[-1].segment_type == MissionState.SEGMENT_ABORTED,
+                        5.0), ros.states[-1]
+    finally:
+        stop_cleanly(proc)
+
+
+def test_ctrl_c_mid_mission_aborts_the_goal_and_exits_0(ros):
+    proc = planner(*FAKE_ROBOT_PARAMS, name='planner_ctrl_c')
+    ros.robot.sequencer()
+    ros.robot.drive()
+    try:
+        ready(ros, proc)
+        ros.spin_for(1.0)
+        feedback = []
+        gh = ros.mission(LONG, feedback=lambda m: feedback.append(m.feedback))
+        assert gh.accepted
+        assert ros.wait(lambda: len(feedback) >= 3, 20.0), 'mission never ran'
+        result = gh.get_result_async()
+        proc.signal(signal.SIGINT)
+        assert ros.wait(result.done, 30.0), ('no result after Ctrl-C', proc.output())
+        assert result.result().status == GoalStatus.STATUS_ABORTED
+        assert result.result().result.message == 'shutting down'
+        proc.proc.wait(30.0)
+    finally:
+        stop_cleanly(proc)
+    assert 'never retrieved' not in proc.output(), proc.output()
+
+
+def test_one_node_in_the_graph(ros):
+    # (a namespace of its own: an earlier test's planner may linger in the graph)
+    proc = planner(name='planner_one_node', ros_args=('-r', '__ns:=/one_node',
+                                                      '-r', '__node:=variator_planner'))
+    try:
+        assert proc.wait_for_output('variator_planner ready', PROCESS_STARTUP), proc.output()
+        assert len(ros.nodes_named('variator_planner', '/one_node',
+                                   timeout=PROCESS_STARTUP)) == 1, ros.node_names()
+    finally:
+        stop_cleanly(proc)

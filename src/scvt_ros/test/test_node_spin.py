@@ -1,4 +1,12 @@
-"""scvt_ros.spin.make_executor: which executor a node spins."""
+"""scvt_ros.spin.run_node in a node process (mosts_testing.spin_test_node): SIGINT and
+SIGTERM end the node with exit code 0; a goal that safe_stop() ends gets its result to
+the client before the node is destroyed; a fatal ValueError at construction is one
+FATAL line and exit code 1; the node spins rclpy's EventsExecutor without a busy loop
+while a goal coroutine awaits.
+"""
+import os
+import signal
+import time
 
 import pytest
 
@@ -6,157 +14,102 @@ from mosts_testing import free_domain_id
 
 DOMAIN = free_domain_id()
 
-import rclpy  # noqa: E402
-from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
+rclpy = pytest.importorskip('rclpy')
+from action_msgs.msg import GoalStatus  # noqa: E402
+from rclpy.action import ActionClient  # noqa: E402
 
-from scvt_ros.spin import EXECUTOR_ENV, make_executor  # noqa: E402
+from mosts_testing.ros_helpers import PROCESS_STARTUP, ModuleProcess, Probe  # noqa: E402
+from mosts_testing.spin_test_node import (ACTION, FATAL_MESSAGE,  # noqa: E402
+                                          SHUTDOWN_MESSAGE)
+from scvt_msgs.action import SwitchMode  # noqa: E402
+
+MODULE = 'mosts_testing.spin_test_node'
+# A node that waits uses a few per cent of a core; a busy loop takes what it can get,
+# which beside the busy loops of a loaded 2-core machine is still more than half a core.
+IDLE_CPU_BOUND = 0.5
 
 
-@pytest.fixture
-def ctx(monkeypatch):
-    monkeypatch.delenv(EXECUTOR_ENV, raising=False)
+@pytest.fixture(scope='module')
+def probe():
     rclpy.init()
-    yield
-    rclpy.shutdown()
+    p = Probe('spin_test_probe')
+    yield p
+    p.close()
+    rclpy.try_shutdown()
 
 
-def _events_type():
+def spin_node(*args, name='spin_test'):
+    return ModuleProcess(MODULE, list(args), domain_id=DOMAIN, name=name)
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far [s] (/proc/<pid>/stat)."""
+    with open(f'/proc/{pid}/stat') as fh:
+        fields = fh.read().rsplit(')', 1)[1].split()
+    # after the command: state is field 3, utime 14 and stime 15 (1-based)
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_a_signal_ends_the_node_with_exit_code_0(sig):
+    proc = spin_node(name=f'spin_{sig.name}')
     try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:
-        return None
-    rclpy_ex = EventsExecutor()
-    t = type(rclpy_ex)
-    rclpy_ex.shutdown()
-    return t
-
-
-def test_kinds(ctx):
-    ex = make_executor(4)
-    assert isinstance(ex, MultiThreadedExecutor)
-    ex.shutdown()
-    ex = make_executor(1, 'single')
-    assert type(ex) is SingleThreadedExecutor
-    ex.shutdown()
-    ev = _events_type()
-    ex = make_executor(1, 'events')
-    assert type(ex) is (ev or SingleThreadedExecutor)
-    ex.shutdown()
-    with pytest.raises(ValueError):
-        make_executor(1, 'static')
-
-
-def test_environment_overrides_single_threaded_nodes_only(ctx, monkeypatch):
-    monkeypatch.setenv(EXECUTOR_ENV, 'single')
-    ex = make_executor(1, 'events')
-    assert type(ex) is SingleThreadedExecutor
-    ex.shutdown()
-    ex = make_executor(4, 'events')
-    assert isinstance(ex, MultiThreadedExecutor)      # threads win: blocking goals
-    ex.shutdown()
-    if _events_type() is not None:
-        monkeypatch.setenv(EXECUTOR_ENV, 'events')
-        ex = make_executor(1, 'single')
-        assert type(ex) is _events_type()
-        ex.shutdown()
-    monkeypatch.setenv(EXECUTOR_ENV, 'bogus')
-    with pytest.raises(ValueError):
-        make_executor(1)
-
-
-def test_a_callback_queued_for_a_busy_worker_is_handed_out_once(ctx):
-    """WaitingMultiThreadedExecutor: with every worker busy, a ready timer's callback
-    waits in the pool's queue; the executor hands it out once and then waits, instead
-    of handing the queued callback out again (rclpy 7.1.6's own executor, the same rig:
-    7 hand-outs of the one callback in 13 passes)."""
-    import threading
-    import time
-
-    from scvt_ros.spin import WaitingMultiThreadedExecutor
-    node = rclpy.create_node('spin_queue_test')
-    ex = WaitingMultiThreadedExecutor(num_threads=2)
-    ex.add_node(node)
-    release = threading.Event()
-    ran = []
-    try:
-        for _ in range(2):                   # both workers held
-            ex._executor.submit(release.wait, 5.0)
-        submits = []
-        real_submit = ex._executor.submit
-
-        def counting(fn, *args, **kwargs):
-            submits.append(fn)
-            return real_submit(fn, *args, **kwargs)
-        ex._executor.submit = counting
-        node.create_timer(0.001, lambda: ran.append(time.monotonic()))
-        passes = 0
-        end = time.monotonic() + 0.3
-        while time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-            passes += 1
-        assert len(submits) == 1, len(submits)
-        assert passes <= 12, passes           # each pass waited (0.05 s), no busy loop
-        assert not ran
-        release.set()
-        end = time.monotonic() + 5.0
-        while not ran and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.05)
-        assert ran, 'the queued callback never ran'
+        assert proc.wait_for_output('spin_test ready', PROCESS_STARTUP), proc.output()
+        proc.signal(sig)
+        proc.proc.wait(30.0)
     finally:
-        release.set()
-        ex._executor.shutdown(wait=True)
-        ex.shutdown(timeout_sec=1.0)
-        node.destroy_node()
+        rc = proc.stop()
+    out = proc.output()
+    assert rc == 0, out
+    assert 'Traceback' not in out, out
 
 
-def test_clock_relay_drives_the_node_clock_and_its_timers(ctx):
-    """ClockRelay: a node on sim time gets /clock through the relay's own thread (its own
-    /clock subscription gone); its ROS-time timers fire as /clock advances; with
-    use_sim_time switched off it is back on the system clock."""
-    import time
-
-    from builtin_interfaces.msg import Time
-    from rclpy.parameter import Parameter
-    from rosgraph_msgs.msg import Clock
-
-    from scvt_ros.spin import ClockRelay
-    node = rclpy.create_node('relay_test',
-                             parameter_overrides=[Parameter('use_sim_time', value=True)])
-    source = rclpy.create_node('relay_test_clock_source')
-    pub = source.create_publisher(Clock, '/clock', 10)
-    relay = ClockRelay.attach(node)
-    ex = MultiThreadedExecutor(num_threads=2)
-    ex.add_node(node)
+def test_a_goal_ended_by_safe_stop_reaches_the_client_and_waiting_is_idle(probe):
+    """While the goal's coroutine awaits, the node uses little CPU (no busy loop of
+    spin_once on the EventsExecutor). At SIGINT safe_stop() ends the goal: the client
+    gets ABORTED with the node's message, then the node exits 0."""
+    proc = spin_node(name='spin_goal')
+    client = ActionClient(probe.node, SwitchMode, ACTION)
     try:
-        assert relay is not None
-        assert not [s for s in node.subscriptions if s.topic_name == '/clock']
-        assert ClockRelay.attach(rclpy.create_node('relay_test_wall')) is None
+        assert proc.wait_for_output('spin_test ready', PROCESS_STARTUP), proc.output()
+        assert 'executor EventsExecutor' in proc.output() or \
+            proc.wait_for_output('executor EventsExecutor', 10.0), proc.output()
+        gh = probe.send_goal(client, SwitchMode.Goal(target_mode=SwitchMode.Goal.MODE_PIVOT))
+        assert gh.accepted
+        result = gh.get_result_async()
+        assert proc.wait_for_output('goal waiting', 20.0), proc.output()
 
-        def publish(t):
-            pub.publish(Clock(clock=Time(sec=int(t), nanosec=int(round((t % 1) * 1e9)))))
-        end = time.monotonic() + 10.0
-        while node.get_clock().now().nanoseconds < 100e9 and time.monotonic() < end:
-            publish(100.0)
-            ex.spin_once(timeout_sec=0.01)
-        assert node.get_clock().now().nanoseconds == 100_000_000_000
-        fired = []
-        node.create_timer(0.5, lambda: fired.append(node.get_clock().now().nanoseconds))
-        for k in range(1, 301):                 # 3 s of sim time in 10 ms steps
-            publish(100.0 + 0.01 * k)
-            ex.spin_once(timeout_sec=0.002)
-        end = time.monotonic() + 5.0
-        while node.get_clock().now().nanoseconds < 103e9 - 1 and time.monotonic() < end:
-            ex.spin_once(timeout_sec=0.01)
-        assert abs(node.get_clock().now().nanoseconds - 103e9) < 1e6
-        assert 5 <= len(fired) <= 6, fired
-        assert all(100.5e9 - 1 <= t <= 103e9 for t in fired), fired
-        node.set_parameters([Parameter('use_sim_time', value=False)])
-        publish(200.0)
-        ex.spin_once(timeout_sec=0.05)
-        assert abs(node.get_clock().now().nanoseconds * 1e-9 - time.time()) < 5.0
+        cpu0, wall0 = cpu_seconds(proc.pid), time.monotonic()
+        probe.spin_for(5.0)
+        cpu = cpu_seconds(proc.pid) - cpu0
+        wall = time.monotonic() - wall0
+        assert not result.done()
+        print(f'\nwaiting node: {cpu:.2f} s of CPU in {wall:.2f} s')
+        assert cpu < IDLE_CPU_BOUND * wall, (cpu, wall)
+
+        proc.signal(signal.SIGINT)
+        assert probe.wait(result.done, 30.0), ('no result after SIGINT', proc.output())
+        res = result.result()
+        assert res.status == GoalStatus.STATUS_ABORTED, res
+        assert res.result.message == SHUTDOWN_MESSAGE
+        proc.proc.wait(30.0)
     finally:
-        if relay is not None:
-            relay.close()
-        ex.shutdown(timeout_sec=1.0)
-        source.destroy_node()
-        node.destroy_node()
+        client.destroy()
+        rc = proc.stop()
+    out = proc.output()
+    assert rc == 0, out
+    assert 'Traceback' not in out, out
+
+
+def test_a_fatal_value_error_at_construction_exits_1_with_one_fatal_line():
+    proc = spin_node('--fatal', name='spin_fatal')
+    try:
+        proc.proc.wait(PROCESS_STARTUP)
+    finally:
+        rc = proc.stop()
+    out = proc.output()
+    assert rc == 1, out
+    assert 'Traceback' not in out, out
+    fatal = [line for line in out.splitlines() if 'FATAL' in line]
+    assert len(fatal) == 1, out
+    assert FATAL_MESSAGE in fatal[0], out

@@ -309,7 +309,7 @@ class PivotSequencerNode(Node):
                 return result
             res_fut = gh.get_result_async()
             await wait_until(self, lambda: res_fut.done() or goal_handle.is_cancel_requested
-                             or self._stopping, math.inf)
+                             or self._stopping, 1.0e9)  # no deadline: wait_until needs a finite one
             if not res_fut.done():       # cancelled (or shutting down): stop the mission
                 gh.cancel_goal_async()
                 if not self._stopping:

@@ -1,15 +1,18 @@
-"""variator_planner: follows a mission by planning the variator angle (paper §5.3).
+"""variator_planner: plans the variator angle for a mission (paper §5.3) or cmd_vel.
 
-Thin ROS shell around scvt_core.planning (plan_mission, MissionRunner). One timer at
-``rate`` steps the runner on the node clock (use_sim_time works): theta_d and its
-derivatives go out on scvt/shift_reference (TRACK while a run or turn is followed or
-closed, else REGULATE theta = 0), switch requests go to the pivot sequencer's
-switch_mode action, and its latched ~/state is followed too, so a lost goal or result
-only makes the mission late. follow_mission's goal is a coroutine that awaits the
-mission's end; a second goal while one runs is rejected.
+Thin ROS shell around scvt_core.planning (plan_mission, MissionRunner, VelocityFollower).
+One timer at ``rate`` steps the runner on the node clock (use_sim_time works), or the
+velocity follower while no mission runs: theta_d and its derivatives go out on
+scvt/shift_reference (TRACK while the wheels move, else REGULATE theta = 0), switch
+requests go to the pivot sequencer's switch_mode action, and its latched ~/state is
+followed too, so a lost goal or result only makes the motion late. follow_mission's
+goal is a coroutine that awaits the mission's end; a second goal while one runs, and a
+goal while cmd_vel moves the robot, are rejected; cmd_vel while a mission runs is
+ignored (a throttled warning), a NaN or infinite one refused (a throttled warning).
+cmd_vel is geometry_msgs/Twist, or TwistStamped with ``cmd_vel_stamped`` (Nav2 Jazzy).
 
 Subscribes  motor/state (speed, e_a and i_a for the energy), joint_states (wheel
-            rotation and speeds), pivot_sequencer/state (latched)
+            rotation and speeds), pivot_sequencer/state (latched), cmd_vel
 Publishes   scvt/shift_reference, mission/state (latched, at each change and 10 Hz),
             /diagnostics (1 Hz)
 """
@@ -20,6 +23,7 @@ import math
 import os
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.task import Future
@@ -28,9 +32,11 @@ from sensor_msgs.msg import JointState
 from scvt_core import interfaces as graph
 from scvt_core import params as mosts_params
 from scvt_core.energy import EnergyMeter
-from scvt_core.planning import (Fault, MissionError, MissionResult, MissionRunner, Mode,
+from scvt_core.planning import (FOLLOWER_PARAMETERS, Fault, FollowerConfig, FollowerState,
+                                MissionError, MissionResult, MissionRunner, Mode,
                                 MotorSpeedPredictor, Phase, RunnerConfig, SegmentType,
-                                default_missions_dir, load_mission, plan_mission)
+                                VelocityFollower, default_missions_dir, follower_config,
+                                load_mission, plan_mission)
 from scvt_core.sequencer import SeqState
 from scvt_msgs.action import FollowMission, SwitchMode
 from scvt_msgs.msg import MissionState, MotorState, PivotState, ShiftReference
@@ -53,6 +59,11 @@ NODE_PARAMETERS = {
                             (0.001, 10.0)),
     **{name: Param(float(v), f'RunnerConfig.{name} (scvt_core.planning.runner)',
                    (0.0, 1.0e6)) for name, v in _RUNNER.items() if v is not None},
+    'cmd_vel_stamped': Param(False, 'cmd_vel is geometry_msgs/TwistStamped (Nav2 Jazzy), '
+                             'else Twist', read_only=True),
+    **{f'cmd_vel.{name}': Param(float(getattr(FollowerConfig, name)), f'{text} '
+                                '(scvt_core.planning.velocity)', rng)
+       for name, (text, rng) in FOLLOWER_PARAMETERS.items()},
 }
 _SEGMENT = {SegmentType.STRAIGHT: MissionState.SEGMENT_STRAIGHT,
             SegmentType.WAIT: MissionState.SEGMENT_STRAIGHT,
@@ -78,6 +89,8 @@ class VariatorPlanner(Node):
         self._joints_seen = None              # node time of the last joint_states
         self._energy = EnergyMeter(self._v['energy_max_gap'])
         self._ticks = 0
+        self._follower = VelocityFollower(self._phys, self._fconfig, self._predictor())
+        self._fout = self._follower.step(self._now())
         self._ref_pub = self.create_publisher(ShiftReference, graph.SHIFT_REFERENCE.name,
                                               of(graph.SHIFT_REFERENCE))
         self._state_pub = self.create_publisher(MissionState, graph.MISSION_STATE.name,
@@ -90,6 +103,10 @@ class VariatorPlanner(Node):
                                  of(graph.JOINT_STATES))
         self.create_subscription(PivotState, graph.SEQUENCER_STATE.name, self._on_sequencer,
                                  of(graph.SEQUENCER_STATE))
+        self._stamped = bool(self._v['cmd_vel_stamped'])
+        # keep last 1: a starved node takes the newest command, not a backlog of old ones
+        self.create_subscription(TwistStamped if self._stamped else Twist, graph.CMD_VEL.name,
+                                 self._on_cmd_vel, of(graph.CMD_VEL, 1))
         ActionServer(self, FollowMission, 'follow_mission', execute_callback=self._execute,
                      goal_callback=self._accept, cancel_callback=lambda _: CancelResponse.ACCEPT)
         self._switch = ActionClient(self, SwitchMode, 'switch_mode')
@@ -103,16 +120,26 @@ class VariatorPlanner(Node):
     def _configure(self, v: dict) -> str | None:
         if getattr(self, '_runner', None) is not None:
             return 'refused while a mission runs'
+        follower = getattr(self, '_follower', None)
+        if follower is not None and not follower.stopped:
+            return 'refused while cmd_vel moves the robot'
         try:
             self._phys = mosts_params.from_flat({n: v[n] for n in self._table
                                                  if n.split('.')[0] in mosts_params.GROUPS})
             self._config = RunnerConfig(**{k: v[k] for k in _RUNNER if k in v})
+            self._fconfig = follower_config(v)
         except ValueError as exc:
             return str(exc)
         if v['missions_dir'] and not os.path.isdir(v['missions_dir']):
             return f"missions_dir {v['missions_dir']!r} is not a directory"
         self._v = v
+        if follower is not None:
+            follower.reconfigure(self._phys, self._fconfig, self._predictor())
         return None
+
+    def _predictor(self) -> MotorSpeedPredictor:
+        return MotorSpeedPredictor(self._phys, load_model=self._v['load_model'],
+                                   friction=self._v['predictor_friction'])
 
     # -- inputs --------------------------------------------------------------------------
     def _now(self) -> float:
@@ -122,20 +149,22 @@ class VariatorPlanner(Node):
         now = self._now()
         if math.isfinite(msg.speed) and msg.speed > 0.0:
             self._omega = (now, float(msg.speed))
+        self._follower.observe_motor_speed(now, msg.speed)
         if self._runner is not None:
             self._runner.observe_motor_speed(now, msg.speed)
             stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             self._energy.add(stamp or now, msg.armature_voltage, msg.armature_current)
 
     def _on_joints(self, msg: JointState) -> None:
-        self._joints_seen = self._now()
-        if self._runner is None:
-            return
+        self._joints_seen = now = self._now()
         try:
             i, j = msg.name.index(_LEFT), msg.name.index(_RIGHT)
             g = self._phys.vehicle.wheel_gear_ratio
-            self._runner.observe_wheel_positions(msg.position[i], msg.position[j])
-            self._runner.observe_wheels(self._now(), g * msg.velocity[i], g * msg.velocity[j])
+            self._follower.observe_wheel_positions(now, msg.position[i], msg.position[j])
+            self._follower.observe_wheels(now, g * msg.velocity[i], g * msg.velocity[j])
+            if self._runner is not None:
+                self._runner.observe_wheel_positions(msg.position[i], msg.position[j])
+                self._runner.observe_wheels(now, g * msg.velocity[i], g * msg.velocity[j])
         except (ValueError, IndexError):
             self.get_logger().warning('joint_states without the wheel joints',
                                       throttle_duration_sec=5.0)
@@ -145,13 +174,27 @@ class VariatorPlanner(Node):
             self._seq = (SeqState(msg.state), msg.detail)
         except ValueError:
             return
+        self._follower.observe_sequencer(self._now(), *self._seq)
         if self._runner is not None:
             self._runner.observe_sequencer(self._now(), *self._seq)
+
+    def _on_cmd_vel(self, msg) -> None:
+        t = msg.twist if self._stamped else msg
+        if self._goal is not None:
+            self.get_logger().warning('cmd_vel ignored: a mission runs', throttle_duration_sec=2.0)
+            return
+        reason = self._follower.command(self._now(), t.linear.x, t.angular.z, extra=(
+            t.linear.y, t.linear.z, t.angular.x, t.angular.y))
+        if reason:
+            self.get_logger().warning(reason, throttle_duration_sec=1.0)
 
     # -- the loop ------------------------------------------------------------------------
     def _tick(self) -> None:
         self._ticks += 1
         runner, now = self._runner, self._now()
+        if self._goal is None:
+            return self._follow(now)
+        self._follower.clear()               # the mission has the wheels
         if runner is None or not runner.started:
             if self._ticks % 10 == 0:        # REGULATE never goes stale: 10 Hz is enough
                 self._reference(False, 0.0, 0.0, 0.0)
@@ -172,6 +215,16 @@ class VariatorPlanner(Node):
         if out.finished and self._done is not None and not self._done.done():
             self._done.set_result(out)
 
+    def _follow(self, now: float) -> None:
+        out, last = self._follower.step(now), self._fout
+        if out.track or last.track or self._ticks % 10 == 0:
+            self._reference(out.track, out.theta_d, out.theta_dot_d, out.theta_ddot_d)
+        if out.switch_request is not None:
+            self._request_switch(self._follower, out.switch_request)
+        if out.state != last.state:
+            self.get_logger().info(f'cmd_vel: {out.state.value}: {out.reason}')
+        self._fout = out
+
     def _reference(self, track: bool, theta: float, theta_dot: float, theta_ddot: float):
         msg = ShiftReference(variator_angle=float(theta), variator_velocity=float(theta_dot),
                              variator_acceleration=float(theta_ddot))
@@ -180,13 +233,16 @@ class VariatorPlanner(Node):
         self._ref_pub.publish(msg)
 
     def _request_switch(self, runner, req) -> None:
+        """A switch_mode goal for the runner's (or the velocity follower's) request."""
         target = (SwitchMode.Goal.MODE_PIVOT if req.target == Mode.PIVOT
                   else SwitchMode.Goal.MODE_DRIVE)
-        closed = runner.closed_run
+        mission = runner is self._runner
+        closed = runner.closed_run if mission else None
         self.get_logger().info(
-            f'segment {req.segment_index}: switch_mode to {req.target.upper()} (attempt '
-            f'{req.attempt})' + (f'; segment {closed.segment_index} made {closed.made:+.3f} '
-                                 f'of {closed.planned:+.3f} rad' if closed else ''))
+            f'{"segment" if mission else "cmd_vel request"} {req.segment_index}: switch_mode '
+            f'to {req.target.upper()} (attempt {req.attempt})' + (
+                f'; segment {closed.segment_index} made {closed.made:+.3f} of '
+                f'{closed.planned:+.3f} rad' if closed else ''))
 
         def on_goal(fut):
             gh = fut.result()
@@ -204,6 +260,11 @@ class VariatorPlanner(Node):
     def _accept(self, goal) -> GoalResponse:
         if self._runner is not None or self._goal is not None:
             self.get_logger().warning('follow_mission: a mission runs: second goal rejected')
+            return GoalResponse.REJECT
+        if not self._follower.stopped:
+            self.get_logger().warning(f'follow_mission: rejected: cmd_vel moves the robot '
+                                      f'({self._fout.state.value}: {self._fout.reason}); '
+                                      'send a zero cmd_vel and wait for it to stop')
             return GoalResponse.REJECT
         return GoalResponse.ACCEPT
 
@@ -246,9 +307,7 @@ class VariatorPlanner(Node):
                 self.get_logger().error(f'follow_mission refused: {result.message}')
                 goal_handle.abort()
                 return result
-            pred = MotorSpeedPredictor(self._phys, load_model=self._v['load_model'],
-                                       friction=self._v['predictor_friction'])
-            runner = MissionRunner(plan, self._config, pred)
+            runner = MissionRunner(plan, self._config, self._predictor())
             runner.observe_motor_speed(*self._omega)
             runner.observe_sequencer(self._now(), *self._seq) if self._seq else None
             runner.start(self._now())
@@ -324,14 +383,19 @@ class VariatorPlanner(Node):
     def _publish_diagnostics(self) -> None:
         omega, runner = self._omega, self._runner
         fresh = omega is not None and self._now() - omega[0] <= self._config.motor_timeout
+        fout = self._fout
         phase = runner.phase.value if runner is not None else 'idle'
-        ds = DiagnosticStatus(name='variator_planner', hardware_id='mosts', message=phase)
+        ds = DiagnosticStatus(name='variator_planner', hardware_id='mosts', message=(
+            phase if runner is not None or fout.state == FollowerState.IDLE
+            else f'cmd_vel {fout.state.value}: {fout.reason}'))
         if not fresh:
-            ds.level = DiagnosticStatus.ERROR if runner is not None else DiagnosticStatus.WARN
+            moving = runner is not None or not self._follower.stopped
+            ds.level = DiagnosticStatus.ERROR if moving else DiagnosticStatus.WARN
             ds.message = 'motor speed stale' + (' during a mission' if runner else '')
         ds.values = [KeyValue(key='phase', value=phase),
                      KeyValue(key='motor_speed', value='nan' if omega is None
-                              else f'{omega[1]:.2f}')]
+                              else f'{omega[1]:.2f}'),
+                     KeyValue(key='cmd_vel', value=f'{fout.state.value}: {fout.reason}')]
         arr = DiagnosticArray(status=[ds])
         arr.header.stamp = self.get_clock().now().to_msg()
         self._diag_pub.publish(arr)
@@ -339,7 +403,10 @@ class VariatorPlanner(Node):
     # -- safe stop (scvt_ros.spin) -----------------------------------------------------------
     def safe_stop(self) -> None:
         """Ctrl-C: a running mission ends now, aborted 'shutting down' (the shift
-        controller holds the variator when the reference goes stale)."""
+        controller holds the variator when the reference goes stale); cmd_vel motion ends
+        at neutral (REGULATE, which never goes stale)."""
+        if self._runner is None and not self._follower.stopped:
+            self._reference(False, 0.0, 0.0, 0.0)
         if self._runner is not None:
             self._runner.cancel(self._now(), Fault.SHUTDOWN)
             out = self._runner.step(self._now())

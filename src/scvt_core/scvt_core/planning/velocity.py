@@ -1,8 +1,8 @@
 """VelocityFollower: MOSTS driven by velocity commands (cmd_vel), pure Python.
 
 MOSTS drives straight through the variator angle and turns on the spot only in pivot
-mode, after the pivot switch has swung (about 2 s): it cannot follow an arc. The
-follower turns a stream of (linear.x, angular.z) commands into the variator reference
+mode, after the pivot switch has swung (a period of about 2 s): it cannot follow an
+arc. The follower turns a stream of (linear.x, angular.z) commands into the variator reference
 the :class:`~scvt_core.planning.runner.MissionRunner` gives, for the variator planner's
 cmd_vel mode. Every time is one monotonic clock in seconds (the node clock)::
 
@@ -32,7 +32,7 @@ normalised by them (nv = |v| / max_speed, nw = |w| / max_yaw_rate); both below
 one at first, follows only that mode's component (linear.x in DRIVE, angular.z in
 PIVOT) and drops the other. The preference passes to the other mode when the other
 component leads by more than ``mode_margin`` (nw - nv > margin for PIVOT, nv - nw for
-DRIVE) without a break for ``mode_hold``, so a noisy joystick does not swing the 2 s
+DRIVE) without a break for ``mode_hold``, so a noisy joystick does not swing the
 switch; angular.z alone thus asks for PIVOT after ``mode_hold``. A zero command at rest
 gives the preference back to the engaged mode (no switch for a command that went).
 
@@ -70,7 +70,10 @@ lag at most ``max_lag`` (a blocked wheel does not wind it up). The coordinates a
 runner's (:mod:`scvt_core.planning.rotation`: (l + r)/2 in drive, (r - l)/2 in pivot).
 At the end of a motion the residual is closed until it is within
 ``position_tolerance`` or for ``closing_time``; then the wheels are at rest at neutral.
-Without fresh wheel measurements (``motor_timeout``) there is no correction.
+The feedback serves a live command only (a zero one, or a mode change, included): a
+stop for a command that timed out, a stale motor feed or a lost mode ramps the wheels
+down and makes nothing up. Without fresh wheel measurements (``motor_timeout``) there is
+no correction.
 """
 from __future__ import annotations
 
@@ -120,11 +123,11 @@ class FollowerConfig:
     mode_hold: float = 0.3           # ... without a break this long [s]
     position_gain: float = 3.0       # rotation feedback [1/s]; 0: none
     max_correction: float = 0.25     # of the mode's top wheel speed [-]
-    max_lag: float = 1.0             # reference - measured rotation at most [rad]
+    max_lag: float = 3.0             # reference - measured rotation at most [rad]
     position_tolerance: float = 0.02  # residual left at the end of a motion [rad]
-    closing_time: float = 1.0        # the residual is closed at most this long [s]
+    closing_time: float = 2.0        # the residual is closed at most this long [s]
     switch_timeout: float = 10.0     # not confirmed this long after the request: failed [s]
-    switch_speed: float = 0.5        # output shafts slower than this are at rest [rad/s]
+    switch_speed: float = 1.0        # output shafts slower than this are at rest [rad/s]
     switch_settle: float = 0.05      # ... this long before a switch request [s]
     resend_after: float = 1.0        # a request not taken up is asked again [s]
     motor_timeout: float = 0.2       # [s]
@@ -251,6 +254,7 @@ class VelocityFollower:
         self._closed_since: Optional[float] = None  # the motion ended, a switch wanted, since [s]
         self._ws = self._wa = 0.0                  # ramped wheel speed [rad/s], its accel
         self._motion: Optional[_Motion] = None
+        self._left = 0.0                           # residual the last motion left [rad]
         self._wheels_seen: Optional[float] = None
         self._gear = self._rot = None              # WheelRotation at the gear ratio
         self._last_now: Optional[float] = None
@@ -388,7 +392,12 @@ class VelocityFollower:
             self._released = True
             self._lead_since = None
         target, state, reason, request = self._decide(now, fresh, zero, v, w)
-        out = self._advance(now, dt, target, state, reason, request)
+        # the rotation feedback follows a live command only: a stop for a command gone
+        # quiet, a stale feed or a lost mode only slows the wheels down
+        engaged = self._engaged()
+        close = (fresh and state != FollowerState.HOLD and engaged is not None
+                 and (self._motion is None or self._motion.mode == engaged))
+        out = self._advance(now, dt, target, state, reason, request, close)
         self._last = out
         return out
 
@@ -440,6 +449,9 @@ class VelocityFollower:
         if zero:
             reason = ('zero command' if fresh else
                       f'no cmd_vel for more than command_timeout {c.command_timeout:g} s')
+            if self._left and not moving:
+                reason += (f'; {self._left:+.3f} rad of wheel rotation left after '
+                           f'closing_time {c.closing_time:g} s')
             return 0.0, FollowerState.STOPPING if moving else FollowerState.IDLE, reason, None
         dropped = w if engaged == Mode.DRIVE else v
         reason = engaged.upper() + (
@@ -516,13 +528,14 @@ class VelocityFollower:
         return vehicle.pivot_wheel_angle(w, vp)     # right wheel speed of yaw rate w
 
     # the ramp and the rotation feedback ----------------------------------------------
-    def _advance(self, now, dt, target, state, reason, request) -> FollowerOutput:
+    def _advance(self, now, dt, target, state, reason, request, close) -> FollowerOutput:
         c, motion = self.config, self._motion
         mode = motion.mode if motion is not None else self._engaged()
         if mode is None:
             target = 0.0
         if motion is None and target != 0.0:
             motion = self._motion = _Motion(mode, self._rot.measured(mode))
+            self._left = 0.0
         old = self._ws
         if motion is None:
             ws = accel = jerk = 0.0
@@ -531,12 +544,14 @@ class VelocityFollower:
         self._ws, self._wa = ws, accel
         sent = ws
         if motion is not None:
-            sent = ws + self._correction(now, dt, motion, old, ws)
+            sent = ws + self._correction(now, dt, motion, old, ws, close)
             if ws == 0.0 and accel == 0.0 and target == 0.0:
                 motion.rest_since = now if motion.rest_since is None else motion.rest_since
                 if abs(motion.residual) < c.position_tolerance \
                         or now - motion.rest_since >= c.closing_time - 1e-9:
                     self._motion, sent = None, 0.0    # at rest: what is left stays
+                    self._left = (motion.residual if abs(motion.residual)
+                                  >= c.position_tolerance else 0.0)
             else:
                 motion.rest_since = None
         if state == FollowerState.HOLD and self._motion is not None:
@@ -556,13 +571,13 @@ class VelocityFollower:
         return FollowerOutput(state, track, *th, mode, sent, accel, wm, linear, yaw, residual,
                               request, reason)
 
-    def _correction(self, now: float, dt: float, motion: _Motion, old: float,
-                    ws: float) -> float:
+    def _correction(self, now: float, dt: float, motion: _Motion, old: float, ws: float,
+                    close: bool) -> float:
         """The rotation feedback's wheel-speed correction (the module docstring)."""
         c = self.config
         motion.reference += 0.5 * (old + ws) * dt
         measured = self._rot.measured(motion.mode)
-        if c.position_gain <= 0.0 or self._wheels_seen is None \
+        if not close or c.position_gain <= 0.0 or self._wheels_seen is None \
                 or now - self._wheels_seen > c.motor_timeout:
             motion.reference, motion.residual = measured, 0.0   # nothing to compare with
             return 0.0

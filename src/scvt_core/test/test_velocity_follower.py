@@ -36,13 +36,17 @@ class Rig:
         self.drive = self.turn = 0.0   # (l + r)/2 and (r - l)/2 [rad]
         self.outs, self.requests, self.speeds = [], [], []
         self.motor = True
+        self._pivot = False
         self.f.observe_motor_speed(self.now, OMEGA)
         if self.seq is not None:
             self.f.observe_sequencer(self.now, self.seq.state, self.seq.detail)
 
     @property
     def pivot(self):
-        return self.seq is not None and self.seq.state == SeqState.PIVOT
+        """The switch in pivot position (its last end position while it swings)."""
+        if self.seq is not None and self.seq.state in (SeqState.DRIVE, SeqState.PIVOT):
+            self._pivot = self.seq.state == SeqState.PIVOT
+        return self._pivot
 
     def tick(self, seconds, cmd=None):
         """Step for ``seconds``, sending ``cmd`` = (v, w) before each step (None: no
@@ -233,6 +237,23 @@ def test_after_clear_the_follower_starts_from_rest():
     assert o.linear == 0.0 and rig.tick(DT, (0.8, 0.0)).linear < 0.01
 
 
+def test_a_timed_out_command_makes_nothing_up():
+    """A drive that lags (80 % of the wheel speed sent) behind a stream that stops: the
+    stop after the timeout only slows the wheels down; a zero command closes the lag."""
+    quiet = Rig(slip=0.8, tau=0.05)
+    quiet.tick(2.0, (0.5, 0.0))
+    quiet.tick(3.0)
+    zero = Rig(slip=0.8, tau=0.05)
+    zero.tick(2.0, (0.5, 0.0))
+    zero.tick(0.5, (0.5, 0.0))                   # as long as the other's timeout
+    zero.tick(3.0, (0.0, 0.0))
+    assert quiet.outs[-1].state == zero.outs[-1].state == FollowerState.IDLE
+    stop = next(i for i, o in enumerate(quiet.outs) if o.state == FollowerState.STOPPING)
+    assert all(o.residual == 0.0 for o in quiet.outs[stop:])
+    assert zero.distance() == pytest.approx(0.5 * 2.5, abs=0.01)
+    assert quiet.distance() < zero.distance() - 0.02
+
+
 def test_a_zero_command_stops_and_counts_as_released():
     rig = Rig()
     rig.tick(1.0, (0.5, 0.0))
@@ -317,7 +338,8 @@ def test_a_mode_change_ramps_the_wheels_to_rest_before_the_switch():
     assert before[0].linear > 0.5 and all(o.mode == Mode.DRIVE for o in before)
     assert any(o.state == FollowerState.STOPPING for o in before)
     assert before[-1].wheel_speed == 0.0 and not before[-1].track
-    assert rig.outs[i].wheel_speed == 0.0 and abs(rig.speeds[i - 1]) * G < 0.5
+    assert rig.outs[i].wheel_speed == 0.0
+    assert abs(rig.speeds[i - 1]) * G < rig.f.config.switch_speed
     # then it turns; and a linear command asks for DRIVE again
     assert rig.outs[-1].mode == Mode.PIVOT and rig.outs[-1].yaw_rate > 0.5
     rig.tick(4.0, (0.4, 0.0))
@@ -382,7 +404,7 @@ def test_a_switch_someone_else_asked_for_stops_the_wheels():
     rig.tick(2.0, (0.5, 0.0))
     rig.f.observe_sequencer(rig.now, SeqState.STOPPING, 'waiting for the wheels')
     rig.seq = None
-    o = rig.tick(1.5, (0.5, 0.0))
+    o = rig.tick(2.5, (0.5, 0.0))
     assert o.state == FollowerState.HOLD and 'STOPPING' in o.reason and not o.track
     assert abs(rig.w) < 0.05
 
@@ -393,7 +415,7 @@ def test_after_a_switch_another_clients_switch_stops_the_turn():
     assert o.mode == Mode.PIVOT and o.state == FollowerState.FOLLOWING
     rig.f.observe_sequencer(rig.now, SeqState.STOPPING, 'waiting for the wheels')
     rig.seq = None
-    o = rig.tick(1.5, (0.0, 0.5))
+    o = rig.tick(2.5, (0.0, 0.5))
     assert o.state == FollowerState.HOLD and 'STOPPING' in o.reason and not o.track
 
 
@@ -433,8 +455,24 @@ def test_rotation_feedback_turns_the_commanded_angle():
     assert math.degrees(rig.heading()) == pytest.approx(90.0, abs=0.5)
 
 
+def test_wheels_held_for_a_while_are_made_up():
+    """The shift loop holding the variator (HOLD on a late state) for 0.3 s twice: the
+    lag (about 2.5 rad of wheel) is made up, the distance is the one commanded."""
+    rig = Rig(tau=0.05)
+    rig.tick(0.2, (0.5, 0.0))
+    for _ in range(2):
+        rig.slip = 0.0
+        rig.tick(0.3, (0.5, 0.0))
+        rig.slip = 1.0
+        rig.tick(0.5, (0.5, 0.0))
+    assert max(o.residual for o in rig.outs) > 2.0
+    rig.tick(4.0 - 1.8, (0.5, 0.0))
+    rig.tick(3.0, (0.0, 0.0))
+    assert rig.distance() == pytest.approx(2.0, abs=0.01)
+
+
 def test_a_blocked_wheel_does_not_wind_the_lag_up():
-    rig = Rig(slip=0.0)                          # the wheels do not turn
+    rig = Rig(slip=0.0, max_lag=1.0)             # the wheels do not turn
     o = rig.tick(4.0, (0.5, 0.0))
     assert o.residual == pytest.approx(1.0)      # max_lag
     lim = 0.25 * 1.0 / R                         # max_correction of the top wheel speed
