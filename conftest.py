@@ -4,3 +4,4 @@ the packages' test/conftest.py use the same one when pytest runs in a package al
 from mosts_testing import module_ros_domain_fixture
 
 _module_ros_domain = module_ros_domain_fixture()
+

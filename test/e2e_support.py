@@ -99,9 +99,17 @@ def new_folder(kind: str) -> str:
     return tempfile.mkdtemp(prefix=f'mosts-{kind}-')
 
 
+# failed test reports so far in this pytest process (test/conftest.py counts them)
+FAILURES = [0]
+
+
+def failures() -> int:
+    return FAILURES[0]
+
+
 def remove_unless_failed(folder: str, request, failed_before: int) -> None:
     """Remove a run's folder, or keep it (and say where) when a test using it failed."""
-    if request.session.testsfailed > failed_before:
+    if failures() > failed_before:
         print(f'\n[e2e] kept {folder} (logs, bag) for the failed test(s)')
     else:
         shutil.rmtree(folder, ignore_errors=True)

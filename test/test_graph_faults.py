@@ -28,8 +28,8 @@ import time
 
 import pytest
 
-from e2e_support import (PAPER_MISSION, STARTUP, BagView, Watcher, energy_report, logs_of,
-                         new_folder, release_domain, remove_unless_failed, restart,
+from e2e_support import (BagView, PAPER_MISSION, STARTUP, Watcher, energy_report, failures,
+                         logs_of, new_folder, release_domain, remove_unless_failed, restart,
                          ros_domain, signal_all, stamp_of, tracebacks, wait_exits)
 from mosts_bringup.launcher import Graph, GraphOptions
 from mosts_bringup.process import wait_until
@@ -125,7 +125,7 @@ class Rig:
 
 @pytest.fixture(scope='module')
 def rig(request):
-    failed = request.session.testsfailed
+    failed = failures()
     folder = new_folder('faults')
     r = Rig(folder)
     try:

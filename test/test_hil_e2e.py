@@ -12,12 +12,13 @@ import math
 
 import pytest
 
-from e2e_support import remove_unless_failed, run_mission, uncovered_segments, wrap
+from e2e_support import (failures, remove_unless_failed, run_mission, uncovered_segments,
+                         wrap)
 
 
 @pytest.fixture(scope='module')
 def hil_run(request):
-    failed = request.session.testsfailed
+    failed = failures()
     run = run_mission('hil', use_sim_time=False)
     yield run
     remove_unless_failed(run.folder, request, failed)

@@ -27,6 +27,8 @@
   <exec_depend>python3-distributed</exec_depend>
   <!-- optional: the fleet on a Dask cluster (energy_fleet with a scheduler); a LocalCluster in the tests -->
   <test_depend>python3-dask</test_depend>
+  <test_depend>ament_flake8</test_depend>
+  <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -1,4 +1,9 @@
-"""ament_python package mosts_analysis: Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the per-mission energy account against the paper, figures, and the recorder node."""
+"""
+ament_python package mosts_analysis: recording and offline analysis of MOSTS runs.
+
+rosbag2 tooling (storage, CDR decoding, salvage), the per-mission energy account against the
+paper, figures, and the recorder node.
+"""
 from setuptools import find_packages, setup
 
 package_name = 'mosts_analysis'
@@ -17,7 +22,9 @@ setup(
     zip_safe=True,
     maintainer='MOSTS developers',
     maintainer_email='mosts-dev@example.com',
-    description='Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR decoding, salvage), the per-mission energy account against the paper, figures, and the recorder node.',
+    description=('Recording and offline analysis of MOSTS runs: rosbag2 tooling (storage, CDR '
+                 'decoding, salvage), the per-mission energy account against the paper, figures, '
+                 'and the recorder node.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -1,4 +1,9 @@
-"""ament_python package mosts_driver: The MOSTS hardware driver: the serial protocol, its codec and link, and the lifecycle node bridging the robot microcontroller."""
+"""
+ament_python package mosts_driver.
+
+The MOSTS hardware driver: the serial protocol, its codec and link, and the lifecycle
+node bridging the robot microcontroller.
+"""
 from setuptools import find_packages, setup
 
 package_name = 'mosts_driver'
@@ -15,7 +20,8 @@ setup(
     zip_safe=True,
     maintainer='MOSTS developers',
     maintainer_email='mosts-dev@example.com',
-    description='The MOSTS hardware driver: the serial protocol, its codec and link, and the lifecycle node bridging the robot microcontroller.',
+    description=('The MOSTS hardware driver: the serial protocol, its codec and link, '
+                 'and the lifecycle node bridging the robot microcontroller.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

@@ -1,4 +1,9 @@
-"""ament_python package mosts_sim: The simulated MOSTS hardware: the plant node (same interface as mosts_driver), the batch mission runner and the MCU emulator for hardware-in-the-loop runs."""
+"""
+ament_python package mosts_sim: the simulated MOSTS hardware.
+
+The plant node (same interface as mosts_driver), the batch mission runner and the MCU emulator
+for hardware-in-the-loop runs.
+"""
 from setuptools import find_packages, setup
 
 package_name = 'mosts_sim'
@@ -15,7 +20,8 @@ setup(
     zip_safe=True,
     maintainer='MOSTS developers',
     maintainer_email='mosts-dev@example.com',
-    description='The simulated MOSTS hardware: the plant node (same interface as mosts_driver), the batch mission runner and the MCU emulator for hardware-in-the-loop runs.',
+    description='The simulated MOSTS hardware: the plant node (same interface as mosts_driver), '
+                'the batch mission runner and the MCU emulator for hardware-in-the-loop runs.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

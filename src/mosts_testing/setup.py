@@ -1,4 +1,8 @@
-"""ament_python package mosts_testing: Test-only fixtures shared by the MOSTS packages: node processes, ROS domains, test plants."""
+"""
+ament_python package mosts_testing.
+
+Test-only fixtures shared by the MOSTS packages: node processes, ROS domains, test plants.
+"""
 from setuptools import find_packages, setup
 
 package_name = 'mosts_testing'
@@ -15,7 +19,8 @@ setup(
     zip_safe=True,
     maintainer='MOSTS developers',
     maintainer_email='mosts-dev@example.com',
-    description='Test-only fixtures shared by the MOSTS packages: node processes, ROS domains, test plants.',
+    description='Test-only fixtures shared by the MOSTS packages: node processes, ROS domains, '
+                'test plants.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

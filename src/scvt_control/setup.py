@@ -1,4 +1,9 @@
-"""ament_python package scvt_control: The deciding nodes of MOSTS: the feedback-linearizing shift controller, the variator planner and the pivot-switch sequencer."""
+"""
+ament_python package scvt_control.
+
+The deciding nodes of MOSTS: the feedback-linearizing shift controller, the variator planner
+and the pivot-switch sequencer.
+"""
 from setuptools import find_packages, setup
 
 package_name = 'scvt_control'
@@ -15,7 +20,8 @@ setup(
     zip_safe=True,
     maintainer='MOSTS developers',
     maintainer_email='mosts-dev@example.com',
-    description='The deciding nodes of MOSTS: the feedback-linearizing shift controller, the variator planner and the pivot-switch sequencer.',
+    description='The deciding nodes of MOSTS: the feedback-linearizing shift controller, the '
+                'variator planner and the pivot-switch sequencer.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

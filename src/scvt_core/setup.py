@@ -1,11 +1,17 @@
-"""ament_python package scvt_core: The rclpy-free core of MOSTS: S-CVT physics, plant model, control law, planning, sequencing, energy integration and the graph contract."""
-import os
+"""
+ament_python package scvt_core.
+
+The rclpy-free core of MOSTS: S-CVT physics, plant model, control law, planning,
+sequencing, energy integration and the graph contract.
+"""
 from glob import glob
+import os
 
 from setuptools import find_packages, setup
 
 package_name = 'scvt_core'
-_config = os.path.relpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..', 'config'))
+_config = os.path.relpath(os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..',
+                                       'config'))
 
 
 def _files(*pattern):
@@ -26,7 +32,8 @@ setup(
     zip_safe=True,
     maintainer='MOSTS developers',
     maintainer_email='mosts-dev@example.com',
-    description='The rclpy-free core of MOSTS: S-CVT physics, plant model, control law, planning, sequencing, energy integration and the graph contract.',
+    description=('The rclpy-free core of MOSTS: S-CVT physics, plant model, control law, '
+                 'planning, sequencing, energy integration and the graph contract.'),
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

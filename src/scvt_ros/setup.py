@@ -1,4 +1,9 @@
-"""ament_python package scvt_ros: The rclpy layer every MOSTS node shares: the node main, QoS and parameter declaration from the core contract, and the hardware-interface publisher of plant and driver."""
+"""
+ament_python package scvt_ros.
+
+The rclpy layer every MOSTS node shares: the node main, QoS and parameter declaration from the
+core contract, and the hardware-interface publisher of plant and driver.
+"""
 from setuptools import find_packages, setup
 
 package_name = 'scvt_ros'
@@ -15,7 +20,9 @@ setup(
     zip_safe=True,
     maintainer='MOSTS developers',
     maintainer_email='mosts-dev@example.com',
-    description='The rclpy layer every MOSTS node shares: the node main, QoS and parameter declaration from the core contract, and the hardware-interface publisher of plant and driver.',
+    description='The rclpy layer every MOSTS node shares: the node main, QoS and parameter '
+                'declaration from the core contract, and the hardware-interface publisher of '
+                'plant and driver.',
     license='Apache-2.0',
     tests_require=['pytest'],
     entry_points={

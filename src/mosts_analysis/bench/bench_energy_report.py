@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Throughput of the offline energy account (not a test: prints figures).
+"""
+Throughput of the offline energy account (not a test: prints figures).
 
 Generates a synthetic MOSTS bag of >= 1 M messages (1 kHz motor/state and scvt/state,
 100 Hz odom, 50 Hz joint_states, 10 Hz mission/state) in a temporary directory, then

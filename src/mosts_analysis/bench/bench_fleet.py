@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Speed-up of the fleet account over the machine's cores (not a test: prints figures).
+"""
+Speed-up of the fleet account over the machine's cores (not a test: prints figures).
 
 Makes ``--bags`` bags (default 100) of the paper mission from the sim: ``--distinct``
 batch runs with their losses on (default 4; each its own current-sensor noise seed)
@@ -66,7 +67,7 @@ def _stats(ts):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     ap.add_argument('--bags', type=int, default=100)
     ap.add_argument('--distinct', type=int, default=4, help='distinct sim runs among them')
     ap.add_argument('--runs', type=int, default=3)
@@ -123,7 +124,7 @@ def main():
         print(f'speed-up {speedup:.2f}x (of medians; of the best runs '
               f'{out["speedup_best"]:.2f}x; goal >= 1.6x on 2 cores); same rows: {same}; '
               f'load average {", ".join(f"{x:.2f}" for x in out["load_average"])}')
-        print(f'CPU: pool {overhead:.3f}x the one process\'s (median): on {args.jobs} free '
+        print(f"CPU: pool {overhead:.3f}x the one process's (median): on {args.jobs} free "
               f'cores at most {out["speedup_free_cores_bound"]:.2f}x')
         if args.dask:
             from distributed import LocalCluster  # noqa: PLC0415

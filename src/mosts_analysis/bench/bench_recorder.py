@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
-"""CPU of the recorder node on the graph's recorded topics at their contract rates (not
-a test: prints figures).
+"""
+Measure the recorder node's CPU on the graph's recorded topics at their contract rates.
+
+Not a test: prints figures.
 
 Starts the recorder (``ros2 run mosts_analysis recorder`` as a process, MCAP + zstd) and
 ``contract_stream.py`` (every recorded topic at its contract rate: 250 Hz scvt/state,

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Publish the graph's recorded topics at their contract rates (a stand-in for the graph).
+"""
+Publish the graph's recorded topics at their contract rates (a stand-in for the graph).
 
 Every topic of ``scvt_core.interfaces.recorded_topics()`` whose message type is installed
 is published with the contract's QoS (``scvt_ros.qos.of``) at the rate the contract
@@ -27,14 +28,18 @@ __all__ = ['contract_rate', 'streamed_topics', 'main']
 
 
 def contract_rate(topic) -> float:
-    """The rate [Hz] of a contract topic (its rate text's leading number; 1 Hz if none)."""
+    """Return the rate [Hz] of a contract topic (its rate text's leading number; 1 Hz if none)."""
     m = re.match(r'\s*([0-9]+(?:\.[0-9]*)?)\s*Hz', topic.rate)
     return float(m.group(1)) if m else 1.0
 
 
 def streamed_topics():
-    """[(contract topic, message class)] of the recorded topics, and {name: reason} of
-    those whose type is not installed."""
+    """
+    Return the recorded topics whose message type is installed, and the others.
+
+    [(contract topic, message class)] of the recorded topics, and {name: reason} of those whose
+    type is not installed.
+    """
     from scvt_core import interfaces  # noqa: PLC0415
     out, skipped = [], {}
     for name in interfaces.recorded_topics():
@@ -57,7 +62,8 @@ def _message(cls, joint_names):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='contract_stream', description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(prog='contract_stream',
+                                 description=__doc__.strip().split('\n')[0])
     ap.add_argument('--seconds', type=float, default=20.0)
     ap.add_argument('--wait-subscribers', type=float, default=0.0)
     ap.add_argument('--json', action='store_true')

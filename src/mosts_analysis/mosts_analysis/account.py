@@ -1,4 +1,5 @@
-"""The energy account of one recorded MOSTS run (paper §5.3, Table 3), from decoded arrays.
+"""
+The energy account of one recorded MOSTS run (paper §5.3, Table 3), from decoded arrays.
 
 Pure Python (numpy), no rclpy. E = ∫|e_a i_a| dt over the samples' own header stamps
 with :func:`scvt_core.energy.integrate_energy` (trapezoid, gaps not bridged).
@@ -19,12 +20,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-
 from scvt_core import energy as energy_mod
 from scvt_core import vehicle as vehicle_mod
 
 from . import terms as terms_mod
-from .missions import SEGMENT_NAMES, MissionWindow, mission_windows, segment_boundaries
+from .missions import mission_windows, MissionWindow, segment_boundaries, SEGMENT_NAMES
 from .run import RunData
 
 __all__ = ['PAPER_TABLE3', 'clean_samples', 'build_account', 'baseline_energy',
@@ -43,8 +43,12 @@ RPM = 60.0 / (2.0 * math.pi)
 
 
 def clean_samples(t, e, i):
-    """The samples integrate_energy keeps (finite, strictly increasing stamps), as index
-    array, so windows and segments are cut on exactly the data the total is computed on."""
+    """
+    Return the samples integrate_energy keeps (finite, strictly increasing stamps).
+
+    They are returned as an index array, so windows and segments are cut on exactly the data the
+    total is computed on.
+    """
     t = np.asarray(t, float)
     finite = np.isfinite(t) & np.isfinite(e) & np.isfinite(i)
     idx = np.nonzero(finite)[0]
@@ -58,9 +62,13 @@ def clean_samples(t, e, i):
 
 
 def _segments(t, bounds):
-    """Segments over the cleaned stamps ``t``: segment k owns the intervals that start
-    in [t_change_k, t_change_k+1) -- samples [first, last] with last = first sample of
-    the next segment -- so the segments partition the intervals of the run."""
+    """
+    Return the segments over the cleaned stamps ``t``.
+
+    Segment k owns the intervals that start in [t_change_k, t_change_k+1) -- samples [first,
+    last] with last = first sample of the next segment -- so the segments partition the
+    intervals of the run.
+    """
     n = t.size
     if n == 0:
         return []
@@ -135,13 +143,15 @@ def _smooth(t, x, window):
 
 def baseline_energy(run: RunData, params, ta=-math.inf, tb=math.inf,
                     gear_ratio: float = 6.0, smoothing: float = 0.02):
-    """Differential-drive energy on the recorded wheel trajectory of [ta, tb].
+    """
+    Differential-drive energy on the recorded wheel trajectory of [ta, tb].
 
     The model differentiates the wheel speeds (computed torque), so the recorded speeds
     are first smoothed by a ``smoothing``-second moving average (sensor noise and
     quantization would otherwise turn into huge accelerations). Headline: the paper's
     own load model (constant load torque + rotor inertia, as mosts_sim.batch reports
-    it); also with the 50 kg body's inertia at the wheels."""
+    it); also with the 50 kg body's inertia at the wheels.
+    """
     if run.wheel_t is None or len(run.wheel_t) < 3:
         return {'available': False, 'reason': 'no wheel speeds recorded (scvt/state or '
                 'joint_states)'}

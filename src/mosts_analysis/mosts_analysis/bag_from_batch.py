@@ -1,6 +1,9 @@
-"""Bags from the batch mode: a mission run by :func:`mosts_sim.batch.run_mission` (the
-same cores as the node graph, in one process) and written as a rosbag2 bag in the
-recorded topics' formats, as the recorder would have written it from the sim graph.
+"""
+Bags from the batch mode: a batch mission run written as a rosbag2 bag.
+
+A mission run by :func:`mosts_sim.batch.run_mission` (the same cores as the node graph, in
+one process) and written as a rosbag2 bag in the recorded topics' formats, as the recorder
+would have written it from the sim graph.
 
 Topics (:mod:`scvt_core.interfaces`): ``motor/state`` and ``scvt/state`` at
 CONTROL_RATE (250 Hz of plant time, from :meth:`scvt_core.plant.Plant.hardware_sample`:
@@ -24,18 +27,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from dataclasses import dataclass, field
 import json
 import sys
-from dataclasses import dataclass, field
 
 import numpy as np
-
 from scvt_core import interfaces
 from scvt_core.hardware import TelemetrySchedule
 from scvt_core.params import flatten
 from scvt_core.planning import MissionResult, Phase
 
-from .bag.synth import STAMP0_NS, _stamp, bulk_serialize
+from .bag.synth import _stamp, bulk_serialize, STAMP0_NS
 from .bag.types import make_typestore
 from .bag.writer import BagRecorder, make_qos
 
@@ -59,6 +61,7 @@ MISSION_STATE_PERIOD = 0.1
 @dataclass
 class SimRecording:
     """A batch run sampled as the hardware interface publishes it."""
+
     result: object                       # mosts_sim.batch.BatchResult
     params: object                       # MostsParams of the run
     options: object                      # PlantOptions of the run
@@ -79,8 +82,11 @@ def _segment_type(out) -> int:
 
 
 def _mission_states(outputs, name, count):
-    """mission/state rows: at each change of (segment, phase) and every 0.1 s of plant
-    time, with the runner's last output."""
+    """
+    Return the mission/state rows, with the runner's last output.
+
+    There is a row at each change of (segment, phase) and every 0.1 s of plant time.
+    """
     rows = []
     next_t = -np.inf
     last_key = None
@@ -100,8 +106,12 @@ def _mission_states(outputs, name, count):
 
 def record_mission(mission=None, params=None, options=None, losses: bool = True,
                    rate: float = interfaces.CONTROL_RATE, **batch_kw) -> SimRecording:
-    """Run ``mission`` (default the paper's) through the batch mode and sample it at
-    ``rate`` [Hz] of plant time. ``batch_kw`` go to :func:`mosts_sim.batch.run_mission`."""
+    """
+    Run ``mission`` through the batch mode and sample it at ``rate`` [Hz] of plant time.
+
+    ``mission`` is the paper's by default. ``batch_kw`` go to
+    :func:`mosts_sim.batch.run_mission`.
+    """
     from mosts_sim import batch as batch_mod  # noqa: PLC0415
     from scvt_core.params import load_parameters  # noqa: PLC0415
     from scvt_core.plant import PlantOptions  # noqa: PLC0415
@@ -167,8 +177,8 @@ def _odom_template(store):
 def _streams(rec: SimRecording, store, stamp0_ns):
     f = rec.fast
     ns = _ns(f['stamp'], stamp0_ns)
-    sensor, latched = make_qos('best_effort', depth=5), make_qos('reliable', 'transient_local',
-                                                                   depth=1)
+    sensor, latched = (make_qos('best_effort', depth=5),
+                       make_qos('reliable', 'transient_local', depth=1))
     reliable = make_qos('reliable', depth=10)
     T = store.types
     S = T['scvt_msgs/msg/ScvtState']
@@ -229,9 +239,12 @@ def _streams(rec: SimRecording, store, stamp0_ns):
 
 def write_recording(path, rec: SimRecording, storage: str = 'mcap',
                     stamp0_ns: int = STAMP0_NS, store=None, topics=None) -> str:
-    """Write ``rec`` as a bag at ``path`` (a new directory). ``topics``: the names to
-    write (default all: /motor/state, /scvt/state, /joint_states, /odom,
-    /pivot_switch/state, /mission/state)."""
+    """
+    Write ``rec`` as a bag at ``path`` (a new directory).
+
+    ``topics``: the names to write (default all: /motor/state, /scvt/state, /joint_states,
+    /odom, /pivot_switch/state, /mission/state).
+    """
     store = store or make_typestore()
     o = rec.options
     custom = {'mosts.source': 'mosts_analysis.bag_from_batch',
@@ -264,7 +277,7 @@ def bag_from_batch(path, mission=None, params=None, options=None, losses: bool =
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='sim_bag', description=__doc__.split('\n\n')[0])
+    ap = argparse.ArgumentParser(prog='sim_bag', description=__doc__.strip().split('\n\n')[0])
     ap.add_argument('out', help='bag directory to create')
     ap.add_argument('--mission', help='mission YAML (default config/missions/paper.yaml)')
     ap.add_argument('--params', help='parameter file (default config/mosts.yaml)')

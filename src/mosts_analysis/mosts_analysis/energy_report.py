@@ -1,4 +1,5 @@
-"""energy_report: the energy account of a recorded MOSTS run, offline, from the bag alone.
+"""
+energy_report: the energy account of a recorded MOSTS run, offline, from the bag alone.
 
     energy_report BAG [--json [FILE]] [--figures DIR] [--max-gap S] [--params FILE]
     energy_report --fit BAG [--out FILE] [--fit-load] ...   the loss fit (fit_losses)
@@ -115,8 +116,8 @@ def _mission_table(acc, L):
                  f"{_fmt(b.get('energy') if b.get('available') else None, '9.2f')} "
                  f"{_fmt(m['ratio_to_baseline'], '6.3f')} {_fmt(m['distance'], '7.2f')} "
                  f"{_fmt(m['energy_per_metre'], '7.2f')}")
-    L.append("  recharge: (V/K_t) J_eq (w_start - w_end), the energy to bring the motor back "
-             "to its starting speed; E at w0 = raw + recharge; diff: the differential drive "
+    L.append('  recharge: (V/K_t) J_eq (w_start - w_end), the energy to bring the motor back '
+             'to its starting speed; E at w0 = raw + recharge; diff: the differential drive '
              "on the same window's wheel speeds; ratio = raw / diff")
     idle = acc['idle']
     if not acc['whole_bag']:
@@ -138,14 +139,14 @@ def _terms_table(acc, L):
     m = acc['missions'][0]
     fw = m['flywheel']
     L.append(f"  load: vehicle.load_torque x wheel rotation ({m['load_source']}); copper: "
-             "R_a i^2; flywheel: 1/2 J_eq (w_end^2 - w_start^2); left = raw - load - copper "
-             "- flywheel: what the run dissipated otherwise (spin, friction, slip)")
+             'R_a i^2; flywheel: 1/2 J_eq (w_end^2 - w_start^2); left = raw - load - copper '
+             '- flywheel: what the run dissipated otherwise (spin, friction, slip)')
     L.append("  * the model's estimates: scvt_core.spin_loss on the recorded variator angle "
-             "and input speed, motor.friction_torque; the run dissipated them only if it had "
-             "those losses on (compare with left)")
+             'and input speed, motor.friction_torque; the run dissipated them only if it had '
+             'those losses on (compare with left)')
     L.append(f"  flywheel of mission {m['number']}: motor {_fmt(fw['omega_start'], '.1f')} -> "
              f"{_fmt(fw['omega_end'], '.1f')} rad/s; {fw['joule_per_rad_s']:.2f} J per rad/s "
-             f"below the starting speed to recharge")
+             f'below the starting speed to recharge')
 
 
 def _segment_table(acc, L):
@@ -178,9 +179,9 @@ def _table3(acc, L):
         L.append(f"{'MOSTS / differential drive':<40} {_fmt(acc['ratio_to_baseline'], '14.3f')} "
                  f"{acc['paper_ratio']:18.3f}")
         if base.get('saturated'):
-            L.append(f"  note: the baseline needs more than its supply voltage on "
+            L.append(f'  note: the baseline needs more than its supply voltage on '
                      f"{base['saturated']} of {base['samples']} samples (trajectory not "
-                     f"followable by the differential drive)")
+                     f'followable by the differential drive)')
         L.append(f"  baseline on the recorded wheel speeds of the missions' windows, "
                  f"{base['smoothing'] * 1e3:.0f} ms moving average, gear {base['gear_ratio']:g}:1")
     else:
@@ -195,7 +196,7 @@ def format_table(acc) -> str:
              f"{', TRUNCATED' if b['truncated'] else ''})")
     L.append(f"rule: E = ∫|e_a i_a| dt, {acc['rule']} (max_gap {acc['max_gap']} s)")
     L.append('')
-    L.append('missions (window: from the goal\'s acceptance to the mission\'s end)')
+    L.append("missions (window: from the goal's acceptance to the mission's end)")
     _mission_table(acc, L)
     L.append('')
     L.append('energy terms per mission')
@@ -280,7 +281,8 @@ def main(argv=None) -> int:
     if '--fit' in argv:
         from .fit_cli import main as fit_main  # noqa: PLC0415
         return fit_main([a for a in argv if a != '--fit'])
-    ap = argparse.ArgumentParser(prog='energy_report', description=__doc__.split('\n\n')[0],
+    ap = argparse.ArgumentParser(prog='energy_report',
+                                 description=__doc__.strip().split('\n\n')[0],
                                  epilog='energy_report --fit BAG --help: the loss fit; '
                                  'energy_report fleet --help: many bags at once')
     ap.add_argument('bag', help='bag directory, or one .mcap / .db3 file')

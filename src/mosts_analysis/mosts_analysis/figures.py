@@ -1,4 +1,5 @@
-"""PNG figures of a recorded run in the form of the paper's figures (matplotlib Agg).
+"""
+PNG figures of a recorded run in the form of the paper's figures (matplotlib Agg).
 
 Pure Python, no rclpy. Every figure is written for any bag; where the bag lacks what a
 figure shows, the figure says so instead of being left out:
@@ -71,7 +72,7 @@ def _table3(ax, account):
     ax.set_xticklabels(labels, fontsize=8)
     ax.set_ylabel('energy [J]')
     ax.set_title('Table 3: energy consumption, MOSTS against the differential drive '
-                 '(this run: the missions\' windows)', fontsize=9)
+                 "(this run: the missions' windows)", fontsize=9)
     ax.grid(True, axis='y', alpha=0.4)
 
 

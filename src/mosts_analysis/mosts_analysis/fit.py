@@ -1,5 +1,8 @@
-"""Loss identification from a recorded run: the plant's loss parameters that make the
-model's armature current (:mod:`.fit_model`) match the recorded one.
+"""
+Loss identification from a recorded run: the plant's loss parameters behind its current.
+
+The loss parameters are those that make the model's armature current (:mod:`.fit_model`)
+match the recorded one.
 
 Pure Python (numpy/scipy). Parameters (dotted names of config/mosts.yaml):
 
@@ -36,8 +39,8 @@ estimates >= 0.9) and the size of its effect against the residual.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 from scipy.optimize import least_squares, lsq_linear, minimize_scalar
@@ -82,6 +85,7 @@ class ParameterFit:
 @dataclass
 class BlockFit:
     """One balance's least squares: its samples, residual and directions."""
+
     name: str                    # 'mechanical' | 'electrical'
     names: list
     samples: int
@@ -129,8 +133,11 @@ def _set(params, values: dict):
 
 
 def autocorrelation_time(r, max_lag: int | None = None) -> float:
-    """Integrated autocorrelation time of ``r`` [samples], 1 + 2 Σ ρ_k summed while ρ_k
-    stays above 0.05 (at least 1)."""
+    """
+    Return the integrated autocorrelation time of ``r`` [samples].
+
+    It is 1 + 2 Σ ρ_k summed while ρ_k stays above 0.05 (at least 1).
+    """
     r = np.asarray(r, float) - np.mean(r)
     n = r.size
     if n < 4 or not np.any(r):
@@ -149,8 +156,12 @@ def autocorrelation_time(r, max_lag: int | None = None) -> float:
 
 # ------------------------------------------------------------------ the mechanical model
 class _Mechanical:
-    """The torque balance as K + Σ (parameter x basis), the bases from the plant's own
-    functions; the spin law's static part B(V) cached per Stribeck velocity."""
+    """
+    The torque balance as K + Σ (parameter x basis).
+
+    The bases come from the plant's own functions; the spin law's static part B(V) is cached per
+    Stribeck velocity.
+    """
 
     def __init__(self, d, given, form):
         self.d, self.given, self.form = d, given, form
@@ -184,9 +195,12 @@ class _Mechanical:
         return (self.torque(p) - self.y) / self.given.motor.torque_constant
 
     def solve_linear(self, p0: dict, free, v):
-        """The best linear parameters for Stribeck velocity ``v``: (values, cost).
-        T_spin = mu_k A + (mu_s - mu_k) B(v): with both mu's free the unknowns are mu_k
-        and mu_s - mu_k >= 0; with one of them given, the other's column."""
+        """
+        Return the best linear parameters for Stribeck velocity ``v``: (values, cost).
+
+        T_spin = mu_k A + (mu_s - mu_k) B(v): with both mu's free the unknowns are mu_k and
+        mu_s - mu_k >= 0; with one of them given, the other's column.
+        """
         B = self.B(v)
         mk, ms = p0[MU_K], p0[MU_S]
         both = MU_S in free and MU_K in free
@@ -200,8 +214,8 @@ class _Mechanical:
             spin_cols, offset = [], mk * self.A + (ms - mk) * B
         cols = [(k, c, 0.0, np.inf) for k, c in ((FRICTION, self.F), (LOAD, self.L))
                 if k in free] + spin_cols
-        y = self.y - self.K - offset - sum(p0[k] * c for k, c in ((FRICTION, self.F),
-                                                                   (LOAD, self.L))
+        y = self.y - self.K - offset - sum(p0[k] * c
+                                           for k, c in ((FRICTION, self.F), (LOAD, self.L))
                                            if k not in free)
         out = dict(p0)
         out[V_STR] = float(v)
@@ -270,10 +284,13 @@ def _scales(names, given: dict, ls: dict):
 
 
 def _block(name, fun, given: dict, p_ls: dict, names, refine):
-    """Confidence of each parameter at the least-squares solution; the estimate (the
-    identifiable ones at their least-squares values, the others moved from the given
-    values along the resolved directions of their own sub-problem only); per-parameter
-    figures."""
+    """
+    Compute the confidences, the estimate and the per-parameter figures of one sub-problem.
+
+    Confidence of each parameter at the least-squares solution; the estimate (the identifiable
+    ones at their least-squares values, the others moved from the given values along the
+    resolved directions of their own sub-problem only); per-parameter figures.
+    """
     sc = _scales(names, given, p_ls)
     r_ls = fun(p_ls)
     Js = _jacobian(fun, p_ls, names, sc, r_ls)
@@ -290,8 +307,8 @@ def _block(name, fun, given: dict, p_ls: dict, names, refine):
                   * abs(p_ls[nm]))
         partners = [names[m] for m in range(len(names))
                     if m != j and np.isfinite(corr[j, m]) and abs(corr[j, m]) >= 0.9]
-        out[nm] = dict(ls=p_ls[nm], stderr=sd[j] * sc[j], ci95=ci, identifiable=ok,
-                       partners=partners)
+        out[nm] = {'ls': p_ls[nm], 'stderr': sd[j] * sc[j], 'ci95': ci, 'identifiable': ok,
+                   'partners': partners}
         if ok:
             est[nm] = p_ls[nm]
     rest = [nm for nm in names if not out[nm]['identifiable']]
@@ -320,7 +337,7 @@ def _block(name, fun, given: dict, p_ls: dict, names, refine):
     rms_f = float(np.sqrt(np.mean(r * r))) if len(r) else 0.0
     blk = BlockFit(name, list(names), n, rms_f, tau, [float(x) for x in S],
                    float(S[0] / S[-1]) if S.size and S[-1] > 0 else math.inf, dirs)
-    return blk, out, est, dict(rms=rms, tau=tau)
+    return blk, out, est, {'rms': rms, 'tau': tau}
 
 
 def _reason(nm, info, stats, d):
@@ -335,8 +352,8 @@ def _reason(nm, info, stats, d):
         why.append('confounded with ' + ', '.join(info['partners'])
                    + ' (correlation >= 0.9: the run moves the current the same way)')
     rel = 100.0 * info['ci95'] / abs(info['ls']) if info['ls'] else math.inf
-    ci = (f'+-{rel:.3g} %' if rel < 1000 else ('beyond +-1000 %' if math.isfinite(rel)
-                                                else 'unbounded'))
+    ci = (f'+-{rel:.3g} %' if rel < 1000
+          else ('beyond +-1000 %' if math.isfinite(rel) else 'unbounded'))
     why.append(f'95 % confidence {ci} of the least-squares value (limit '
                f'{100 * DIRECTION_TOLERANCE:g} %)')
     why.append(f'alone, a 10 % change of the estimate moves the current by '
@@ -355,8 +372,11 @@ def _clip_mech(p):
 
 
 def fit_run(d, given, free=DEFAULT_FREE, form: str = 'polar') -> FitResult:
-    """Fit the parameters ``free`` (dotted names) to the prepared run ``d``
-    (:func:`.fit_model.prepare`), starting from ``given`` (MostsParams)."""
+    """
+    Fit the parameters ``free`` (dotted names) to the prepared run ``d``.
+
+    ``d`` comes from :func:`.fit_model.prepare`; the fit starts from ``given`` (MostsParams).
+    """
     free = tuple(dict.fromkeys(free))
     unknown = [n for n in free if n not in PARAMETERS]
     if unknown:
@@ -380,8 +400,8 @@ def fit_run(d, given, free=DEFAULT_FREE, form: str = 'polar') -> FitResult:
             return f(r.x)
         blk, out, p_hat, stats = _block('mechanical', m.residual, g, p_ls, mech, refine)
         full = fm.mechanical_current(d, _set(given, {n: p_hat[n] for n in mech}), form)
-        blk.model_check = float(np.max(np.abs(full - d.current[d.mech]
-                                               - m.residual(p_hat)))) if full.size else 0.0
+        blk.model_check = (float(np.max(np.abs(full - d.current[d.mech] - m.residual(p_hat))))
+                           if full.size else 0.0)
         if blk.model_check > 1e-6:
             notes.append(f'the basis model and the plant functions differ by up to '
                          f'{blk.model_check:.3g} A at the estimate')
@@ -456,8 +476,11 @@ def load_fit_data(bag_path, params, smooth: float = 0.04, max_gap: float = 0.05)
 
 def fit_bag(bag_path, params=None, free=DEFAULT_FREE, smooth: float = 0.04,
             form: str = 'polar') -> FitResult:
-    """:func:`load_fit_data` and :func:`fit_run` with ``params`` (default
-    config/mosts.yaml) as the given values."""
+    """
+    Fit a bag: :func:`load_fit_data` and :func:`fit_run`.
+
+    The given values are ``params`` (default config/mosts.yaml).
+    """
     from scvt_core.params import load_parameters  # noqa: PLC0415
     params = params or load_parameters()
     d, _run, _bag = load_fit_data(bag_path, params, smooth)

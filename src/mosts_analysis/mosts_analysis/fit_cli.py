@@ -1,4 +1,5 @@
-"""fit_losses: the plant's loss parameters estimated from a recorded run.
+"""
+fit_losses: the plant's loss parameters estimated from a recorded run.
 
     fit_losses BAG [--params FILE] [--out FILE] [--fit-load] [--only NAMES] [--json [FILE]]
     energy_report --fit BAG ...      (the same)
@@ -101,11 +102,14 @@ def _comment(p, bag_path):
 
 
 def render_params_file(source_text: str, res, bag_path='') -> str:
-    """The text of ``source_text`` (a config/mosts.yaml) with the estimates of ``res``
-    put in place, each with a comment; raises KeyError if a parameter's line is not
-    found."""
+    """
+    Return the text of ``source_text`` with the estimates of ``res`` put in place.
+
+    ``source_text`` is a config/mosts.yaml; each estimate comes with a comment. Raises KeyError
+    if a parameter's line is not found.
+    """
     lines = source_text.splitlines(keepends=True)
-    todo = {n: p for n, p in res.parameters.items()}
+    todo = dict(res.parameters.items())
     stack = []                                  # (indent, name) of the open mappings
     for k, line in enumerate(lines):
         body = line.strip()
@@ -136,10 +140,13 @@ def render_params_file(source_text: str, res, bag_path='') -> str:
 
 
 def write_params_file(path, res, source_path=None, bag_path='') -> str:
-    """Write the estimates as a parameter file at ``path``: the given file
-    (``source_path``, default config/mosts.yaml) with the values put in, or, when its
-    layout is not the usual one, the whole parameter set as YAML. Checked by reading it
-    back as a MostsParams."""
+    """
+    Write the estimates as a parameter file at ``path``.
+
+    The file is the given one (``source_path``, default config/mosts.yaml) with the values put
+    in, or, when its layout is not the usual one, the whole parameter set as YAML. Checked by
+    reading it back as a MostsParams.
+    """
     from scvt_core import params as params_mod  # noqa: PLC0415
     src = source_path or params_mod.default_config_path()
     try:
@@ -171,7 +178,7 @@ def write_params_file(path, res, source_path=None, bag_path='') -> str:
 
 def main(argv=None) -> int:
     from .fit import DEFAULT_FREE, LOAD, PARAMETERS  # noqa: PLC0415
-    ap = argparse.ArgumentParser(prog='fit_losses', description=__doc__.split('\n\n')[0])
+    ap = argparse.ArgumentParser(prog='fit_losses', description=__doc__.strip().split('\n\n')[0])
     ap.add_argument('bag', help='bag directory, or one .mcap / .db3 file')
     ap.add_argument('--params', help='parameter file the fit starts from (default '
                     'config/mosts.yaml); also the template of --out')

@@ -1,5 +1,8 @@
-"""The model current of a recorded run: what the plant's equations say the armature
-current was, from the recorded motor speed, variator angle and wheel speeds.
+"""
+The model current of a recorded run, from the plant's equations.
+
+What the plant's equations say the armature current was, from the recorded motor speed,
+variator angle and wheel speeds.
 
 Pure Python (numpy/scipy). Two predictions of the same recorded current, each from the
 plant's own models (no copy of an equation here):
@@ -28,12 +31,11 @@ each of them. The mode (drive or pivot) is read from the wheels' directions.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 from scipy.signal import savgol_filter
-
 from scvt_core import spin_loss, vehicle
 from scvt_core.motor import MotorModel
 from scvt_core.planning.predictor import Mode, mode_wheel_inertia, wheel_power
@@ -56,6 +58,7 @@ class FitError(ValueError):
 @dataclass
 class FitData:
     """A run on a uniform grid, smoothed; masks say where each balance holds."""
+
     t: np.ndarray
     voltage: np.ndarray
     current: np.ndarray           # smoothed recorded current [A]
@@ -76,8 +79,12 @@ class FitData:
 
 
 def _grid_series(t_src, x_src, tg, max_gap):
-    """``x`` on the grid ``tg`` (linear), and where the grid is farther than ``max_gap``
-    from any sample (a gap: not valid)."""
+    """
+    Interpolate ``x`` on the grid ``tg`` (linear) and tell where the grid is valid.
+
+    Returns ``x`` on the grid, and where the grid is farther than ``max_gap`` from any sample (a
+    gap: not valid).
+    """
     x = np.interp(tg, t_src, x_src)
     k = np.clip(np.searchsorted(t_src, tg), 1, t_src.size - 1)
     near = np.minimum(np.abs(tg - t_src[k - 1]), np.abs(t_src[k] - tg))
@@ -93,8 +100,12 @@ def _dilate(mask_bad, half):
 
 def prepare(run, params, smooth: float = 0.04, max_gap: float = 0.05,
             slip=None) -> FitData:
-    """The series of ``run`` (:class:`mosts_analysis.run.RunData`) the fit needs, or
-    FitError with the reason. ``slip``: (stamps [s], flags) of scvt/state's slip flag."""
+    """
+    Return the series of ``run`` (:class:`mosts_analysis.run.RunData`) the fit needs.
+
+    Raises FitError with the reason if they cannot be had. ``slip``: (stamps [s], flags) of
+    scvt/state's slip flag.
+    """
     if run.motor_t is None or len(run.motor_t) == 0:
         raise FitError('no motor/state samples: the fit needs the armature current, '
                        'voltage and motor speed')
@@ -130,8 +141,8 @@ def prepare(run, params, smooth: float = 0.04, max_gap: float = 0.05,
     thg, ok2 = _grid_series(ts, th, tg, gap)
     log, _ = _grid_series(ts, lo, tg, gap)
     rog, _ = _grid_series(ts, ro, tg, gap)
-    sm = dict(window_length=win, polyorder=4, mode='interp')
-    d1 = dict(window_length=win, polyorder=4, deriv=1, delta=dt, mode='interp')
+    sm = {'window_length': win, 'polyorder': 4, 'mode': 'interp'}
+    d1 = {'window_length': win, 'polyorder': 4, 'deriv': 1, 'delta': dt, 'mode': 'interp'}
     G = params.vehicle.wheel_gear_ratio
     wheel = savgol_filter(rog / G, **sm)
     left = savgol_filter(log / G, **sm)
@@ -153,7 +164,7 @@ def prepare(run, params, smooth: float = 0.04, max_gap: float = 0.05,
     bad_e = _dilate(gaps, half) | edges
     d.elec = ~bad_e
     for name, bad in (('gap in the recording', gaps), ('contact slipping', slip),
-                      ("wheel side off the ratio (switch between end stops, slip)", off_ratio)):
+                      ('wheel side off the ratio (switch between end stops, slip)', off_ratio)):
         b = _dilate(bad, half) & d.mech
         if b.any():
             d.excluded[name] = int(b.sum())
@@ -197,8 +208,12 @@ def friction_torque(d: FitData, motor_params, sel=None) -> np.ndarray:
 
 def wheel_torque(d: FitData, params, inertia: bool = True, load: bool = True,
                  sel=None) -> np.ndarray:
-    """P_wheels / ω [Nm]: the wheel side's load and (``inertia``) its acceleration seen
-    at the input shaft; the grade's torque in drive mode."""
+    """
+    Return P_wheels / ω [Nm], the wheel side's torque seen at the input shaft.
+
+    It is the wheel side's load and (``inertia``) its acceleration seen at the input shaft; the
+    grade's torque in drive mode.
+    """
     vp = params.vehicle
     if not load:
         params = params.replace(vehicle={'load_torque': 0.0})
@@ -214,7 +229,7 @@ def wheel_torque(d: FitData, params, inertia: bool = True, load: bool = True,
 
 
 def mechanical_current(d: FitData, params, form: str = 'polar', sel=None) -> np.ndarray:
-    """The current the torque balance at the input shaft asks for [A]."""
+    """Return the current the torque balance at the input shaft asks for [A]."""
     mp = params.motor
     s = d.mech if sel is None else sel
     torque = (mp.equivalent_inertia * d.domega[s] + friction_torque(d, mp, s)
@@ -223,7 +238,7 @@ def mechanical_current(d: FitData, params, form: str = 'polar', sel=None) -> np.
 
 
 def electrical_current(d: FitData, motor_params, sel=None) -> np.ndarray:
-    """The current the armature circuit carries at the recorded voltage and speed [A]."""
+    """Return the current the armature circuit carries at the recorded voltage and speed [A]."""
     m = MotorModel(motor_params)
     s = d.elec if sel is None else sel
     return m.steady_state_current(d.voltage[s] - m.L_a * d.di_dt[s], d.omega[s])

@@ -1,4 +1,5 @@
-"""energy_fleet: the energy account of many recorded runs at once, one row per mission.
+"""
+energy_fleet: the energy account of many recorded runs at once, one row per mission.
 
     energy_fleet DIR... [--out PREFIX] [--jobs N] [--scheduler tcp://HOST:PORT]
     energy_report fleet DIR...       (the same)
@@ -25,10 +26,10 @@ from __future__ import annotations
 
 import argparse
 import csv
+from dataclasses import dataclass, field
 import math
 import os
 import sys
-from dataclasses import dataclass, field
 
 __all__ = ['FIELDS', 'find_bags', 'analyse_bag', 'run_fleet', 'FleetResult', 'summarise',
            'write_csv', 'write_markdown', 'write_figure', 'main']
@@ -52,10 +53,13 @@ def _is_storage(name: str) -> bool:
 
 
 def find_bags(paths) -> tuple:
-    """(bags, missing): every bag under ``paths`` in sorted order, and the paths that do
-    not exist. A directory holding metadata.yaml or a storage file is one bag (not
-    searched further); other directories are searched; a storage file outside a bag
-    directory is a bag of its own."""
+    """
+    Find the bags under ``paths``; return (bags, missing).
+
+    (bags, missing): every bag under ``paths`` in sorted order, and the paths that do not exist.
+    A directory holding metadata.yaml or a storage file is one bag (not searched further); other
+    directories are searched; a storage file outside a bag directory is a bag of its own.
+    """
     bags, missing = [], []
     for p in paths:
         p = os.path.normpath(str(p))
@@ -80,7 +84,7 @@ def _f(x):
 
 
 def _error_row(path, reason, status='error'):
-    row = {k: '' for k in FIELDS}
+    row = dict.fromkeys(FIELDS, '')
     row.update(bag=str(path), mission=-1, status=status, reason=reason)
     for k in FIELDS:
         if k not in ('bag', 'mission', 'name', 'status', 'reason', 'end', 'notes'):
@@ -89,8 +93,11 @@ def _error_row(path, reason, status='error'):
 
 
 def analyse_bag(path, params=None, max_gap: float = 0.05, baseline: bool = True) -> list:
-    """The rows of one bag (one per mission); never raises: a bag that cannot be
-    accounted is one row with status 'error' and the reason."""
+    """
+    Return the rows of one bag (one per mission); never raise.
+
+    A bag that cannot be accounted is one row with status 'error' and the reason.
+    """
     try:
         from .bag.storage import BagError  # noqa: PLC0415
         from .energy_report import report  # noqa: PLC0415
@@ -134,10 +141,14 @@ _PRELOAD = ['numpy', 'mosts_analysis.account', 'mosts_analysis.run',
 
 
 def _mp_context():
-    """fork while this process runs one thread (the workers start with what it has
-    imported and compiled); else workers forked from a fork server (a process that has
-    only imported the analysis), as forking a process with threads (a Dask client's,
-    say) can leave a lock held in the child."""
+    """
+    Return the multiprocessing context of the workers: fork, else a fork server.
+
+    Fork while this process runs one thread (the workers start with what it has imported and
+    compiled); else workers forked from a fork server (a process that has only imported the
+    analysis), as forking a process with threads (a Dask client's, say) can leave a lock held in
+    the child.
+    """
     import multiprocessing as mp  # noqa: PLC0415
     import threading  # noqa: PLC0415
     methods = mp.get_all_start_methods()
@@ -244,9 +255,13 @@ def run_fleet(paths, params=None, jobs: int | None = None, scheduler: str | None
 
 
 def summarise(rows) -> dict:
-    """Each SUMMARY figure across the missions that ended done (rows of bags that could
-    not be read, and missions aborted or cut off by the end of a recording, are left out
-    and counted): n, mean, median, min, max, std, and the paper's Table 3 figure."""
+    """
+    Summarise each SUMMARY figure across the missions that ended done.
+
+    Rows of bags that could not be read, and missions aborted or cut off by the end of a
+    recording, are left out and counted. Per figure: n, mean, median, min, max, std, and the
+    paper's Table 3 figure.
+    """
     import numpy as np  # noqa: PLC0415
     from .account import PAPER_TABLE3  # noqa: PLC0415
     paper = dict(PAPER_TABLE3)
@@ -323,8 +338,11 @@ def write_markdown(res: FleetResult, path, root: str = '') -> str:
 
 
 def write_figure(res: FleetResult, path) -> str:
-    """Energy per mission (raw, at the start speed, differential drive) and the ratio,
-    with the paper's figures."""
+    """
+    Write the figure of the energy per mission and the ratio, with the paper's figures.
+
+    Energy per mission: raw, at the start speed, differential drive.
+    """
     import matplotlib  # noqa: PLC0415
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt  # noqa: PLC0415
@@ -365,7 +383,7 @@ def write_figure(res: FleetResult, path) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='energy_fleet', description=__doc__.split('\n\n')[0])
+    ap = argparse.ArgumentParser(prog='energy_fleet', description=__doc__.strip().split('\n\n')[0])
     ap.add_argument('dirs', nargs='+', help='directory trees of bags (or bags)')
     ap.add_argument('--out', default='fleet', metavar='PREFIX',
                     help='write PREFIX.csv, PREFIX.md and PREFIX.png (default ./fleet)')

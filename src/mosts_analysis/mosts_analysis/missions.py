@@ -1,4 +1,5 @@
-"""Mission windows of a recorded run, from ``mission/state`` (scvt_msgs/MissionState).
+"""
+Mission windows of a recorded run, from ``mission/state`` (scvt_msgs/MissionState).
 
 Pure Python (numpy). The variator planner publishes SEGMENT_IDLE before any goal, the
 mission's segments (STRAIGHT .. STOPPING) from the goal's acceptance on, then DONE or
@@ -60,9 +61,11 @@ def _sorted_samples(mt, mindex, mtype, mnames, mlabel):
 
 def mission_windows(mt, mindex, mtype, mnames=None, mlabel=None, elapsed=None,
                     t_data_end: float | None = None) -> list:
-    """The missions of a mission/state series (times in seconds), in time order.
+    """
+    Return the missions of a mission/state series (times in seconds), in time order.
 
-    ``t_data_end``: where the data ends (a mission still active there is open)."""
+    ``t_data_end``: where the data ends (a mission still active there is open).
+    """
     if mt is None or len(mt) == 0:
         return []
     out: list = []
@@ -109,8 +112,11 @@ def mission_windows(mt, mindex, mtype, mnames=None, mlabel=None, elapsed=None,
 
 
 def segment_boundaries(mt, mindex, mtype, mlabel, mnames=None):
-    """[(t_change, index, type, label)] where the mission's segment (or the mission)
-    changes, in time order."""
+    """
+    Return where the mission's segment (or the mission) changes, in time order.
+
+    Each change is (t_change, index, type, label).
+    """
     if mt is None or len(mt) == 0:
         return []
     out = []

@@ -1,4 +1,5 @@
-"""From a bag to the series of one recorded MOSTS run (:class:`RunData`).
+"""
+From a bag to the series of one recorded MOSTS run (:class:`RunData`).
 
 Pure Python, no rclpy. Topics are found by type and name suffix, so bags recorded in a
 namespace (``/robot1/motor/state``) and by ``ros2 bag record`` (absolute names) work.
@@ -37,6 +38,7 @@ class MissingTopicError(LookupError):
 @dataclass
 class RunData:
     """Series of one run; times in seconds relative to ``t0_ns`` (header stamps)."""
+
     t0_ns: int
     motor_t: np.ndarray
     voltage: np.ndarray
@@ -88,9 +90,13 @@ def _stamps(arr, note_list):
 
 
 def _joint_rows(decoder, topic, generic, progress):
-    """(arrays, left and right wheel positions and velocities) of joint_states: bulk
-    when every message has the same layout, else one message at a time. Messages that
-    do not name both wheel joints are left out."""
+    """
+    Return the left and right wheel positions and velocities of joint_states.
+
+    (arrays, left and right wheel positions and velocities) of joint_states: bulk when every
+    message has the same layout, else one message at a time. Messages that do not name both
+    wheel joints are left out.
+    """
     if not generic:
         try:
             arr = decoder.decode(topic, None, progress=progress)
@@ -115,8 +121,8 @@ def _joint_rows(decoder, topic, generic, progress):
                     continue
                 a, b = key.index(_LEFT), key.index(_RIGHT)
                 rows |= sel
-                for n, field in enumerate(('position', 'position', 'velocity', 'velocity')):
-                    col = cols.get(field)
+                for n, quantity in enumerate(('position', 'position', 'velocity', 'velocity')):
+                    col = cols.get(quantity)
                     j = a if n % 2 == 0 else b
                     if col is not None and col.ndim == 2 and j < col.shape[1]:
                         out[n][sel] = col[sel, j]
@@ -131,8 +137,8 @@ def _joint_rows(decoder, topic, generic, progress):
             continue
         rows[k] = True
         a, b = names.index(_LEFT), names.index(_RIGHT)
-        for n, field in enumerate(('position', 'position', 'velocity', 'velocity')):
-            v = np.asarray(arr[field][k], float)
+        for n, quantity in enumerate(('position', 'position', 'velocity', 'velocity')):
+            v = np.asarray(arr[quantity][k], float)
             j = a if n % 2 == 0 else b
             if j < v.size:
                 out[n][k] = v[j]
@@ -156,8 +162,12 @@ def _load_joints(run, decoder, jt, sec, notes, generic, progress, used):
 
 def load_run(bag, params, decoder: BagDecoder | None = None, progress=None,
              generic: bool = False) -> tuple[RunData, dict]:
-    """Decode the topics of the account. Returns (run, info) where info names the
-    topics used, the decode method per topic and counts."""
+    """
+    Decode the topics of the account.
+
+    Returns (run, info) where info names the topics used, the decode method per topic and
+    counts.
+    """
     decoder = decoder or BagDecoder(bag)
     used = {}
     notes = []

@@ -1,4 +1,5 @@
-"""Where a mission's electrical energy went: the energy terms of a window of a run.
+"""
+Where a mission's electrical energy went: the energy terms of a window of a run.
 
 Pure Python (numpy), no rclpy. Every integral is :func:`scvt_core.energy.integrate_energy`
 (trapezoid over the samples' stamps, intervals longer than ``max_gap`` not bridged), fed
@@ -46,7 +47,7 @@ SPIN_POINTS = 4000
 
 
 def sample_range(t, ta: float, tb: float) -> slice:
-    """Samples [first at or after ta, first at or after tb] of sorted stamps ``t``."""
+    """Return the samples [first at or after ta, first at or after tb] of sorted stamps ``t``."""
     n = len(t)
     if n == 0:
         return slice(0, 0)
@@ -68,7 +69,7 @@ def _power_integral(t, p, max_gap) -> float:
 
 
 def value_at(t, x, tx):
-    """The first finite value of ``x`` at or after ``tx`` (else the last one before)."""
+    """Return the first finite value of ``x`` at or after ``tx`` (else the last one before)."""
     t = np.asarray(t, float)
     x = np.asarray(x, float)
     ok = np.isfinite(t) & np.isfinite(x)
@@ -90,8 +91,11 @@ def flywheel(params, w_start: float, w_end: float) -> dict:
 
 
 def sorted_finite(t, *cols):
-    """``t`` and ``cols`` at the samples where all are finite, sorted by ``t``, repeated
-    stamps dropped."""
+    """
+    Return ``t`` and ``cols`` at the samples where all are finite, sorted by ``t``.
+
+    Repeated stamps are dropped.
+    """
     t = np.asarray(t, float)
     arrs = [np.asarray(c, float) for c in cols]
     ok = np.isfinite(t)
@@ -130,7 +134,7 @@ def _load(run, params, ta, tb, max_gap):
     tl = params.vehicle.load_torque
     if run.joint_t is not None:
         t, pl, pr = sorted_finite(run.joint_t, run.left_wheel_position,
-                                   run.right_wheel_position)
+                                  run.right_wheel_position)
         sl = sample_range(t, ta, tb)
         if t[sl].size >= 2:
             rot_l = float(np.sum(np.abs(np.diff(np.unwrap(pl[sl])))))
@@ -147,8 +151,11 @@ def _load(run, params, ta, tb, max_gap):
 
 
 def energy_terms(run, params, tc, ec, ic, wc, ta, tb, max_gap) -> dict:
-    """The terms of the window [ta, tb] of ``run``; ``tc, ec, ic, wc``: the cleaned,
-    sorted motor samples (stamps, voltage, current, speed)."""
+    """
+    Return the terms of the window [ta, tb] of ``run``.
+
+    ``tc, ec, ic, wc``: the cleaned, sorted motor samples (stamps, voltage, current, speed).
+    """
     sl = sample_range(tc, ta, tb)
     t, i, w = tc[sl], ic[sl], wc[sl]
     raw = energy_mod.integrate_energy(t, ec[sl], i, max_gap=max_gap).energy
@@ -170,7 +177,7 @@ def energy_terms(run, params, tc, ec, ic, wc, ta, tb, max_gap) -> dict:
     measured = [terms[k] for k in ('load', 'copper', 'flywheel')]
     notes = [spin_note] if spin_note else []
     if params.vehicle.road_grade:
-        notes.append('the road grade\'s potential energy is not a term (in the residual)')
+        notes.append("the road grade's potential energy is not a term (in the residual)")
     return {'raw': raw, 'terms': terms,
             'left_for_losses': raw - sum(measured),
             'residual': raw - sum(known) if known else float('nan'),

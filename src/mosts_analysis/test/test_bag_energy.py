@@ -1,15 +1,14 @@
 """Energy account from bags: analytic integral, segments, gaps, fast path vs reference."""
 import math
 
-import numpy as np
-import pytest
-
 from mosts_analysis.bag import fastcdr
 from mosts_analysis.bag.decode import BagDecoder
-from mosts_analysis.energy_report import report
-from mosts_analysis.bag.storage import Piece, open_bag
+from mosts_analysis.bag.storage import open_bag, Piece
 from mosts_analysis.bag.synth import SyntheticRun, write_synthetic_bag
 from mosts_analysis.bag.types import make_typestore
+from mosts_analysis.energy_report import report
+import numpy as np
+import pytest
 
 
 @pytest.fixture(scope='module')
@@ -120,9 +119,12 @@ def test_bulk_layouts_match_the_deserializer(store):
 
 
 def test_layout_change_falls_back_to_generic(tmp_path, store):
-    """A frame_id that changes length mid-bag breaks the single fixed layout: it is
-    detected, and the messages are decoded correctly (one layout per size, or the
-    generic path) -- identical to the per-message reference."""
+    """
+    A frame_id that changes length mid-bag breaks the single fixed layout.
+
+    It is detected, and the messages are decoded correctly (one layout per size, or the generic
+    path) -- identical to the per-message reference.
+    """
     T = store.types['builtin_interfaces/msg/Time']
     H = store.types['std_msgs/msg/Header']
     M = store.types['scvt_msgs/msg/MotorState']
@@ -150,10 +152,14 @@ def test_layout_change_falls_back_to_generic(tmp_path, store):
 
 
 def test_same_size_different_string_lengths_stay_bulk(tmp_path, store):
-    """Messages of one size whose strings differ in length (mission/state: 'run 1' and
-    'idle' pad to the same size) have different layouts: grouped by layout, not only by
-    size, they decode in bulk, identical to the per-message reference, without a note
-    (no 'generic path: string or sequence lengths differ' in the report)."""
+    """
+    Messages of one size whose strings differ in length decode in bulk.
+
+    Such messages (mission/state: 'run 1' and 'idle' pad to the same size) have different
+    layouts: grouped by layout, not only by size, they decode in bulk, identical to the
+    per-message reference, without a note (no 'generic path: string or sequence lengths differ'
+    in the report).
+    """
     T = store.types['builtin_interfaces/msg/Time']
     H = store.types['std_msgs/msg/Header']
     M = store.types['scvt_msgs/msg/MissionState']

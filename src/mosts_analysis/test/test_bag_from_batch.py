@@ -1,15 +1,18 @@
-"""Bags from the batch mode (mosts_analysis.bag_from_batch): the recorded topics at the
-contract's rates, the batch's own run in them, and its energy in the account."""
+"""
+Bags from the batch mode (mosts_analysis.bag_from_batch).
+
+The recorded topics at the contract's rates, the batch's own run in them, and its energy in
+the account.
+"""
 import json
 import math
-
-import numpy as np
-import pytest
 
 from mosts_analysis.bag.decode import BagDecoder
 from mosts_analysis.bag.storage import open_bag
 from mosts_analysis.bag_from_batch import bag_from_batch
 from mosts_analysis.energy_report import report
+import numpy as np
+import pytest
 from scvt_core import interfaces
 from scvt_core.params import from_flat, load_parameters
 from scvt_core.plant import PlantOptions

@@ -1,22 +1,25 @@
-"""Bags from the recorder core are read by our account, rosbags' AnyReader (no type
-registration) and the independent mcap + mcap-ros2-support readers (CRC validated);
-crash safety of the flush and the salvage command."""
+"""
+Bags from the recorder core are read by our account, rosbags and the mcap readers.
+
+The readers: our account, rosbags' AnyReader (no type registration) and the independent
+mcap + mcap-ros2-support readers (CRC validated). Also the crash safety of the flush and the
+salvage command.
+"""
+from importlib.metadata import version
 import os
+from pathlib import Path
 import shutil
 import subprocess
 import sys
 import textwrap
-from importlib.metadata import version
-from pathlib import Path
 
-import numpy as np
-import pytest
-
-from mosts_analysis.bag.writer import PINNED_ROSBAGS, BagRecorder, check_rosbags_internals
 from mosts_analysis.bag.salvage import main as salvage_main, salvage
 from mosts_analysis.bag.storage import open_bag
 from mosts_analysis.bag.synth import SyntheticRun, write_synthetic_bag
 from mosts_analysis.bag.types import make_typestore
+from mosts_analysis.bag.writer import BagRecorder, check_rosbags_internals, PINNED_ROSBAGS
+import numpy as np
+import pytest
 
 
 @pytest.fixture(scope='module')
@@ -73,7 +76,8 @@ def test_mcap_reader_with_crc_validation(recorded):
         reader = make_reader(fh)
         assert {c.compression for c in reader.get_summary().chunk_indexes} == {'zstd'}
     import yaml
-    meta = yaml.safe_load((Path(path) / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    meta = yaml.safe_load(
+        (Path(path) / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['version'] == 9 and meta['storage_identifier'] == 'mcap'
     for e in meta['topics_with_message_count']:
         assert e['topic_metadata']['type_description_hash'].startswith('RIHS01_')
@@ -93,7 +97,7 @@ def test_type_hashes_match_the_ros_build(store):
         assert store.hash_rihs01(typ) == want, typ
 
 
-_CRASH = textwrap.dedent('''
+_CRASH = textwrap.dedent("""
     import os, signal, sys
     from mosts_analysis.bag.writer import BagRecorder
     from mosts_analysis.bag.types import make_typestore
@@ -110,7 +114,7 @@ _CRASH = textwrap.dedent('''
         rec.write(h, 10**18 + k * 10**6, store.serialize_cdr(
             M(H(T(k, 0), 'base_link'), 12.0, 1.0, 0.0), 'scvt_msgs/msg/MotorState'))
     os.kill(os.getpid(), signal.SIGKILL)
-''')
+""")
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
@@ -149,7 +153,6 @@ def test_salvage_recovers_part_of_a_cut_chunk(tmp_path, store):
         rec.write(h, k, store.serialize_cdr(M(H(T(k, 0), 'base_link'), 1.0, 1.0, float(k)),
                                             'scvt_msgs/msg/MotorState'))
     rec.flush()
-    size_2 = os.path.getsize(tmp_path / 'b' / 'b.mcap')
     rec.close()
     (tmp_path / 'cut').mkdir()
     data = (tmp_path / 'b' / 'b.mcap').read_bytes()

@@ -3,13 +3,13 @@ import json
 import os
 import shutil
 
+from mosts_analysis.bag.storage import open_bag
+from mosts_analysis.bag.synth import (_stamp, bulk_serialize, STAMP0_NS, SyntheticRun,
+                                      write_synthetic_bag)
+from mosts_analysis.bag.types import make_typestore
+from mosts_analysis.energy_report import main as energy_main, report
 import numpy as np
 import pytest
-
-from mosts_analysis.energy_report import main as energy_main, report
-from mosts_analysis.bag.storage import open_bag
-from mosts_analysis.bag.synth import STAMP0_NS, SyntheticRun, bulk_serialize, _stamp, write_synthetic_bag
-from mosts_analysis.bag.types import make_typestore
 
 QOS_SENSOR = ('- history: keep_last\n  depth: 5\n  reliability: best_effort\n'
               '  durability: volatile\n  deadline:\n    sec: 9223372036\n'
@@ -55,10 +55,13 @@ def store():
 
 
 def write_ros2_record_layout(bagdir, store, run):
-    """A bag in the layout of a Jazzy `ros2 bag record -a` (mcap library writer: CRCs,
-    summary, statistics, zstd chunks; metadata.yaml v9 with offered_qos_profiles as a
-    YAML string that DISAGREES with the file's channel metadata; a service-event
-    channel whose definition rosbags cannot parse)."""
+    """
+    Write a bag in the layout of a Jazzy `ros2 bag record -a`.
+
+    The layout: mcap library writer (CRCs, summary, statistics, zstd chunks); metadata.yaml v9
+    with offered_qos_profiles as a YAML string that DISAGREES with the file's channel metadata;
+    a service-event channel whose definition rosbags cannot parse.
+    """
     from mcap.writer import Writer
     os.makedirs(bagdir)
     fname = 'rosbag2_2026_12_13-08_00_00_0.mcap'
@@ -148,8 +151,11 @@ def test_json_and_figures(tmp_path, store, capsys):
 
 
 def test_figures_of_a_bag_with_motor_state_only(tmp_path, store, capsys):
-    """--plots (the older name of --figures) writes every figure also for a bag that
-    holds nothing but motor/state: the missing data is said on the figure."""
+    """
+    --plots writes every figure also for a bag that holds nothing but motor/state.
+
+    --plots is the older name of --figures; the missing data is said on the figure.
+    """
     write_synthetic_bag(tmp_path / 'm', SyntheticRun(duration=2.0), with_scvt=False,
                         with_odom=False, with_mission=False, with_joints=False, store=store)
     rc = energy_main([str(tmp_path / 'm'), '--plots', str(tmp_path / 'fig')])
@@ -244,8 +250,11 @@ def test_metadata_count_disagreement_is_reported(tmp_path, store):
 
 
 def test_old_sqlite3_layout_without_definitions(tmp_path, store):
-    """A Humble-style sqlite3 bag (no message_definitions table, no type hash column,
-    no metadata.yaml): types come from the built-in Jazzy + scvt_msgs store."""
+    """
+    A Humble-style sqlite3 bag gets its types from the built-in Jazzy + scvt_msgs store.
+
+    The bag has no message_definitions table, no type hash column and no metadata.yaml.
+    """
     import sqlite3
     run = SyntheticRun(duration=2.0)
     t = run.t
@@ -258,7 +267,7 @@ def test_old_sqlite3_layout_without_definitions(tmp_path, store):
                                    'armature_current': run.current(t)})
     (tmp_path / 'old').mkdir()
     con = sqlite3.connect(tmp_path / 'old' / 'old_0.db3')
-    con.executescript('''
+    con.executescript("""
         CREATE TABLE schema(schema_version INTEGER PRIMARY KEY, ros_distro TEXT NOT NULL);
         CREATE TABLE metadata(id INTEGER PRIMARY KEY, metadata_version INTEGER NOT NULL,
                               metadata TEXT NOT NULL);
@@ -267,7 +276,7 @@ def test_old_sqlite3_layout_without_definitions(tmp_path, store):
                             offered_qos_profiles TEXT NOT NULL);
         CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL,
                               timestamp INTEGER NOT NULL, data BLOB NOT NULL);
-        INSERT INTO schema VALUES (3, 'humble');''')
+        INSERT INTO schema VALUES (3, 'humble');""")
     con.execute('INSERT INTO topics VALUES (1, ?, ?, ?, ?)',
                 ('/motor/state', 'scvt_msgs/msg/MotorState', 'cdr', QOS_SENSOR))
     con.executemany('INSERT INTO messages (topic_id, timestamp, data) VALUES (1, ?, ?)',

@@ -1,4 +1,5 @@
-"""Loss identification from a bag (mosts_analysis.fit, fit_losses / energy_report --fit).
+"""
+Loss identification from a bag (mosts_analysis.fit, fit_losses / energy_report --fit).
 
 The bags come from the sim plant with its losses on: five parameter sets, each loss
 parameter perturbed by up to +-30 % from config/mosts.yaml (the bearing friction, 0 by
@@ -8,12 +9,8 @@ every parameter it calls identifiable within 10 %, say why for the others, and g
 parameters with which the batch re-simulation draws the bag's energy within 3 %.
 """
 import json
-import math
 import shutil
 from types import SimpleNamespace
-
-import numpy as np
-import pytest
 
 from mosts_analysis import fit as F
 from mosts_analysis.bag.synth import SyntheticRun, write_synthetic_bag
@@ -23,7 +20,9 @@ from mosts_analysis.energy_report import report
 from mosts_analysis.fit_cli import main as fit_main
 from mosts_analysis.fit_cli import write_params_file
 from mosts_sim.batch import run_mission
-from scvt_core.params import ParameterError, default_config_path, load_parameters
+import numpy as np
+import pytest
+from scvt_core.params import default_config_path, load_parameters, ParameterError
 from scvt_core.plant import PlantOptions
 
 NOISE = 0.02                    # current-sensor noise [A]
@@ -91,9 +90,13 @@ def test_identifiable_parameters_within_10_percent(sets):
 
 
 def test_the_estimate_explains_the_current_and_the_given_values_do_not(sets):
-    """The estimate (identified parameters at their values, the others moved only along
-    the combinations the run pins down) leaves a residual at the sensor noise; the
-    file's values, from which each set is perturbed, do not."""
+    """
+    The estimate leaves a residual at the sensor noise; the file's values do not.
+
+    The estimate: identified parameters at their values, the others moved only along the
+    combinations the run pins down. The file's values are those from which each set is
+    perturbed.
+    """
     from mosts_analysis import fit_model as fm
     for s in sets.runs:
         d, _run, _bag = F.load_fit_data(s.path, sets.given)

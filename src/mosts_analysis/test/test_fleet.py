@@ -1,16 +1,18 @@
-"""Many bags at once (mosts_analysis.fleet, energy_fleet / energy_report fleet): one row
-per mission, a corrupt or truncated bag a row with its reason while the others finish,
-the same rows from a local process pool, in-process and on a Dask cluster."""
+"""
+Many bags at once (mosts_analysis.fleet, energy_fleet / energy_report fleet).
+
+One row per mission, a corrupt or truncated bag a row with its reason while the others
+finish, the same rows from a local process pool, in-process and on a Dask cluster.
+"""
 import csv
 import math
 import os
-
-import pytest
 
 from mosts_analysis import fleet
 from mosts_analysis.bag_from_batch import record_mission, write_recording
 from mosts_analysis.energy_report import main as energy_report_main
 from mosts_analysis.energy_report import report
+import pytest
 from scvt_core.params import load_parameters
 from scvt_core.plant import PlantOptions
 

@@ -1,24 +1,24 @@
-"""The energy account per mission on synthetic bags with known signals: the window from
-the goal's acceptance to the mission's end, idle before and after apart, several
-missions, a bag without mission/state, the flywheel and the other energy terms against
-hand computations, and bad input."""
+"""
+The energy account per mission on synthetic bags with known signals.
+
+The window from the goal's acceptance to the mission's end, idle before and after apart,
+several missions, a bag without mission/state, the flywheel and the other energy terms
+against hand computations, and bad input.
+"""
 import json
 import math
-import os
-
-import numpy as np
-import pytest
-from scipy.integrate import quad
-
-from scvt_core import spin_loss
-from scvt_core.params import load_parameters
 
 from mosts_analysis.account import NO_MISSION_NOTE
 from mosts_analysis.bag.storage import open_bag
-from mosts_analysis.bag.synth import ABORTED, DONE, SyntheticMission, SyntheticRun, \
+from mosts_analysis.bag.synth import ABORTED, SyntheticMission, SyntheticRun, \
     write_synthetic_bag
 from mosts_analysis.bag.types import make_typestore
 from mosts_analysis.energy_report import main as energy_main, report
+import numpy as np
+import pytest
+from scipy.integrate import quad
+from scvt_core import spin_loss
+from scvt_core.params import load_parameters
 
 
 @pytest.fixture(scope='module')
@@ -68,7 +68,7 @@ def test_window_runs_from_acceptance_to_the_end(short_and_long):
 
 
 def test_the_figure_does_not_depend_on_when_recording_stopped(short_and_long):
-    (run, short), (_run, long_) = short_and_long['short'], short_and_long['long']
+    (run, short), (_, long_) = short_and_long['short'], short_and_long['long']
     assert long_['energy'] > short['energy'] + 10.0          # the bags differ
     a, b = short['missions'][0], long_['missions'][0]
     for key in ('energy', 'energy_at_start_speed', 'distance', 'startup_current'):
@@ -108,8 +108,11 @@ def test_several_missions_give_several_rows(tmp_path, store):
 
 
 def test_a_replaced_goal_starts_a_new_row(tmp_path, store):
-    """A goal that replaces the running one (no end state in between) is a row of its
-    own; the first ends where the second starts."""
+    """
+    A goal that replaces the running one (no end state in between) is a row of its own.
+
+    The first ends where the second starts.
+    """
     run = SyntheticRun(duration=8.0, missions=[SyntheticMission('a', 1.0, None),
                                                SyntheticMission('b', 4.0, 7.0)])
     write_synthetic_bag(tmp_path / 'rep', run, store=store)
@@ -135,8 +138,12 @@ def test_bag_without_mission_state_is_one_whole_bag_row(tmp_path, store, capsys)
 
 
 def test_flywheel_and_energy_terms_against_a_hand_computation(tmp_path, store, params):
-    """The motor slows from 730 to 726 rad/s over the window [2, 8] s (0.5 rad/s^2): the
-    recharge at 12 V is (V / K_t) J_eq (729 - 726) = 12 / 0.0164 * 0.01 * 3 = 21.95 J."""
+    """
+    The flywheel recharge and the energy terms agree with a hand computation.
+
+    The motor slows from 730 to 726 rad/s over the window [2, 8] s (0.5 rad/s^2): the recharge
+    at 12 V is (V / K_t) J_eq (729 - 726) = 12 / 0.0164 * 0.01 * 3 = 21.95 J.
+    """
     run = _one_mission(10.0, wm0=730.0, wm1=-0.5, theta=0.1)
     write_synthetic_bag(tmp_path / 'fw', run, store=store)
     acc, _r, _b = report(tmp_path / 'fw', params)
@@ -180,8 +187,11 @@ def test_friction_term_follows_the_motor_parameter(tmp_path, store, params):
 
 
 def test_nan_samples_are_dropped_and_counted(tmp_path, store):
-    """A NaN variator angle and a NaN motor current inside the window: the current's
-    sample is dropped and counted, the spin estimate stays finite."""
+    """
+    A NaN variator angle and a NaN motor current inside the window are handled.
+
+    The current's sample is dropped and counted, the spin estimate stays finite.
+    """
     from mosts_analysis.bag.writer import BagRecorder
     src = tmp_path / 'src'
     run = write_synthetic_bag(src, _one_mission(10.0), store=store)
@@ -257,9 +267,13 @@ def test_corrupt_chunk_is_named_and_the_rest_accounted(tmp_path, store, capsys):
 
 
 def test_joint_states_with_changing_joint_lists(tmp_path, store, params):
-    """joint_states whose joint list changes order and length mid-bag (no fixed layout):
-    each message's wheel positions are found by name; the load term is T_L times the
-    wheels' rotation (10 rad each over 2 s)."""
+    """
+    The wheel positions of joint_states whose joint list changes are found by name.
+
+    The joint list changes order and length mid-bag (no fixed layout); each message's wheel
+    positions are found by name; the load term is T_L times the wheels' rotation (10 rad each
+    over 2 s).
+    """
     from mosts_analysis.bag.synth import STAMP0_NS, _stamp, bulk_serialize
     from mosts_analysis.bag.writer import BagRecorder
     rec = BagRecorder(tmp_path / 'j', typestore=store)

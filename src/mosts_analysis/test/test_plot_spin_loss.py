@@ -1,7 +1,6 @@
 """plot_spin_loss: the paper's Fig. 8 analogue from scvt_core.spin_loss."""
+from mosts_analysis.plots.spin_loss import main, PAPER_BAND, spin_loss_figure
 import pytest
-
-from mosts_analysis.plots.spin_loss import PAPER_BAND, main, spin_loss_figure
 from scvt_core.params import load_parameters
 
 
@@ -14,9 +13,13 @@ def test_figure_and_totals(tmp_path, capsys):
 
 
 def test_sweep_at_3000_rpm_is_the_papers_band(tmp_path):
-    """With the calibrated spin law the total over 0..60 deg has Fig. 8's maximum
-    ("almost 0.076 Nm") and average (0.072 Nm) within 2 %, and each curve is the
-    per-contact moment counted twice."""
+    """
+    The spin moment sweep at 3000 rpm lies in the band of the paper's Fig. 8.
+
+    With the calibrated spin law the total over 0..60 deg has Fig. 8's maximum ("almost 0.076
+    Nm") and average (0.072 Nm) within 2 %, and each curve is the per-contact moment counted
+    twice.
+    """
     p = load_parameters().scvt
     _path, res = spin_loss_figure(p, str(tmp_path / 'fig8.png'), points=31)
     mean, peak = PAPER_BAND

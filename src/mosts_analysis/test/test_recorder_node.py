@@ -1,18 +1,22 @@
-"""The recorder node as a process: one node in the graph, every message of the graph's
-recorded topics at their contract rates, the contract's QoS, clean close on SIGTERM,
-bounded loss on SIGKILL and salvage of the remains, parameters validated."""
+"""
+The recorder node as a process, on the graph's recorded topics.
+
+One node in the graph, every message of the graph's recorded topics at their contract
+rates, the contract's QoS, clean close on SIGTERM, bounded loss on SIGKILL and salvage of
+the remains, parameters validated.
+"""
 import json
 import os
+from pathlib import Path
 import random
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
+from mosts_analysis.bag.storage import open_bag
+from mosts_testing import free_domain_id, NodeProcess, ros_env
 import pytest
-
-from mosts_testing import NodeProcess, free_domain_id, ros_env
 
 DOMAIN = free_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
@@ -20,11 +24,9 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 rclpy = pytest.importorskip('rclpy')
 
-from scvt_msgs.msg import MissionState, MotorState  # noqa: E402
 from scvt_core import interfaces  # noqa: E402
+from scvt_msgs.msg import MissionState, MotorState  # noqa: E402
 from scvt_ros import qos  # noqa: E402
-
-from mosts_analysis.bag.storage import open_bag  # noqa: E402
 
 STREAM = Path(__file__).resolve().parents[1] / 'bench' / 'contract_stream.py'
 RATE = 250.0                        # motor/state in the contract
@@ -218,8 +220,12 @@ def test_parameters_validated_sigterm_closes_existing_output_refused(node, tmp_p
 
 
 def test_all_topics_records_a_topic_outside_the_contract(node, tmp_path):
-    """all_topics: a topic the contract does not know is subscribed once another node
-    publishes it, with the QoS of its publisher, beside the contract's topics."""
+    """
+    With all_topics, a topic outside the contract is recorded once another node publishes it.
+
+    A topic the contract does not know is subscribed once another node publishes it, with the
+    QoS of its publisher, beside the contract's topics.
+    """
     from std_msgs.msg import String
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     pub = node.create_publisher(String, 'chatter', QoSProfile(

@@ -1,4 +1,5 @@
-"""The MOSTS node graph: simulated plant (default) or the hardware driver, one switch.
+"""
+The MOSTS node graph: simulated plant (default) or the hardware driver, one switch.
 
     ros2 launch mosts_bringup mosts.launch.py                       # simulation
     ros2 launch mosts_bringup mosts.launch.py hardware:=true port:=/dev/ttyACM0
@@ -13,7 +14,7 @@ starts with the robot description when that package is installed.
 """
 import os
 
-from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from launch import LaunchDescription
 from launch.actions import (DeclareLaunchArgument, ExecuteProcess, OpaqueFunction,
                             SetEnvironmentVariable, TimerAction)

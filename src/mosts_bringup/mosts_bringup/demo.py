@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
-"""`make demo`: the paper's reference mission through the real node graph, recorded, and
-the energy account from the bag.
+"""
+`make demo`: the paper's reference mission through the real node graph, and its energy account.
 
-Starts as separate processes the recorder, the simulated plant (or the hardware driver),
-the shift controller, the pivot sequencer and the variator planner; sends the mission;
-shows progress (segment, distance, time, energy so far); stops every process cleanly (also
-on Ctrl-C, which still leaves a readable bag); then runs the offline energy account on the
+The run is recorded and the energy account comes from the bag. Starts as separate
+processes the recorder, the simulated plant (or the hardware driver), the shift
+controller, the pivot sequencer and the variator planner; sends the mission; shows
+progress (segment, distance, time, energy so far); stops every process cleanly (also on
+Ctrl-C, which still leaves a readable bag); then runs the offline energy account on the
 bag it just wrote and prints the paper-vs-ours table and the figures' paths.
 
     make demo                                   # paper mission, simulation
@@ -21,7 +22,7 @@ import subprocess
 import sys
 import time
 
-from .launcher import ROOT, Graph, GraphOptions, install_signal_handlers
+from .launcher import Graph, GraphOptions, install_signal_handlers, ROOT
 from .process import executable_path
 
 
@@ -31,7 +32,8 @@ def parse(argv):
     ap.add_argument('--rtf', type=float, default=1.0, help='real-time factor of the simulation')
     ap.add_argument('--out', default='', help='output folder (default out/demo-<time>)')
     ap.add_argument('--hardware', choices=['sim', 'hil', 'robot'], default='sim',
-                    help='sim: simulated plant; hil: driver + MCU emulator; robot: driver on --port')
+                    help='sim: simulated plant; hil: driver + MCU emulator; '
+                         'robot: driver on --port')
     ap.add_argument('--port', default='', help='serial port of the robot (with --hardware robot)')
     ap.add_argument('--timeout', type=float, default=0.0,
                     help='give up after this many seconds of mission (default: 3x plan + 30 s)')
@@ -51,7 +53,8 @@ def main(argv=None) -> int:
     if not os.path.isfile(args.mission):
         print(f'demo: mission file {args.mission} not found', file=sys.stderr)
         return 2
-    out = os.path.abspath(args.out or os.path.join(ROOT, 'out', time.strftime('demo-%Y%m%d-%H%M%S')))
+    out = os.path.abspath(args.out or os.path.join(ROOT, 'out',
+                                                   time.strftime('demo-%Y%m%d-%H%M%S')))
     os.makedirs(out, exist_ok=True)
     bag = os.path.join(out, 'bag')
     # simulation: every node follows the plant's /clock, so a plant that falls behind
@@ -61,9 +64,11 @@ def main(argv=None) -> int:
                         use_sim_time=use_sim_time, record=True, bag=bag,
                         log_dir=os.path.join(out, 'logs'))
     graph = Graph(opts)
-    print(f'[demo] output folder {out}  (ROS_DOMAIN_ID={graph.domain_id}, logs in {graph.log_dir})')
+    print(f'[demo] output folder {out}  (ROS_DOMAIN_ID={graph.domain_id}, '
+          f'logs in {graph.log_dir})')
     os.environ['ROS_DOMAIN_ID'] = str(graph.domain_id)
-    from .nodes.mission_client import RECORDED_BEFORE_START, Runner  # rclpy import after the domain is set
+    # rclpy import after the domain is set
+    from .nodes.mission_client import RECORDED_BEFORE_START, Runner
 
     interrupted = {'sig': None}
     install_signal_handlers(lambda s: interrupted.__setitem__('sig', s))
@@ -120,8 +125,10 @@ def main(argv=None) -> int:
         if tty:
             print()
         if outcome.finished:
-            print(f'[demo] mission {"completed" if outcome.success else "ended"}: {outcome.message} '
-                  f'(t={outcome.elapsed:.2f} s, d={outcome.distance:.2f} m, E={outcome.energy:.1f} J)')
+            print(f'[demo] mission {"completed" if outcome.success else "ended"}: '
+                  f'{outcome.message} '
+                  f'(t={outcome.elapsed:.2f} s, d={outcome.distance:.2f} m, '
+                  f'E={outcome.energy:.1f} J)')
             if not outcome.success and rc == 0:
                 rc = 1
     finally:

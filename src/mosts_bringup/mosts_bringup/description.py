@@ -1,4 +1,5 @@
-"""The robot description (URDF) of MOSTS, made from the physical parameters.
+"""
+The robot description (URDF) of MOSTS, made from the physical parameters.
 
 Pure Python (no rclpy). The dimensions come from config/mosts.yaml (wheel radius, track
 width; the paper's 260 mm body radius and 500 mm height), so the description cannot
@@ -15,7 +16,7 @@ import argparse
 import sys
 
 from scvt_core import interfaces as graph
-from scvt_core.params import MostsParams, ParameterError, load_parameters
+from scvt_core.params import load_parameters, MostsParams, ParameterError
 
 __all__ = ['urdf', 'BODY_RADIUS', 'BODY_HEIGHT', 'main']
 
@@ -30,7 +31,7 @@ def _inertial(mass: float, ixx: float, iyy: float, izz: float) -> str:
 
 
 def urdf(params: MostsParams | None = None) -> str:
-    """The URDF text of MOSTS for these physical parameters."""
+    """Return the URDF text of MOSTS for these physical parameters."""
     p = params or load_parameters()
     vp, sp = p.vehicle, p.scvt
     r, half = vp.wheel_radius, 0.5 * vp.track_width
@@ -88,7 +89,8 @@ def urdf(params: MostsParams | None = None) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='robot_description', description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog='robot_description',
+                                 description=__doc__.strip().splitlines()[0])
     ap.add_argument('--params', default=None, help='parameter file (default config/mosts.yaml)')
     a = ap.parse_args(argv)
     try:

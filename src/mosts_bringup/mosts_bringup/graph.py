@@ -1,4 +1,5 @@
-"""The MOSTS graph as data: the launch arguments, the nodes and what each gets.
+"""
+The MOSTS graph as data: the launch arguments, the nodes and what each gets.
 
 Pure Python (no launch, no rclpy). Both front ends build the graph from here:
 ``launch/mosts.launch.py`` (launch_ros ``Node`` actions) and
@@ -15,9 +16,9 @@ namespace are both given (:func:`launch_ros_argv`).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import os
 import re
-from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
 __all__ = ['Argument', 'ARGUMENTS', 'NodeSpec', 'NODES', 'GraphError', 'resolve',
@@ -78,9 +79,14 @@ def _float(args: Mapping[str, str], name: str, lo: float, hi: float) -> float:
 
 @dataclass(frozen=True)
 class NodeSpec:
-    """One node of the graph. ``config``: its file under config/ (mosts_bringup share);
-    ``physical``: it takes the physical parameters; ``when``: started only if it gives
-    True; ``overrides``: its parameters from the launch arguments."""
+    """
+    One node of the graph.
+
+    ``config``: its file under config/ (mosts_bringup share); ``physical``: it takes the
+    physical parameters; ``when``: started only if it gives True; ``overrides``: its
+    parameters from the launch arguments.
+    """
+
     name: str
     package: str
     executable: str
@@ -123,9 +129,13 @@ _NS_TOKEN = re.compile(r'^[A-Za-z_][A-Za-z0-9_]*$')
 
 
 def validate_namespace(ns: str) -> str:
-    """The absolute form of a graph namespace ('' -> '/'), or GraphError with the rule
-    it breaks (rcl's: tokens of letters, digits and underscores, not starting with a
-    digit, separated by single slashes)."""
+    """
+    Return the absolute form of a graph namespace ('' -> '/').
+
+    An invalid namespace raises GraphError with the rule it breaks (rcl's: tokens of
+    letters, digits and underscores, not starting with a digit, separated by single
+    slashes).
+    """
     ns = ns.strip()
     if ns in ('', '/'):
         return '/'
@@ -140,8 +150,11 @@ def validate_namespace(ns: str) -> str:
 
 
 def resolve(given: Mapping[str, str]) -> dict:
-    """Every launch argument's value (given, else its default), checked: an unknown
-    name, a value outside its choices or an invalid namespace raise GraphError."""
+    """
+    Return every launch argument's value (given, else its default), checked.
+
+    An unknown name, a value outside its choices or an invalid namespace raise GraphError.
+    """
     unknown = sorted(set(given) - set(ARGUMENTS))
     if unknown:
         raise GraphError(f'unknown launch argument(s) {", ".join(unknown)}; known: '
@@ -155,8 +168,11 @@ def resolve(given: Mapping[str, str]) -> dict:
 
 
 def nodes_for(args: Mapping[str, str]) -> list:
-    """The nodes of the graph for resolved arguments, each with its overrides:
-    [(NodeSpec, overrides)]."""
+    """
+    Return the nodes of the graph for resolved arguments, each with its overrides.
+
+    The list is [(NodeSpec, overrides)].
+    """
     return [(spec, spec.overrides(args)) for spec in NODES if spec.when(args)]
 
 
@@ -165,15 +181,22 @@ def fully_qualified(namespace: str, name: str) -> str:
 
 
 def override_document(namespace: str, spec: NodeSpec, overrides: Mapping) -> dict:
-    """The parameter-file document of a node's overrides, as launch_ros writes a
-    ``parameters`` dict of a node with name and namespace: under its full name."""
+    """
+    Return the parameter-file document of a node's overrides, under its full name.
+
+    This is how launch_ros writes a ``parameters`` dict of a node with name and namespace.
+    """
     return {fully_qualified(namespace, spec.name): {'ros__parameters': dict(overrides)}}
 
 
 def launch_ros_argv(spec: NodeSpec, namespace: str, params_files: list,
                     overrides_file: str | None) -> list:
-    """The ``--ros-args`` launch_ros gives the node (name, namespace, parameter files in
-    order, the overrides file last); the executable path goes in front."""
+    """
+    Return the ``--ros-args`` launch_ros gives the node; the executable path goes in front.
+
+    They are the name, the namespace, the parameter files in order and the overrides file
+    last.
+    """
     argv = ['--ros-args', '-r', f'__node:={spec.name}', '-r', f'__ns:={namespace}']
     for f in params_files:
         argv += ['--params-file', f]
@@ -184,19 +207,23 @@ def launch_ros_argv(spec: NodeSpec, namespace: str, params_files: list,
 
 @dataclass
 class Files:
-    """Where a front end finds the parameter files: ``share(package)`` returns the
-    package's share directory."""
+    """
+    Where a front end finds the parameter files.
+
+    ``share(package)`` returns the package's share directory.
+    """
+
     share: Callable[[str], str]
     physical: str = ''                   # params_file, if given
     configs: dict = field(default_factory=dict)
 
     def physical_file(self) -> str:
-        """The physical parameters: ``params_file``, else config/mosts.yaml of scvt_core."""
+        """Return the physical parameters: ``params_file``, else config/mosts.yaml of scvt_core."""
         return self.physical or os.path.join(self.share(PHYSICAL_FILE[0]), 'config',
                                              PHYSICAL_FILE[1])
 
     def of(self, spec: NodeSpec) -> list:
-        """The parameter files of a node, in the order it takes them."""
+        """Return the parameter files of a node, in the order it takes them."""
         out = [self.physical_file()] if spec.physical else []
         if spec.config:
             out.append(os.path.join(self.share('mosts_bringup'), 'config', spec.config))

@@ -1,4 +1,5 @@
-"""Start, watch and stop the MOSTS graph as processes, as ``ros2 launch`` would.
+"""
+Start, watch and stop the MOSTS graph as processes, as ``ros2 launch`` would.
 
 The same graph as ``launch/mosts.launch.py``, from the same description
 (:mod:`mosts_bringup.graph`): each node in its own process with the argv launch_ros
@@ -9,22 +10,22 @@ of the driver.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import os
 import signal
 import tempfile
-from dataclasses import dataclass, field
 
 import yaml
 
 from . import graph
-from .process import NodeProcess, free_domain_id, wait_until, workspace_root
+from .process import free_domain_id, NodeProcess, wait_until, workspace_root
 
 ROOT = workspace_root()
 HARDWARE = ('sim', 'hil', 'robot')
 
 
 def share(package: str) -> str:
-    """The share directory of an installed package (as FindPackageShare)."""
+    """Return the share directory of an installed package (as FindPackageShare)."""
     from ament_index_python.packages import get_package_share_directory
     return get_package_share_directory(package)
 
@@ -123,8 +124,11 @@ class Graph:
 
 
 def install_signal_handlers(on_signal):
-    """SIGINT/SIGTERM -> on_signal() once (the demo cancels the goal and stops the graph);
-    a second one raises KeyboardInterrupt."""
+    """
+    Install handlers: SIGINT/SIGTERM -> on_signal() once, a second one raises KeyboardInterrupt.
+
+    The demo's on_signal() cancels the goal and stops the graph.
+    """
     state = {'hit': False}
 
     def handler(signum, frame):

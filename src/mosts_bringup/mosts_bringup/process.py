@@ -1,4 +1,5 @@
-"""Node executables started as processes, as ``ros2 run`` starts them (no launch).
+"""
+Node executables started as processes, as ``ros2 run`` starts them (no launch).
 
 Pure Python, no rclpy. The launcher (``mosts_bringup.launcher``) and the tests start
 every node through :class:`NodeProcess`: ``<install>/<package>/lib/<package>/<executable>``
@@ -15,6 +16,7 @@ from typing import Iterable, Sequence
 
 __all__ = ['workspace_root', 'install_prefix', 'executable_path', 'NodeProcess',
            'ros_env', 'free_domain_id', 'wait_until', 'stop_all', 'dds_profile']
+
 
 def workspace_root() -> str:
     env = os.environ.get('MOSTS_ROOT')
@@ -43,7 +45,7 @@ _DOMAIN_FILE_DIR = os.path.join(tempfile.gettempdir(), 'mosts-domain-locks')
 
 
 def free_domain_id(low: int = 100, high: int = 200) -> int:
-    """A ROS_DOMAIN_ID no other test process on this machine holds (lock files)."""
+    """Return a ROS_DOMAIN_ID no other test process on this machine holds (lock files)."""
     os.makedirs(_DOMAIN_FILE_DIR, exist_ok=True)
     for did in range(low, high):
         path = os.path.join(_DOMAIN_FILE_DIR, f'{did}.lock')
@@ -78,7 +80,7 @@ DDS_PROFILE_NAME = 'fastdds_localhost_udp.xml'
 
 
 def dds_profile() -> str | None:
-    """The profile file: the workspace's config/ or an installed package's share."""
+    """Return the profile file: the workspace's config/ or an installed package's share."""
     for d in (os.path.join(workspace_root(), 'config'),
               os.path.join(install_prefix(), 'mosts_bringup', 'share', 'mosts_bringup', 'config')):
         path = os.path.join(d, DDS_PROFILE_NAME)
@@ -105,7 +107,8 @@ def ros_env(domain_id: int, extra: dict | None = None) -> dict:
 
 
 class NodeProcess:
-    """A node executable run as its own process; output goes to a log file.
+    """
+    A node executable run as its own process; output goes to a log file.
 
     >>> p = NodeProcess('mosts_sim', 'plant', ['--ros-args', '-p', 'rate:=1000.0'],
     ...                 domain_id=did)
@@ -156,8 +159,11 @@ class NodeProcess:
                 pass
 
     def stop(self, timeout: float = 10.0) -> int | None:
-        """Ctrl-C the node; escalate if it hangs (SIGUSR1 for a stack dump, SIGTERM,
-        SIGKILL). Returns its exit code."""
+        """
+        Ctrl-C the node; escalate if it hangs (SIGUSR1 for a stack dump, SIGTERM, SIGKILL).
+
+        Return its exit code.
+        """
         if self.alive():
             self.signal(signal.SIGINT)
             try:
@@ -197,13 +203,14 @@ def stop_all(procs: Iterable[NodeProcess]) -> None:
 
 
 def wait_until(pred, timeout: float, period: float = 0.05) -> bool:
-    """Poll ``pred()`` every ``period`` s until it is true or ``timeout`` s passed; the
-    last answer (checked once more at the deadline)."""
+    """
+    Poll ``pred()`` every ``period`` s until it is true or ``timeout`` s passed.
+
+    Return the last answer (checked once more at the deadline).
+    """
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if pred():
             return True
         time.sleep(period)
     return pred()
-
-

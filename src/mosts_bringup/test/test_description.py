@@ -1,8 +1,6 @@
 """The robot description parses, and its joints are the joint_states joints."""
 import xml.etree.ElementTree as ET
 
-import pytest
-
 from mosts_bringup.description import main, urdf
 from scvt_core import interfaces as graph
 from scvt_core.params import load_parameters

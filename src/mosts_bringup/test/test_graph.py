@@ -1,7 +1,6 @@
 """mosts_bringup.graph: the launch arguments and the node list both front ends use."""
-import pytest
-
 from mosts_bringup import graph
+import pytest
 
 
 def _names(args):
@@ -17,18 +16,18 @@ def test_sim_and_hardware_are_one_switch():
 
 def test_sim_time_only_with_the_plant():
     a = graph.resolve({'use_sim_time': 'true'})
-    ov = dict((s.name, o) for s, o in graph.nodes_for(a))
+    ov = {s.name: o for s, o in graph.nodes_for(a)}
     assert ov['plant']['publish_clock'] is True and ov['plant']['use_sim_time'] is False
     assert ov['shift_controller']['use_sim_time'] is True
-    hw = dict((s.name, o) for s, o in graph.nodes_for(graph.resolve(
-        {'use_sim_time': 'true', 'hardware': 'true'})))
+    hw = {s.name: o for s, o in graph.nodes_for(graph.resolve(
+        {'use_sim_time': 'true', 'hardware': 'true'}))}
     assert hw['shift_controller']['use_sim_time'] is False     # no /clock on hardware
 
 
 def test_overrides_carry_the_arguments():
     a = graph.resolve({'rate': '500', 'real_time_factor': '2', 'port': '/dev/x',
                        'hardware': 'true', 'record': 'true', 'bag': 'b'})
-    ov = dict((s.name, o) for s, o in graph.nodes_for(a))
+    ov = {s.name: o for s, o in graph.nodes_for(a)}
     assert ov['shift_controller']['rate'] == 500.0
     assert ov['driver']['port'] == '/dev/x' and ov['driver']['autostart'] is True
     assert ov['recorder']['output'] == 'b'

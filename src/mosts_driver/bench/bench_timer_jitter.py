@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
-"""Benchmark: jitter of a 50 Hz timer in the driver's process while the MCU stalls or
-is unplugged (the driver's port I/O, a CONTROL_RATE timer on the same executor, must
-never hold the executor).
+"""
+Benchmark: jitter of a 50 Hz timer in the driver's process while the MCU stalls or is unplugged.
+
+The driver's port I/O, a CONTROL_RATE timer on the same executor, must never hold the
+executor.
 
 Runs the real driver node (mosts_driver.nodes.driver.MostsDriver) in this process, on
 the executor its main uses (scvt_ros.spin.make_executor), against the MCU emulator
@@ -24,16 +26,15 @@ import sys
 import tempfile
 import time
 
-import rclpy
-
 from mosts_driver.nodes.driver import MostsDriver
 from mosts_sim.mcu import control_request
 from mosts_testing import executable_path, free_domain_id, ros_env
+import rclpy
 from scvt_ros.spin import make_executor
 
 
 def control_later(ctl, request):
-    """A fault request to the emulator, without waiting for its answer."""
+    """Send a fault request to the emulator, without waiting for its answer."""
     control_request(ctl, request, reply=False)
 
 
@@ -83,9 +84,9 @@ def main():
                 'link_state': 'closed', 'frames_ok': 0, 'reconnects': 0}
             results.setdefault(name, []).append(pct(jit, 0.99))
             say(f'{name:10s} ticks {len(stamps):4d}  jitter p50 {statistics.median(jit):6.3f} '
-                  f'ms  p99 {pct(jit, 0.99):6.3f} ms  max {max(jit):6.3f} ms   '
-                  f'link {snap["link_state"]:12s} frames_ok {snap["frames_ok"]} '
-                  f'reconnects {snap["reconnects"]}', flush=True)
+                f'ms  p99 {pct(jit, 0.99):6.3f} ms  max {max(jit):6.3f} ms   '
+                f'link {snap["link_state"]:12s} frames_ok {snap["frames_ok"]} '
+                f'reconnects {snap["reconnects"]}', flush=True)
             return pct(jit, 0.99)
 
         say(f'telemetry {a.rate:g} Hz, phases of {a.seconds:g} s, 50 Hz timer in the '
@@ -96,9 +97,9 @@ def main():
             node.trigger_activate()
             phase('normal', None)
             phase('stall', lambda: control_later(ctl, {'cmd': 'stall',
-                                                     'seconds': a.seconds - 1.0}))
+                                                       'seconds': a.seconds - 1.0}))
             phase('unplug', lambda: control_later(ctl, {'cmd': 'unplug',
-                                                      'seconds': a.seconds - 1.0}))
+                                                        'seconds': a.seconds - 1.0}))
             node.trigger_deactivate()
             node.trigger_cleanup()
         summary = {f'{k}_p99_jitter_ms_median': round(statistics.median(v), 3)

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Benchmark: noise and lag of the driver's speed estimate, old against new.
+"""
+Benchmark: noise and lag of the driver's speed estimate, old against new.
 
 old: the count difference over a 5 ms window of MCU time (what the driver used before).
 new: mosts_driver.conversion.VelocityFilter, the alpha-beta filter of config/driver.yaml
@@ -27,10 +28,9 @@ import random
 import sys
 import time
 
-import yaml
-
 from mosts_driver.conversion import VelocityFilter
 from mosts_driver.settings import NODE_PARAMETERS
+import yaml
 
 T = 0.001
 SENSORS = {'variator': (2 * math.pi / 16384, round, (0.02, 0.3, 2.0)),
@@ -103,9 +103,9 @@ def figures(make, q, rounding, speeds):
 
 def main():
     defaults = {k: NODE_PARAMETERS[k][0] for k in ('velocity_bandwidth', 'velocity_damping')}
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
     ap.add_argument('--bandwidth', type=float, default=defaults['velocity_bandwidth'],
-                    help='natural frequency [Hz] (default: the driver\'s)')
+                    help="natural frequency [Hz] (default: the driver's)")
     ap.add_argument('--damping', type=float, default=defaults['velocity_damping'])
     ap.add_argument('--json', action='store_true', help='print only a JSON summary')
     a = ap.parse_args()

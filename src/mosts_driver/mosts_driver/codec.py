@@ -1,4 +1,5 @@
-"""Framing of the MOSTS serial protocol: COBS, CRC-16/CCITT-FALSE, 0x00 delimiters.
+"""
+Framing of the MOSTS serial protocol: COBS, CRC-16/CCITT-FALSE, 0x00 delimiters.
 
 Pure Python (no rclpy); shared by the driver node and the MCU emulator (mosts_sim).
 
@@ -52,13 +53,15 @@ class Frame:
 
 
 class FrameError(ValueError):
+
     def __init__(self, kind: str, reason: str):
         super().__init__(reason)
         self.kind = kind   # 'crc' | 'decode' | 'version'
 
 
 def decode_raw(raw: bytes, version: int = P.PROTOCOL_VERSION) -> Frame:
-    """Check and parse a raw frame; raises FrameError(kind, reason).
+    """
+    Check and parse a raw frame; raises FrameError(kind, reason).
 
     HELLO and HELLO_REQUEST are parsed whatever their version (their layouts are frozen),
     so host and firmware of different versions can still tell each other theirs.
@@ -191,11 +194,13 @@ class FrameEncoder:
 
 @dataclass
 class SequenceTracker:
-    """Counts frames missing from a sender's 16-bit sequence (modular, wrap-safe).
+    """
+    Counts frames missing from a sender's 16-bit sequence (modular, wrap-safe).
 
     A jump of more than ``max_gap`` (or backwards) is taken as a restart of the sender,
     counted in ``restarts`` and not as lost frames.
     """
+
     max_gap: int = 1000
     expected: int | None = None
     missing: int = 0

@@ -1,4 +1,5 @@
-"""The driver's link engine: protocol, link state machines and commands, sans I/O.
+"""
+The driver's link engine: protocol, link state machines and commands, sans I/O.
 
 Pure Python: no rclpy, no threads, no port, no clock of its own (every method takes
 ``now``, monotonic seconds). Bytes read from the port go in, samples and events come
@@ -74,6 +75,7 @@ class Counters:
 
 
 class LinkEngine:
+
     def __init__(self, config: LinkConfig, converter: TelemetryConverter):
         self.cfg = config
         self.converter = converter
@@ -100,7 +102,7 @@ class LinkEngine:
         return self.monitor.state
 
     def opened(self, now: float) -> None:
-        """The port is open: wait for a HELLO (requested at once)."""
+        """Wait for a HELLO (requested at once): the port is open."""
         reopened = self._reopen_at is not None
         self.decoder.reset()
         self.rx_seq.reset()
@@ -113,8 +115,11 @@ class LinkEngine:
             self._event('info', f'reopened {self.cfg.path}, waiting for the MCU hello')
 
     def lost(self, now: float, reason: str) -> None:
-        """A read or write failed and the caller closed the port: safe state, and a
-        reopen after the next backoff delay."""
+        """
+        Go to the safe state and reopen after the next backoff delay.
+
+        A read or write failed and the caller closed the port.
+        """
         self.counters.disconnects += 1
         self.gate.latch_safe(now)
         self._safe = None
@@ -125,7 +130,7 @@ class LinkEngine:
         self._event('error', f'link lost: {reason}; reconnecting in {delay:g} s')
 
     def open_failed(self, now: float, reason: str) -> None:
-        """A reopen attempt failed: the next one after a longer delay."""
+        """Schedule the next reopen after a longer delay: a reopen attempt failed."""
         delay = self.backoff.next()
         self._reopen_at = now + delay
         self.monitor.reason = f'reconnecting: {reason}; next attempt in {delay:g} s'
@@ -135,7 +140,7 @@ class LinkEngine:
                 and now >= self._reopen_at)
 
     def close(self) -> None:
-        """The user closed the link (cleanup)."""
+        """Take the link down: the user closed it (cleanup)."""
         self.active = False
         self._safe = None
         self._reopen_at = None
@@ -159,7 +164,7 @@ class LinkEngine:
         return samples
 
     def poll(self, now: float) -> bytes:
-        """What is due at ``now``: hello requests, commands, heartbeat."""
+        """Return what is due at ``now``: hello requests, commands, heartbeat."""
         st = self.monitor.state
         if st == LinkState.WAITING_HELLO:
             self._check_hello_timeout(now)
@@ -218,12 +223,15 @@ class LinkEngine:
 
     @property
     def safe_pending(self) -> bool:
-        """The safe command awaits its acknowledgement."""
+        """Return True while the safe command awaits its acknowledgement."""
         return self._safe is not None
 
     def shift_command(self, now: float, mode: int, force: float) -> tuple:
-        """Store a ROS shift command -> (bytes to write now, rejection reason or None).
-        A refused command is stored, and sent, as HOLD."""
+        """
+        Store a ROS shift command -> (bytes to write now, rejection reason or None).
+
+        A refused command is stored, and sent, as HOLD.
+        """
         reason = self.gate.on_shift(now, mode, force)
         return (self._frame_shift(now) if self.monitor.state in _UP else b''), reason
 

@@ -1,4 +1,5 @@
-"""Pure state machines of the driver's link (no rclpy, no I/O, explicit clock).
+"""
+Pure state machines of the driver's link (no rclpy, no I/O, explicit clock).
 
 * :class:`LinkMonitor`  - link state and telemetry staleness (no frame for
   ``stale_periods`` telemetry periods -> STALE).
@@ -13,9 +14,9 @@ Every method takes ``now`` (seconds, monotonic) so tests drive them with a fake 
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from enum import Enum
+import math
 
 from . import protocol as P
 
@@ -78,7 +79,7 @@ class LinkMonitor:
         self._opened_once = False
 
     def on_hello(self, now: float, hello: P.Hello, header_version: int) -> str | None:
-        """Returns an error text on a version mismatch (the link is then unusable)."""
+        """Return an error text on a version mismatch (the link is then unusable)."""
         version = hello.protocol_version if hello.protocol_version else header_version
         if version != self.expected_version or header_version != self.expected_version:
             self.state = LinkState.VERSION_MISMATCH
@@ -205,6 +206,7 @@ class CommandGate:
 
 
 class Backoff:
+
     def __init__(self, initial: float = 0.05, maximum: float = 1.0):
         if not 0 < initial <= maximum:
             raise ValueError('0 < initial <= maximum required')
@@ -214,7 +216,7 @@ class Backoff:
     def reset(self) -> None:
         self._next = self.initial
 
-    def next(self) -> float:
+    def next(self) -> float:  # noqa: A003 - public API name
         d = self._next
         self._next = min(self.maximum, self._next * 2.0)
         return d

@@ -1,4 +1,5 @@
-"""MOSTS serial protocol, version 1: message types and payload layouts (pure Python).
+"""
+MOSTS serial protocol, version 1: message types and payload layouts (pure Python).
 
 The wire format is documented in ../PROTOCOL.md (the reference for firmware authors);
 this module is its executable form and the single place the layouts live. Framing
@@ -10,19 +11,19 @@ no reflection, no xor-out) over header and payload, appended little-endian.
 """
 from __future__ import annotations
 
-import math
-import struct
 from dataclasses import dataclass
 from enum import IntEnum
+import math
+import struct
 from typing import Union
 
 from scvt_core import interfaces
 
 __all__ = [
     'PROTOCOL_VERSION', 'HEADER', 'HEADER_SIZE', 'CRC_SIZE', 'MAX_RAW_FRAME',
-    'MAX_ENCODED_FRAME', 'SHIFT_COMMAND_TIMEOUT', 'PIVOT_COMMAND_TIMEOUT', 'MsgType', 'ShiftMode', 'PivotDirection',
-    'PivotMode', 'Status', 'Fault', 'AckResult', 'Hello', 'Telemetry', 'Ack',
-    'ShiftCommand', 'PivotCommand', 'Heartbeat', 'HelloRequest', 'Message',
+    'MAX_ENCODED_FRAME', 'SHIFT_COMMAND_TIMEOUT', 'PIVOT_COMMAND_TIMEOUT', 'MsgType',
+    'ShiftMode', 'PivotDirection', 'PivotMode', 'Status', 'Fault', 'AckResult', 'Hello',
+    'Telemetry', 'Ack', 'ShiftCommand', 'PivotCommand', 'Heartbeat', 'HelloRequest', 'Message',
     'PAYLOAD_STRUCTS', 'MESSAGE_CLASSES', 'pack_payload', 'unpack_payload', 'ProtocolError',
 ]
 
@@ -78,6 +79,7 @@ class PivotMode(IntEnum):
 
 class Status:
     """Bits of Telemetry.status."""
+
     SHIFT_HOLD = 1 << 0          # shifting actuator is in HOLD (locked)
     SHIFT_WATCHDOG = 1 << 1      # HOLD was forced by the 200 ms command watchdog
     PIVOT_MOTOR_ON = 1 << 2      # pivot-switch motor energised
@@ -89,6 +91,7 @@ class Status:
 
 class Fault:
     """Bits of Telemetry.faults (latched on the MCU until the next HELLO)."""
+
     MOTOR_OVERCURRENT = 1 << 0
     PIVOT_STALL = 1 << 1         # pivot motor on past its time limit without end stop
     VARIATOR_SENSOR = 1 << 2     # variator angle sensor out of range / not responding
@@ -122,11 +125,13 @@ class AckResult(IntEnum):
 
 @dataclass(frozen=True)
 class Hello:
-    """MCU -> host after every boot/reset and on HELLO_REQUEST.
+    """
+    MCU -> host after every boot/reset and on HELLO_REQUEST.
 
     Its layout is frozen across protocol versions so a host can always read the
     version of a firmware it does not speak.
     """
+
     protocol_version: int        # u16, equals the header's version for v1 firmware
     firmware_version: int        # u16, major << 8 | minor
     telemetry_period_us: int     # u32, telemetry period [us]
@@ -180,12 +185,14 @@ class PivotCommand:
 @dataclass(frozen=True)
 class Heartbeat:
     """Host -> MCU: keeps the link alive; always acknowledged; never extends a command."""
+
     TYPE = MsgType.HEARTBEAT
 
 
 @dataclass(frozen=True)
 class HelloRequest:
     """Host -> MCU: answer with a Hello (after a host restart the MCU may not reset)."""
+
     TYPE = MsgType.HELLO_REQUEST
 
 

@@ -1,4 +1,5 @@
-"""Moves bytes between the serial port and the link engine, without ever waiting.
+"""
+Moves bytes between the serial port and the link engine, without ever waiting.
 
 No rclpy, no threads: the driver node calls :meth:`LinkPump.service` from its
 CONTROL_RATE timer (tests call it in a loop). Each call reads every byte the port has,
@@ -23,7 +24,7 @@ class LinkPump:
         self.tx_errors = 0
         self.rx_errors = 0
 
-    def open(self, now: float) -> TransportError | None:
+    def open(self, now: float) -> TransportError | None:  # noqa: A003 - public API name
         """Open the port (configure); the error, with its reason, if it cannot be."""
         try:
             self.transport.open()

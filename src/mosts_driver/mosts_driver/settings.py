@@ -1,4 +1,5 @@
-"""The driver node's parameters as data, their checks, and what they build (pure Python).
+"""
+The driver node's parameters as data, their checks, and what they build (pure Python).
 
 Each parameter: ``name: (default, description, (lo, hi) or None)``; the node declares
 them (scvt_ros.parameters), with the physical ones of config/mosts.yaml. Values are the
@@ -81,7 +82,7 @@ def check(values: dict) -> str | None:
 
 
 def build_converter(values: dict) -> TelemetryConverter:
-    """The telemetry converter of these values; ValueError (named) if one is invalid."""
+    """Return the telemetry converter of these values; ValueError (named) if one is invalid."""
     v = values
     params = mosts_params.from_flat({k: x for k, x in v.items()
                                      if k.split('.')[0] in mosts_params.GROUPS})

@@ -1,5 +1,5 @@
-"""Serial port transport (pyserial, exclusive, non-blocking), with errors that say what
-to do.
+"""
+Serial port transport (pyserial, exclusive, non-blocking), with errors that say what to do.
 
 Nothing here waits: ``read_available`` returns the bytes the port has now, ``write``
 queues and writes what the device takes now (the rest at the next ``flush``). A read or
@@ -62,7 +62,7 @@ class SerialTransport:
     def is_open(self) -> bool:
         return self._ser is not None
 
-    def open(self) -> None:
+    def open(self) -> None:  # noqa: A003 - public API name
         self.close()
         ser = serial.Serial()
         ser.port = self.path
@@ -96,11 +96,13 @@ class SerialTransport:
         return len(self._tx)
 
     def read_available(self, limit: int = 65536) -> bytes:
-        """Every byte the port has now, up to ``limit``; b'' if none. Never waits.
+        """
+        Return every byte the port has now, up to ``limit``; b'' if none. Never waits.
 
         The port is polled with a zero timeout before each read: with pyserial's
         VMIN = VTIME = 0 a read of an idle port and of a hung-up one both return no
-        bytes, and only "readable but empty" tells the hang-up (device unplugged)."""
+        bytes, and only "readable but empty" tells the hang-up (device unplugged).
+        """
         fd = self.fileno()
         chunks, n = [], 0
         while n < limit:
@@ -132,11 +134,14 @@ class SerialTransport:
         self.flush(now)
 
     def flush(self, now: float | None = None) -> None:
-        """Write queued bytes without waiting. The rest stays queued, in order, for the
-        next call; TransportError when bytes made no progress for ``write_timeout``
-        seconds or more than ``max_pending`` bytes are queued (the device takes nothing:
-        a dead link, reconnected by the caller). A write that goes out whole is never an
-        error, however late the caller ran."""
+        """
+        Write queued bytes without waiting; the rest stays queued, in order, for the next call.
+
+        TransportError when bytes made no progress for ``write_timeout`` seconds or more
+        than ``max_pending`` bytes are queued (the device takes nothing: a dead link,
+        reconnected by the caller). A write that goes out whole is never an error, however
+        late the caller ran.
+        """
         if self._ser is None:
             raise TransportError('closed', f'{self.path} is not open')
         if not self._tx:

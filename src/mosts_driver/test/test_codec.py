@@ -1,11 +1,11 @@
 """Codec property tests: round trip, fuzzing, garbage bursts, bit flips."""
 import random
 
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import given, HealthCheck, settings, strategies as st
 
 from mosts_driver import codec
 from mosts_driver import protocol as P
-from mosts_driver.codec import FrameDecoder, encode_frame
+from mosts_driver.codec import encode_frame, FrameDecoder
 
 SETTINGS = settings(max_examples=150, deadline=None, derandomize=True,
                     suppress_health_check=[HealthCheck.too_slow])

@@ -1,11 +1,10 @@
 """config/driver.yaml and the node's declared defaults agree (one set of values)."""
 import os
 
-import pytest
-import yaml
-
 from mosts_driver import settings
 from mosts_driver.conversion import Calibration
+import pytest
+import yaml
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(os.path.realpath(__file__)), '..', '..',
                                      '..'))

@@ -1,15 +1,17 @@
-"""The sans-IO link engine with a fake clock and MCU frames made by the codec: the hello
-handshake, the command gate on the wire, staleness, the safe command and its ACKs,
-version mismatch, the hello timeout, reconnect backoff and MCU resets."""
-import math
+"""
+The sans-IO link engine with a fake clock and MCU frames made by the codec.
 
-import pytest
+Covered: the hello handshake, the command gate on the wire, staleness, the safe command
+and its ACKs, version mismatch, the hello timeout, reconnect backoff and MCU resets.
+"""
+import math
 
 from mosts_driver import protocol as P
 from mosts_driver.codec import FrameDecoder, FrameEncoder
 from mosts_driver.conversion import Calibration, TelemetryConverter
-from mosts_driver.engine import LinkConfig, LinkEngine, link_status
+from mosts_driver.engine import link_status, LinkConfig, LinkEngine
 from mosts_driver.link import LinkState
+import pytest
 from scvt_core.params import load_parameters
 
 PARAMS = load_parameters()
@@ -42,7 +44,7 @@ class FakeMcu:
 
 
 def sent(data):
-    """The host frames in ``data``: [(seq, message)]."""
+    """Return the host frames in ``data``: [(seq, message)]."""
     return [(f.seq, f.message) for f in FrameDecoder().feed(data)]
 
 

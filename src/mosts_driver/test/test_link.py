@@ -1,10 +1,9 @@
 """Link state machines with a fake clock: staleness and command watchdog bounds."""
 import math
 
-import pytest
-
 from mosts_driver import protocol as P
 from mosts_driver.link import Backoff, CommandGate, LinkMonitor, LinkState
+import pytest
 
 HELLO = P.Hello(P.PROTOCOL_VERSION, 0x0100, 1000, 7)
 

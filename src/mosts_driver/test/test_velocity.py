@@ -1,13 +1,15 @@
-"""The speed filter (conversion.VelocityFilter) on quantised positions at 1 kHz: bounded
-error on ramps, bounded lag on a sine and under acceleration, and no velocity steps from
-a position that toggles by one count (a count difference over 5 ms turns each toggle
-into 0.077 rad/s for the 14-bit variator sensor). Figures: bench/bench_velocity.py."""
+"""
+The speed filter (conversion.VelocityFilter) on quantised positions at 1 kHz.
+
+Bounded error on ramps, bounded lag on a sine and under acceleration, and no velocity
+steps from a position that toggles by one count (a count difference over 5 ms turns each
+toggle into 0.077 rad/s for the 14-bit variator sensor). Figures: bench/bench_velocity.py.
+"""
 import math
 import random
 
-import pytest
-
 from mosts_driver.conversion import CalibrationError, VelocityFilter
+import pytest
 
 T = 0.001                                   # 1 kHz telemetry
 Q_VARIATOR = 2 * math.pi / 16384            # 0.38 mrad per count
@@ -25,7 +27,7 @@ def run(positions, f=None):
 
 
 def count_difference(positions, window=0.005):
-    """The estimate the filter replaces: (z_k - z_{k-n}) / (n T) over ``window``."""
+    """Return the estimate the filter replaces: (z_k - z_{k-n}) / (n T) over ``window``."""
     n = int(round(window / T))
     return [(positions[k] - positions[max(0, k - n)]) / (min(k, n) * T) if k else 0.0
             for k in range(len(positions))]
@@ -75,8 +77,12 @@ def test_lag_under_constant_acceleration_is_bounded():
 
 
 def test_one_count_toggling_gives_no_velocity_steps():
-    """At rest on a count boundary the sensor toggles by one count; the filter moves by
-    less than half of what the count difference shows (one count per window)."""
+    """
+    At rest on a count boundary the sensor toggles by one count.
+
+    The filter moves by less than half of what the count difference shows (one count per
+    window).
+    """
     rng = random.Random(3)
     z = [quantise(0.5 * Q_VARIATOR + rng.gauss(0.0, 0.2 * Q_VARIATOR), Q_VARIATOR)
          for _ in range(5000)]

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Benchmark of the least-energy planning: prints figures, asserts nothing.
+"""
+Benchmark of the least-energy planning: prints figures, asserts nothing.
 
 1. planning time: plan_mission of the least-energy paper mission (as the variator
    planner and the batch plan it: no offline prediction), median and range of --runs
@@ -28,7 +29,7 @@ def _default_mission() -> str:
 
 
 def _sine_text(path: str) -> str:
-    """The mission of ``path`` with every run and turn sine (YAML text)."""
+    """Return the mission of ``path`` with every run and turn sine (YAML text)."""
     import dataclasses
     from scvt_core.planning import ProfileKind, load_mission, mission_to_yaml
     m = load_mission(path)
@@ -113,7 +114,7 @@ def _print(res: dict) -> None:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
     ap.add_argument('--mission', default=None,
                     help='least-energy mission (default config/missions/paper_least_energy.yaml)')
     ap.add_argument('--runs', type=int, default=5)

@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Benchmark of the simulated plant: prints figures, asserts nothing.
+"""
+Benchmark of the simulated plant: prints figures, asserts nothing.
 
 1. plant core alone: RK4 steps per second (HOLD, ideal; and with losses on);
 2. batch mode: the paper mission (planner + control law + plant) as a multiple of real
@@ -35,8 +36,11 @@ def bench_core(losses: bool, seconds: float = 2.0) -> dict:
 
 
 def bench_batch(losses: bool, runs: int = 7) -> dict:
-    """The paper mission ``runs`` times: median and range of the real-time factor (the
-    shared machine's speed varies within seconds; one run says little)."""
+    """
+    Run the paper mission ``runs`` times: median and range of the real-time factor.
+
+    The shared machine's speed varies within seconds; one run says little.
+    """
     import statistics
     from mosts_sim.batch import run_mission
     rs = [run_mission(None, losses=losses) for _ in range(runs)]
@@ -58,7 +62,8 @@ def bench_node(rtf: float, seconds: float) -> dict:
     proc = testing.NodeProcess('mosts_sim', 'plant', [
         '--ros-args', '--params-file', os.path.join(root, 'config', 'mosts.yaml'),
         '--params-file', os.path.join(root, 'config', 'plant.yaml'),
-        '-p', f'plant:real_time_factor:={rtf}', '-p', f'plant:max_steps_per_tick:={max(20, int(rtf * 20))}'],
+        '-p', f'plant:real_time_factor:={rtf}',
+        '-p', f'plant:max_steps_per_tick:={max(20, int(rtf * 20))}'],
         domain_id=did)
     rclpy.init()
     node = rclpy.create_node('bench_probe')
@@ -82,7 +87,7 @@ def bench_node(rtf: float, seconds: float) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
     ap.add_argument('--json', action='store_true')
     ap.add_argument('--no-node', action='store_true')
     ap.add_argument('--node-seconds', type=float, default=5.0)
@@ -99,7 +104,8 @@ def main(argv=None) -> int:
     print(f"machine load average {out['load_average'][0]:.2f} (shared machine: figures vary)")
     for k in ('core_ideal', 'core_losses'):
         c = out[k]
-        print(f"plant core ({k[5:]}): {c['us_per_step']:.1f} us/step = {c['realtime_factor']:.0f}x real time")
+        print(f"plant core ({k[5:]}): {c['us_per_step']:.1f} us/step = "
+              f"{c['realtime_factor']:.0f}x real time")
     for k in ('batch_ideal', 'batch_losses'):
         b = out[k]
         print(f"batch paper mission ({k[6:]}): {b['duration']:.1f} s in {b['wall']:.2f} s = "
@@ -107,8 +113,8 @@ def main(argv=None) -> int:
               f"({b['realtime_factor_min']:.0f}-{b['realtime_factor_max']:.0f}x; goal >= 100x); "
               f"E = {b['energy']:.1f} J")
     for n in out.get('node', []):
-        print(f"plant node, 1 ms step: requested {n['requested']:g}x, achieved {n['achieved']:.2f}x "
-              f"({n['samples']} diagnostics samples)")
+        print(f"plant node, 1 ms step: requested {n['requested']:g}x, "
+              f"achieved {n['achieved']:.2f}x ({n['samples']} diagnostics samples)")
     return 0
 
 

@@ -1,15 +1,18 @@
-"""Batch mode: a mission through the mission runner, the pivot sequencer, the shift control
-law and the plant, in lockstep in one process, no ROS.
+"""
+Batch mode: a mission through runner, sequencer, shift law and plant, no ROS.
+
+The mission runner, the pivot sequencer, the shift control law and the plant step in lockstep
+in one process.
 
 The same cores as the node graph: :func:`scvt_core.planning.plan_mission` (wheel-speed
 profile), :class:`scvt_core.planning.MissionRunner` (the variator reference re-planned on
 the MEASURED motor speed, the wheel rotation fed back on the plan, the switch handshake;
-:class:`~scvt_core.planning.RunnerConfig` as deployed), :class:`scvt_core.sequencer.
-PivotSequencer` (the runner's switch requests go to it, its direction to the plant's pivot
-switch, its state and its results back to the runner),
+:class:`~scvt_core.planning.RunnerConfig` as deployed),
+:class:`scvt_core.sequencer.PivotSequencer` (the runner's switch requests go to it, its
+direction to the plant's pivot switch, its state and its results back to the runner),
 :class:`scvt_core.control.ShiftLoop` (the shift controller's step: eqs. 23-28, case A, its
-supervisor and delay compensation) with the plant's contact
-forces, and :class:`scvt_core.plant.Plant` (RK4, 1 ms). The runner and the sequencer step
+supervisor and delay compensation) with the plant's contact forces, and
+:class:`scvt_core.plant.Plant` (RK4, 1 ms). The runner and the sequencer step
 at ``reference_rate``, the law at ``control_rate`` (its force held in between, the
 reference moved along its derivatives); a command computed from the state at t is applied
 from t + ``command_delay``. Energy: :func:`scvt_core.energy.integrate_energy` of the
@@ -21,13 +24,13 @@ plant's armature voltage and current; the differential-drive baseline
 from __future__ import annotations
 
 import argparse
+from collections import deque
+from dataclasses import dataclass, field
 import json
 import math
 import os
 import sys
 import time as _time
-from collections import deque
-from dataclasses import dataclass, field
 from typing import Callable, Optional
 
 import numpy as np
@@ -37,12 +40,12 @@ from scvt_core.control.loop import REFERENCE_REGULATE, REFERENCE_TRACK
 from scvt_core.diffdrive import DiffDriveBaseline
 from scvt_core.energy import flywheel_recharge, integrate_energy
 from scvt_core.interfaces import CONTROL_RATE, REFERENCE_RATE
-from scvt_core.params import MostsParams, ParameterError, load_parameters
-from scvt_core.planning import (Fault, MissionError, MissionResult, MissionRunner,
-                                MotorSpeedPredictor, RunnerConfig, RunnerOutput,
-                                default_missions_dir, plan_mission)
+from scvt_core.params import load_parameters, MostsParams, ParameterError
+from scvt_core.planning import (default_missions_dir, Fault, MissionError, MissionResult,
+                                MissionRunner, MotorSpeedPredictor, plan_mission, RunnerConfig,
+                                RunnerOutput)
 from scvt_core.plant import (FORCE_MODELS, MODE_FORCE, MODE_HOLD, PIVOT_DRIVE, PIVOT_MOVING,
-                              PIVOT_PIVOT, Plant, PlantOptions)
+                             PIVOT_PIVOT, Plant, PlantOptions)
 from scvt_core.sequencer import PivotSequencer, SequencerConfig, SwitchFeedback
 
 __all__ = ['BatchResult', 'run_mission', 'main', 'PAPER_FIGURES']
@@ -110,8 +113,11 @@ class BatchResult:
 
     @property
     def energy_counted_back(self) -> float:
-        """MOSTS's energy counted back to its starting motor speed (raw + the flywheel's
-        recharge) [J]: the figure Table 3's simulation gives."""
+        """
+        Return the energy of MOSTS counted back to its starting motor speed [J].
+
+        Raw + the flywheel's recharge: the figure Table 3's simulation gives.
+        """
         return self.energy + self.flywheel_recharge
 
     def as_dict(self) -> dict:
@@ -124,7 +130,7 @@ class BatchResult:
 
 
 def default_mission() -> str:
-    """The paper's mission (config/missions/paper.yaml), the batch's default."""
+    """Return the paper's mission (config/missions/paper.yaml), the batch's default."""
     return os.path.join(default_missions_dir(), 'paper.yaml')
 
 
@@ -160,7 +166,8 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
                 on_step: Callable[[Plant], None] | None = None,
                 on_output: Callable[[float, RunnerOutput], None] | None = None,
                 force_source: str = 'state') -> BatchResult:
-    """Run a mission (path, YAML text or Mission) through runner + sequencer + law + plant.
+    """
+    Run a mission (path, YAML text or Mission) through runner + sequencer + law + plant.
 
     ``reference_rate`` [Hz] (default the variator planner's, interfaces.REFERENCE_RATE;
     None: every plant step): the runner and the sequencer step, with the plant's state of
@@ -321,8 +328,8 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
     tt = np.add.accumulate(np.concatenate(([t0], np.full(n_plan, dt))))
     ws_ref = plan.wheel_arrays(tt)[0]
     wl = np.where(plan.pivot_mask(tt), -ws_ref, ws_ref)
-    dd_kw = dict(friction=options.losses and options.bearing_friction,
-                 load_model=options.load_model)
+    dd_kw = {'friction': options.losses and options.bearing_friction,
+             'load_model': options.load_model}
     dd = DiffDriveBaseline(params, vehicle_inertia=diffdrive_vehicle_inertia,
                            **dd_kw).simulate(tt, wl, ws_ref)
     dd_other = DiffDriveBaseline(params, vehicle_inertia=not diffdrive_vehicle_inertia,
@@ -373,16 +380,21 @@ def format_result(r: BatchResult) -> str:
         f'({r.switch_attempts} switch requests)',
         f'  MOSTS energy          {r.energy_counted_back:9.2f} J   counted back to the start '
         f'speed (paper sim {pf["mosts_sim"]} J, experiment {pf["mosts_experiment"]} J)',
-        f'    raw integral |e i|  {r.energy:9.2f} J   + flywheel recharge {r.flywheel_recharge:.2f} J',
+        f'    raw integral |e i|  {r.energy:9.2f} J   '
+        f'+ flywheel recharge {r.flywheel_recharge:.2f} J',
         f'  differential drive    {r.diffdrive_energy:9.2f} J   (paper {pf["diffdrive_sim"]} J; '
         f'{"with" if r.diffdrive_vehicle_inertia else "without"} vehicle inertia; '
-        f'{"without" if r.diffdrive_vehicle_inertia else "with"} it: {r.diffdrive_energy_other:.2f} J, '
+        f'{"without" if r.diffdrive_vehicle_inertia else "with"} it: '
+        f'{r.diffdrive_energy_other:.2f} J, '
         f'peak {r.diffdrive_peak_current_other:.1f} A)',
-        f'  ratio MOSTS/diff      {r.ratio:9.3f}     (paper {pf["mosts_sim"] / pf["diffdrive_sim"]:.3f})',
+        f'  ratio MOSTS/diff      {r.ratio:9.3f}     '
+        f'(paper {pf["mosts_sim"] / pf["diffdrive_sim"]:.3f})',
         f'  motor speed           {r.motor_speed_min_rpm:.0f} .. {r.motor_speed_max_rpm:.0f} rpm '
         '(paper 6500..7000)',
-        f'  current peak          MOSTS {r.peak_current:.2f} A (start {r.start_current_peak:.2f} A), '
-        f'diff drive {r.diffdrive_peak_current:.2f} A (start {r.diffdrive_start_current_peak:.2f} A)',
+        f'  current peak          MOSTS {r.peak_current:.2f} A '
+        f'(start {r.start_current_peak:.2f} A), '
+        f'diff drive {r.diffdrive_peak_current:.2f} A '
+        f'(start {r.diffdrive_start_current_peak:.2f} A)',
         f'  variator angle        {r.variator_angle_range_deg[0]:.2f} .. '
         f'{r.variator_angle_range_deg[1]:.2f} deg, max tracking error '
         f'{math.degrees(r.max_tracking_error):.3f} deg, slip steps {r.slip_steps}',
@@ -400,12 +412,15 @@ def format_result(r: BatchResult) -> str:
 
 def main(argv=None) -> int:
     """0: the mission succeeded; 1: it did not (fault and message printed); 2: bad input."""
-    ap = argparse.ArgumentParser(prog='batch_mission', description=__doc__.split('\n')[0])
-    ap.add_argument('--mission', default=None, help='mission YAML (default config/missions/paper.yaml)')
+    ap = argparse.ArgumentParser(prog='batch_mission',
+                                 description=__doc__.strip().split('\n')[0])
+    ap.add_argument('--mission', default=None,
+                    help='mission YAML (default config/missions/paper.yaml)')
     ap.add_argument('--params', default=None, help='parameter file (default config/mosts.yaml)')
     ap.add_argument('--losses', action='store_true', help='spin loss + bearing friction on')
     ap.add_argument('--no-spin-loss', action='store_true', help='with --losses: no spin loss')
-    ap.add_argument('--no-friction', action='store_true', help='with --losses: no bearing friction')
+    ap.add_argument('--no-friction', action='store_true',
+                    help='with --losses: no bearing friction')
     ap.add_argument('--no-slip', action='store_true', help='no traction limit')
     ap.add_argument('--force-model', choices=FORCE_MODELS, default=PlantOptions.force_model,
                     help='F_i, F_o of eq. 3 in the plant (see scvt_core.plant)')

@@ -1,4 +1,5 @@
-"""The simulated plant on a wall clock: which steps are due, and when a command applies.
+"""
+The simulated plant on a wall clock: which steps are due, and when a command applies.
 
 Pure Python (no rclpy). The plant node integrates, at each timer tick, the simulated
 time that is due at ``real_time_factor``; a command that arrived between two ticks
@@ -17,8 +18,8 @@ controller on a busy machine is then the controller's, not the host's.
 """
 from __future__ import annotations
 
-import math
 from collections import deque
+import math
 from typing import Callable
 
 __all__ = ['RealTimeStepper']
@@ -49,24 +50,31 @@ class RealTimeStepper:
         self._sim_ref, self._wall_ref = float(sim_time), float(wall_time)
 
     def sim_time_at(self, wall_time: float) -> float:
-        """The simulated time due at ``wall_time``."""
+        """Return the simulated time due at ``wall_time``."""
         return self._sim_ref + (wall_time - self._wall_ref) * self.real_time_factor
 
     def wall_time_at(self, sim_time: float) -> float:
         return self._wall_ref + (sim_time - self._sim_ref) / self.real_time_factor
 
     def command(self, wall_time: float, apply: Callable[[], None]) -> None:
-        """A command that arrived at ``wall_time``: ``apply()`` runs before the first step
-        that starts at or after its simulated arrival time."""
+        """
+        Queue a command that arrived at ``wall_time``.
+
+        ``apply()`` runs before the first step that starts at or after its simulated arrival
+        time.
+        """
         self._pending.append((float(wall_time), apply))
 
     def advance(self, t: float, step: float, wall_now: float,
                 do_step: Callable[[], float], limit: float | None = None) -> int:
-        """Integrate from simulated time ``t`` up to what is due at ``wall_now`` with
-        ``do_step()`` (one step of ``step`` s; returns the new simulated time), applying
-        each waiting command before the first step that starts at or after its arrival,
-        and not past the simulated time ``limit`` (None: no limit). Returns the number of
-        steps taken."""
+        """
+        Integrate from simulated time ``t`` up to what is due at ``wall_now``.
+
+        Each step is ``do_step()`` (one step of ``step`` s; returns the new simulated time),
+        each waiting command is applied before the first step that starts at or after its
+        arrival, and the integration goes not past the simulated time ``limit`` (None: no
+        limit). Return the number of steps taken.
+        """
         n = int((self.sim_time_at(wall_now) - t) / step + 1e-9)
         if n > self.max_steps:
             self.lagged_steps += n - self.max_steps

@@ -2,9 +2,8 @@
 import json
 import math
 
-import pytest
-
 from mosts_sim import batch
+import pytest
 from scvt_core.interfaces import REFERENCE_RATE
 from scvt_core.params import load_parameters
 from scvt_core.planning import Fault, MissionResult
@@ -18,9 +17,13 @@ def ideal():
 
 
 def test_paper_mission_ideal(ideal):
-    """Table 3's simulation: MOSTS 727.86 J and the differential drive 1389.61 J (ratio
-    0.524), each within 5 %, MOSTS counted back to its starting motor speed; the motor
-    within 6500-7000 rpm; the pose closed within 1 % of the 20 m and 1 deg."""
+    """
+    Check Table 3's simulation: MOSTS and the differential drive within 5 % of the paper.
+
+    MOSTS 727.86 J and the differential drive 1389.61 J (ratio 0.524), each within 5 %, MOSTS
+    counted back to its starting motor speed; the motor within 6500-7000 rpm; the pose closed
+    within 1 % of the 20 m and 1 deg.
+    """
     r = ideal
     print(batch.format_result(r))
     assert 6500 <= r.motor_speed_min_rpm and r.motor_speed_max_rpm <= 7000
@@ -43,9 +46,12 @@ def test_paper_mission_ideal(ideal):
 
 
 def test_losses_on_is_the_measured_run(ideal):
-    """With the calibrated spin loss the mission draws what the paper measured on the
-    robot, 1294.92 J, within 10 % (raw and counted back), the spin loss most of the
-    excess over the ideal run."""
+    """
+    With the calibrated spin loss the mission draws what the paper measured on the robot.
+
+    1294.92 J, within 10 % (raw and counted back), the spin loss most of the excess over the
+    ideal run.
+    """
     r = batch.run_mission(None, load_parameters(), losses=True)
     print(batch.format_result(r))
     assert r.result == MissionResult.SUCCEEDED, r.message
@@ -66,10 +72,12 @@ def test_bearing_friction_is_a_term_of_its_own():
 
 def test_cli_json_and_errors(capsys, tmp_path):
     short = tmp_path / 'short.yaml'
-    short.write_text('name: short\nsegments:\n  - type: straight\n    distance: 1.0\n    time: 2.0\n')
+    short.write_text('name: short\nsegments:\n'
+                     '  - type: straight\n    distance: 1.0\n    time: 2.0\n')
     assert batch.main(['--mission', str(short), '--json']) == 0
     d = json.loads(capsys.readouterr().out)
-    assert d['mission'] == 'short' and d['energy'] > 0 and d['distance'] == pytest.approx(1.0, abs=0.05)
+    assert d['mission'] == 'short' and d['energy'] > 0
+    assert d['distance'] == pytest.approx(1.0, abs=0.05)
     bad = tmp_path / 'bad.yaml'
     bad.write_text('name: bad\nsegments:\n  - type: straight\n    distance: -1\n')
     assert batch.main(['--mission', str(bad)]) == 2
@@ -77,9 +85,12 @@ def test_cli_json_and_errors(capsys, tmp_path):
 
 
 def test_batch_reference_at_the_planner_rate_matches_every_step():
-    """The batch mode re-plans the reference at the planner node's rate (100 Hz) and
-    moves it along its derivatives in between; the mission comes out as with a re-plan at
-    every 1 ms plant step."""
+    """
+    Re-planning the reference at 100 Hz gives the mission of a re-plan at every plant step.
+
+    The batch mode re-plans the reference at the planner node's rate (100 Hz) and moves it along
+    its derivatives in between; the mission comes out as with a re-plan at every 1 ms plant step.
+    """
     a, b = batch.run_mission(reference_rate=None), batch.run_mission()
     assert b.reference_rate == REFERENCE_RATE and a.reference_rate is None
     assert b.energy_counted_back == pytest.approx(a.energy_counted_back, rel=1e-3)
@@ -88,9 +99,13 @@ def test_batch_reference_at_the_planner_rate_matches_every_step():
 
 
 def test_the_paper_force_model_closes_the_pose_too():
-    """With the paper's F_i, F_o the variator lags its reference (the vehicle's inertia
-    a disturbance to the law): each run ends short and is closed in the switch period
-    after it, so the mission is late but ends on the planned pose."""
+    """
+    With the paper's F_i, F_o the mission is late but ends on the planned pose.
+
+    The variator lags its reference (the vehicle's inertia a disturbance to the law): each run
+    ends short and is closed in the switch period after it, so the mission is late but ends on
+    the planned pose.
+    """
     r = batch.run_mission(options=PlantOptions(force_model='paper'))
     print(batch.format_result(r))
     assert r.result == MissionResult.SUCCEEDED, r.message
@@ -101,9 +116,13 @@ def test_the_paper_force_model_closes_the_pose_too():
 
 @pytest.mark.parametrize('losses', [False, True])
 def test_estimated_forces_close_the_mission_as_the_plants_do(ideal, losses):
-    """The hardware path: the law on forces estimated from current and speeds (no force
-    sensor) on the paper force model's saddle completes the mission as with the plant's
-    own forces: the pose within 1 % of 20 m and 1 deg, the energy within 2 %."""
+    """
+    The law on estimated forces (the hardware path) completes the mission as on the plant's own.
+
+    The law on forces estimated from current and speeds (no force sensor) on the paper force
+    model's saddle completes the mission as with the plant's own forces: the pose within 1 % of
+    20 m and 1 deg, the energy within 2 %.
+    """
     ref = ideal if not losses else batch.run_mission(losses=True)
     r = batch.run_mission(losses=losses, force_source='estimate')
     print(batch.format_result(r))
@@ -114,8 +133,12 @@ def test_estimated_forces_close_the_mission_as_the_plants_do(ideal, losses):
 
 
 def test_rates_and_command_delay():
-    """The law at 1 kHz or with a 4 ms command delay: the same mission, a little more
-    tracking error with the delay; rates that are not whole plant steps are refused."""
+    """
+    The law at 1 kHz or with a 4 ms command delay runs the same mission; bad rates are refused.
+
+    The same mission, a little more tracking error with the delay; rates that are not whole
+    plant steps are refused.
+    """
     base = batch.run_mission(control_rate=1000.0)
     late = batch.run_mission(control_rate=1000.0, command_delay=0.004)
     assert base.control_rate == 1000.0 and late.command_delay == 0.004
@@ -132,8 +155,12 @@ def test_rates_and_command_delay():
 
 
 def test_a_switch_fault_of_the_sequencer_fails_the_mission():
-    """The sequencer's own bound on the swing (0.5 s, shorter than the 2 s swing) faults
-    the first switch: the runner fails the mission with its detail, at once."""
+    """
+    A switch fault of the sequencer fails the mission at once, with its detail.
+
+    The sequencer's own bound on the swing (0.5 s, shorter than the 2 s swing) faults the first
+    switch: the runner fails the mission with its detail, at once.
+    """
     r = batch.run_mission(sequencer_config=SequencerConfig(switch_timeout=0.5))
     assert r.result == MissionResult.FAILED and r.fault == Fault.SWITCH_FAULT
     assert 'no end stop within 0.5 s' in r.message

@@ -1,13 +1,16 @@
-"""The paper mission with least-energy profiles in batch mode, losses on: it completes
-within the sine plan's pose tolerances and uses no more energy than the sine plan."""
+"""
+The paper mission with least-energy profiles in batch mode, losses on.
+
+It completes within the sine plan's pose tolerances and uses no more energy than the sine
+plan.
+"""
 import math
 import os
 
-import pytest
-
 from mosts_sim import batch
+import pytest
 from scvt_core.params import load_parameters
-from scvt_core.planning import MissionResult, SplineProfile, default_missions_dir, plan_mission
+from scvt_core.planning import default_missions_dir, MissionResult, plan_mission, SplineProfile
 from scvt_core.plant import PlantOptions
 
 MISSIONS = default_missions_dir()

@@ -1,15 +1,13 @@
-"""MCU emulator core with a fake clock: hello, watchdog bounds, acks, faults; its
-settings file."""
+"""MCU emulator core with a fake clock: hello, watchdog bounds, acks, faults; its settings file."""
 import math
 import os
-
-import pytest
 
 from mosts_driver import protocol as P
 from mosts_driver.codec import FrameDecoder, FrameEncoder
 from mosts_driver.conversion import Calibration
 from mosts_sim.mcu.cli import DEFAULTS, load_calibration, load_settings
-from mosts_sim.mcu.emulator import EmulatorOptions, KinematicPlant, McuEmulator, make_plant
+from mosts_sim.mcu.emulator import EmulatorOptions, KinematicPlant, make_plant, McuEmulator
+import pytest
 
 CONFIG = os.path.normpath(os.path.join(os.path.dirname(os.path.realpath(__file__)), '..', '..',
                                        '..', 'config'))
@@ -125,8 +123,11 @@ def test_stall_and_reset():
 
 
 def test_a_descheduled_emulator_skips_time_beyond_max_catch_up():
-    """After a 100 ms gap the emulator runs at most max_catch_up plant steps (frames);
-    the rest of the gap is skipped, not run open loop, and is counted."""
+    """
+    After a 100 ms gap the emulator runs at most max_catch_up plant steps (frames).
+
+    The rest of the gap is skipped, not run open loop, and is counted.
+    """
     e = _emu(max_catch_up=3)
     e.tick(0.0)
     frames = _frames(e.tick(0.010))               # 10 ms late: only 3 steps

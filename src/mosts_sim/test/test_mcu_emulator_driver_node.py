@@ -1,4 +1,5 @@
-"""Process level: mosts_driver/driver (lifecycle node) against mcu_emulator over a pty.
+"""
+Process level: mosts_driver/driver (lifecycle node) against mcu_emulator over a pty.
 
 Generous timing margins only (shared machine); exact bounds are tested in the pure cores.
 The driver waits for its robot: a missing port, a port that appears later, a silent MCU
@@ -15,31 +16,28 @@ import statistics
 import tempfile
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from mosts_driver.nodes.driver import MostsDriver
+from mosts_sim.mcu import control_request
+from mosts_testing import call_service, free_domain_id, NodeProcess
+from nav_msgs.msg import Odometry
 import pytest
-
-from mosts_testing import NodeProcess, call_service, free_domain_id
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+import rclpy
+from rclpy.parameter import Parameter as RosParameter
+from rclpy.qos import qos_profile_sensor_data
+from scvt_core import interfaces
+from scvt_core.params import load_parameters
+from scvt_msgs.msg import (MotorState, PivotSwitchCommand, PivotSwitchState, ScvtState,
+                           ShiftCommand)
+from scvt_ros.spin import make_executor
+from sensor_msgs.msg import JointState
 
 DOMAIN = free_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
-
-import rclpy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from lifecycle_msgs.msg import State, Transition  # noqa: E402
-from lifecycle_msgs.srv import ChangeState, GetState  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data  # noqa: E402
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
-from rcl_interfaces.srv import SetParameters  # noqa: E402
-from scvt_msgs.msg import (MotorState, PivotSwitchCommand, PivotSwitchState, ScvtState,  # noqa: E402
-                           ShiftCommand)
-from sensor_msgs.msg import JointState  # noqa: E402
-
-from mosts_driver.nodes.driver import MostsDriver  # noqa: E402
-from mosts_sim.mcu import control_request  # noqa: E402
-from scvt_core.params import load_parameters  # noqa: E402
-from scvt_ros.spin import make_executor  # noqa: E402
-from scvt_core import interfaces  # noqa: E402
-from rclpy.parameter import Parameter as RosParameter  # noqa: E402
 
 
 @pytest.fixture(scope='module')
@@ -52,6 +50,7 @@ def ros():
 
 
 class Probe:
+
     def __init__(self, node):
         self.node = node
         self.msgs = {'scvt': [], 'motor': [], 'joints': [], 'odom': [], 'diag': []}
@@ -96,9 +95,13 @@ class Probe:
              Transition.TRANSITION_CLEANUP: State.PRIMARY_STATE_UNCONFIGURED}
 
     def transition(self, tid, timeout=20.0):
-        """ChangeState's success. Not idempotent, so not simply sent again: when no
-        response came within 4 s the node's state says whether the first request was
-        taken (the target state reached: success) before it is sent once more."""
+        """
+        Return whether ChangeState succeeded, asking the node's state before a second request.
+
+        Not idempotent, so not simply sent again: when no response came within 4 s the node's state
+        says whether the first request was taken (the target state reached: success) before it is
+        sent once more.
+        """
         assert self.change.wait_for_service(timeout)
         deadline = time.monotonic() + timeout
         fut = None
@@ -325,8 +328,12 @@ def test_configure_fails_with_reasons_and_the_process_stays_up(ros, tmp):
 
 
 def test_autostart_waits_for_a_missing_port_then_telemetry_flows(ros, tmp):
-    """The driver starts before its robot: it stays up, says what it waits for and when
-    it tries again, and publishes once the MCU (started 3 s later) is there."""
+    """
+    The driver starts before its robot, waits for it and publishes once the MCU is there.
+
+    It stays up, says what it waits for and when it tries again, and publishes once the MCU
+    (started 3 s later) is there.
+    """
     probe = Probe(ros)
     port = os.path.join(tmp, 'mcu')
     drv = _driver(tmp, port, 'autostart:=true')
@@ -352,8 +359,12 @@ def test_autostart_waits_for_a_missing_port_then_telemetry_flows(ros, tmp):
 
 
 def test_a_silent_mcu_is_waited_for_and_sigterm_still_ends_the_driver(ros, tmp):
-    """A port whose MCU never says hello: configured, WARN "waiting for the MCU hello on
-    <port>", ERROR after hello_timeout, nothing published, and a clean exit on SIGTERM."""
+    """
+    A port whose MCU never says hello: the driver waits, and SIGTERM still ends it cleanly.
+
+    Configured, WARN "waiting for the MCU hello on <port>", ERROR after hello_timeout, nothing
+    published, and a clean exit on SIGTERM.
+    """
     emu, port, ctl = _emulator(tmp, '--boot-delay', '60')
     probe = Probe(ros)
     drv = _driver(tmp, port, 'autostart:=true', 'hello_timeout:=8.0')
@@ -385,10 +396,13 @@ BLOCKED_GAP = 0.25
 
 
 def test_end_stop_of_a_swing_reaches_pivot_switch_state(ros, tmp):
-    """A whole swing of the emulated pivot switch (plant model) through the driver node:
-    the end stop (the plant holds its flag 0.1 s) must be published even when the slow
-    topics are decimated far below that (slow_rate 5 Hz = one sample per 0.2 s), and the
-    switch's state changes at once, without a message per telemetry frame."""
+    """
+    A whole swing of the emulated pivot switch (plant model) through the driver node.
+
+    The end stop (the plant holds its flag 0.1 s) must be published even when the slow topics
+    are decimated far below that (slow_rate 5 Hz = one sample per 0.2 s), and the switch's state
+    changes at once, without a message per telemetry frame.
+    """
     emu, port, ctl = _emulator(tmp)
     drv = _driver(tmp, port, 'slow_rate:=5.0')
     probe = Probe(ros)
@@ -441,12 +455,15 @@ def _pct(sorted_values, q):
 
 
 def test_timer_in_driver_executor_keeps_firing_while_emulator_stalls_or_unplugs(ros, tmp):
-    """Driver node in-process on the executor its main uses, plus a 50 Hz timer on it:
-    normal -> emulator stalled (stale, ERROR) -> unplugged (reconnect with backoff) ->
-    normal again. The driver's port I/O runs in a timer of the same executor, so the
-    timer never waits for the port (max gap << 1 s stall), fires about 50 times a second
-    throughout, and the driver reports stale / disconnected and recovers (fresh
-    telemetry, reconnects + 1)."""
+    """
+    A 50 Hz timer on the driver node's executor keeps firing while the emulator stalls or unplugs.
+
+    Driver node in-process on the executor its main uses, plus a 50 Hz timer on it: normal ->
+    emulator stalled (stale, ERROR) -> unplugged (reconnect with backoff) -> normal again. The
+    driver's port I/O runs in a timer of the same executor, so the timer never waits for the
+    port (max gap << 1 s stall), fires about 50 times a second throughout, and the driver
+    reports stale / disconnected and recovers (fresh telemetry, reconnects + 1).
+    """
     emu, port, ctl = _emulator(tmp)
     node = MostsDriver(parameter_overrides=[
         RosParameter('port', RosParameter.Type.STRING, port),

@@ -1,5 +1,7 @@
-"""The driver's link (engine + pump + transport) against the MCU emulator over a real pty,
-both pumped in the test's own loop (no threads).
+"""
+The driver's link (engine + pump + transport) against the MCU emulator over a real pty.
+
+Both are pumped in the test's own loop (no threads).
 
 Fault counters must match the injected faults exactly; late boot, version mismatch,
 wrong port, the missing hello, the safe command and its ACKs, stall, unplug/replug, the
@@ -13,16 +15,15 @@ import tempfile
 import threading
 import time
 
-import pytest
-
 from mosts_driver import protocol as P
 from mosts_driver.codec import FrameEncoder
 from mosts_driver.conversion import Calibration, TelemetryConverter
 from mosts_driver.engine import LinkConfig, LinkEngine
 from mosts_driver.link import LinkState
 from mosts_driver.pump import LinkPump
-from mosts_driver.transport import SerialTransport, TransportError, open_error_reason
+from mosts_driver.transport import open_error_reason, SerialTransport, TransportError
 from mosts_sim.mcu import EmulatorOptions, EmulatorRunner, KinematicPlant, McuEmulator, PtyPort
+import pytest
 from scvt_core.params import load_parameters
 
 RATE = 250.0   # Hz: lean on the shared machine; the protocol does 1 kHz
@@ -44,7 +45,7 @@ class Rig:
         self.cal = Calibration()
         self.emu = McuEmulator(plant or KinematicPlant(), self.cal, EmulatorOptions(**opt))
         self.runner = EmulatorRunner(self.emu, path).open()
-        kw = dict(path=path, min_stale_timeout=0.1, hello_timeout=5.0)
+        kw = {'path': path, 'min_stale_timeout': 0.1, 'hello_timeout': 5.0}
         kw.update(link_kw or {})
         self.engine = LinkEngine(LinkConfig(**kw), TelemetryConverter(self.cal, PARAMS))
         self.link = LinkPump(self.engine, SerialTransport(path))
@@ -206,8 +207,11 @@ def test_deactivate_sends_the_safe_command_and_reports_a_missing_ack(rig_factory
 
 
 def test_unsafe_commands_are_hold_on_the_wire(rig_factory):
-    """NaN, infinite or beyond scvt.shifting_force_max: the MCU gets HOLD (a FORCE it
-    would reject, or a too large one it would take, never leaves the host)."""
+    """
+    NaN, infinite or beyond scvt.shifting_force_max: the MCU gets HOLD.
+
+    A FORCE it would reject, or a too large one it would take, never leaves the host.
+    """
     rig = rig_factory(link_kw={'shifting_force_max': 5.0})
     assert rig.connect() is None
     rig.link.activate(time.monotonic())
@@ -309,9 +313,12 @@ def test_hundred_unplug_cycles_at_the_transport_level(tmpdir_path):
 
 
 def test_a_slow_but_complete_write_is_not_an_error(tmpdir_path):
-    """A write that went out whole is no error, however long the writer waited for the
-    CPU or the GIL; bytes the device does not take stay queued, in order, and only a
-    queue that makes no progress is an 'io' error (the caller reconnects)."""
+    """
+    A write that went out whole is no error, however long the writer waited for the CPU or GIL.
+
+    Bytes the device does not take stay queued, in order, and only a queue that makes no
+    progress is an 'io' error (the caller reconnects).
+    """
     path = os.path.join(tmpdir_path, 'tty')
     port = PtyPort(path)
     port.open()
@@ -368,9 +375,12 @@ def test_encoder_crossing_int32_max_has_no_discontinuity(rig_factory):
 
 
 def test_the_pump_never_waits_for_a_stalled_or_unplugged_mcu(rig_factory):
-    """Each service() call returns at once while the MCU is silent or gone (a wait for
-    the port would last the 0.5 s stall or a reconnect delay), and the link goes
-    stale, disconnected and back."""
+    """
+    Each service() call returns at once while the MCU is silent or gone.
+
+    A wait for the port would last the 0.5 s stall or a reconnect delay; the link goes stale,
+    disconnected and back.
+    """
     rig = rig_factory()
     assert rig.connect() is None
     assert rig.wait(lambda: len(rig.samples) > 10)
@@ -407,10 +417,14 @@ def test_mcu_reset_with_late_hello_recovers_and_continues(rig_factory):
 
 
 def test_a_repeated_hello_is_not_counted_as_a_lost_frame(rig_factory):
-    """The MCU answers every HELLO_REQUEST with a HELLO, which takes a sequence number.
-    A request sent while the link was stale can be answered after telemetry is back (a
-    race a loaded machine widens); the repeated hello of the same boot must advance the
-    receive sequence like any frame."""
+    """
+    A repeated HELLO of the same boot advances the receive sequence like any frame.
+
+    The MCU answers every HELLO_REQUEST with a HELLO, which takes a sequence number. A request
+    sent while the link was stale can be answered after telemetry is back (a race a loaded
+    machine widens); the repeated hello of the same boot must advance the receive sequence like
+    any frame.
+    """
     rig = rig_factory()
     assert rig.connect() is None
     assert rig.wait(lambda: len(rig.samples) > 10)

@@ -1,6 +1,9 @@
-"""plant node in its own process: the hardware-interface topics, services, the command
-watchdog, run-time parameters, /clock, the open-loop instability of the paper force
-model, and regulation with the shift_controller node in another process.
+"""
+The plant node in its own process: topics, services, watchdog, parameters, /clock, regulation.
+
+The hardware-interface topics, services, the command watchdog, run-time parameters, /clock,
+the open-loop instability of the paper force model, and regulation with the
+shift_controller node in another process.
 
 Values and counts are asserted, no wall-clock timing (shared 2-core machine).
 """
@@ -8,27 +11,26 @@ import math
 import os
 import signal
 
-import pytest
-
 import mosts_testing as testing
+import pytest
 
 DOMAIN = testing.free_domain_id()
 
 rclpy = pytest.importorskip('rclpy')
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from nav_msgs.msg import Odometry  # noqa: E402
-from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
-from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-from std_srvs.srv import SetBool, Trigger  # noqa: E402
-
-from mosts_testing.ros_helpers import (PROCESS_STARTUP, Probe, current, stamp_of,  # noqa: E402
+# the imports that need rclpy follow the skip, so their order starts again here (I100)
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402, I100
+from mosts_testing.ros_helpers import (current, Probe, PROCESS_STARTUP, stamp_of,  # noqa: E402
                                        stop_cleanly)
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
 from scvt_core import interfaces  # noqa: E402
 from scvt_core.params import load_parameters  # noqa: E402
 from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand,  # noqa: E402
                            ShiftReference)
 from scvt_msgs.srv import SetPlantState  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 ROOT = testing.workspace_root()
 MOSTS_YAML = os.path.join(ROOT, 'config', 'mosts.yaml')
@@ -39,8 +41,12 @@ SCVT = load_parameters().scvt
 
 
 class PlantProbe(Probe):
-    """Records the plant's topics (the newest message and a count of each); publishes
-    shift commands and references; the plant's service clients."""
+    """
+    Probe of the plant node: its topics, the commands it gets, its service clients.
+
+    Records the plant's topics (the newest message and a count of each); publishes shift
+    commands and references; holds the plant's service clients.
+    """
 
     def __init__(self):
         super().__init__('plant_probe')
@@ -103,12 +109,12 @@ class PlantProbe(Probe):
         return self.last['scvt'].variator_angle
 
     def counts_beyond(self, **least):
-        """A predicate: every topic's count passed the given number."""
+        """Return a predicate: every topic's count passed the given number."""
         start = dict(self.n)
         return lambda: all(self.n[k] > start[k] + v for k, v in least.items())
 
     def clock(self):
-        """The newest /clock [s]."""
+        """Return the newest /clock [s]."""
         c = self.last['clock'].clock
         return c.sec + c.nanosec * 1e-9
 
@@ -116,7 +122,7 @@ class PlantProbe(Probe):
         """plant/set_state to ``theta`` at rest, the motor at its current speed."""
         speed = self.last['scvt'].input_speed
         return self.call(self.set_state, SetPlantState.Request(variator_angle=theta,
-                                                                input_speed=speed))
+                                                               input_speed=speed))
 
 
 @pytest.fixture(scope='module')
@@ -130,8 +136,11 @@ def probe():
 
 @pytest.fixture
 def fresh(probe):
-    """The probe with nothing of an earlier test: no command or reference sent, no
-    messages kept."""
+    """
+    Return the probe with nothing of an earlier test.
+
+    No command or reference sent, no messages kept.
+    """
     probe.command = probe.reference = None
     probe.since = probe.node.get_clock().now().nanoseconds * 1e-9
     probe.last.clear()
@@ -186,15 +195,15 @@ def test_topics_services_watchdog_and_clock(fresh):
                                                              interfaces.BASE_FRAME)
         # set_state refuses bad values with a reason, takes good ones
         r = probe.call(probe.set_state, SetPlantState.Request(variator_angle=3.0,
-                                                               input_speed=700.0))
+                                                              input_speed=700.0))
         assert not r.success and 'variator_angle' in r.message
         r = probe.call(probe.set_state, SetPlantState.Request(variator_angle=0.1,
-                                                               input_speed=math.nan))
+                                                              input_speed=math.nan))
         assert not r.success and 'motor_speed' in r.message
         # at neutral the wheels stand still: the pose stays where it was set
-        pose = dict(x=1.0, y=2.0, yaw=0.5)
+        pose = {'x': 1.0, 'y': 2.0, 'yaw': 0.5}
         r = probe.call(probe.set_state, SetPlantState.Request(variator_angle=0.0,
-                                                               input_speed=700.0, **pose))
+                                                              input_speed=700.0, **pose))
         assert r.success, r.message
 
         def at(x, y, yaw):
@@ -206,7 +215,7 @@ def test_topics_services_watchdog_and_clock(fresh):
 
         # a force command moves theta; without commands the watchdog locks it again
         r = probe.call(probe.set_state, SetPlantState.Request(variator_angle=0.1,
-                                                               input_speed=700.0, **pose))
+                                                              input_speed=700.0, **pose))
         assert r.success, r.message
         assert probe.wait(lambda: abs(probe.theta() - 0.1) < 1e-9, 10.0)
         probe.command = (ShiftCommand.MODE_FORCE, 0.3)
@@ -237,10 +246,13 @@ def test_topics_services_watchdog_and_clock(fresh):
 
 
 def test_open_loop_of_the_paper_force_model_is_unstable(fresh):
-    """force_model 'paper' (the default): the forces are the paper's given F_i, F_o, and
-    the open loop of eq. 3 is the saddle of eq. 14. At a small theta with the wheels
-    loaded, HOLD keeps the variator where it is, while FORCE with zero shifting force
-    lets theta run off to an end of its range."""
+    """
+    With force_model 'paper' (the default) the open loop of eq. 3 is unstable.
+
+    The forces are the paper's given F_i, F_o, and the open loop of eq. 3 is the saddle of
+    eq. 14. At a small theta with the wheels loaded, HOLD keeps the variator where it is, while
+    FORCE with zero shifting force lets theta run off to an end of its range.
+    """
     probe = fresh
     proc = plant_proc(name='plant_open_loop')
     try:
@@ -291,8 +303,11 @@ def test_parameters_refused_with_reasons_and_sigterm(fresh):
 
 
 def test_regulation_with_the_shift_controller_node(fresh):
-    """plant + shift_controller, two processes: the variator is regulated to 8 deg and
-    stays near it while the robot speeds up."""
+    """
+    Plant and shift_controller, two processes: the variator is regulated to 8 deg.
+
+    It stays near 8 deg while the robot speeds up.
+    """
     probe = fresh
     plant = plant_proc(name='plant_regulation')
     ctrl = testing.NodeProcess('scvt_control', 'shift_controller',

@@ -1,10 +1,10 @@
 """mosts_sim.realtime: steps due on the wall clock, commands applied at their arrival."""
-import pytest
-
 from mosts_sim.realtime import RealTimeStepper
+import pytest
 
 
 class Sim:
+
     def __init__(self):
         self.t = 0.0
         self.force = 0.0
@@ -48,9 +48,13 @@ def test_bad_factor_is_refused():
 
 
 def test_a_late_controller_makes_the_simulation_wait_then_it_runs_in_real_time():
-    """With a limit (the answered state's time + max_command_lag) the plant integrates no
-    further: the simulated time pauses there, and once the limit moves on it runs from
-    the wall time of the wait at the real-time rate, without a burst."""
+    """
+    A late controller makes the simulation wait; then it runs in real time, without a burst.
+
+    With a limit (the answered state's time + max_command_lag) the plant integrates no further:
+    the simulated time pauses there, and once the limit moves on it runs from the wall time of
+    the wait at the real-time rate, without a burst.
+    """
     sim = Sim()
     rt = RealTimeStepper(0.0, 0.0, max_steps=100)
     assert rt.advance(sim.t, 0.001, 0.004, sim.step, limit=0.008) == 4

@@ -1,26 +1,31 @@
-"""Fixtures shared by the MOSTS tests (a test-only package: production code never
-imports it). Node processes come from :mod:`mosts_bringup.process`, as the launcher
-starts them."""
+"""
+Fixtures shared by the MOSTS tests (a test-only package: production code never imports it).
+
+Node processes come from :mod:`mosts_bringup.process`, as the launcher starts them.
+"""
 from __future__ import annotations
 
 import os
 import time
 
-from mosts_bringup.process import (NodeProcess, dds_profile, executable_path,  # noqa: F401
-                                   free_domain_id, install_prefix, ros_env, stop_all,
-                                   wait_until, workspace_root)
+from mosts_bringup.process import (dds_profile, executable_path, free_domain_id,
+                                   install_prefix, NodeProcess, ros_env, stop_all, wait_until,
+                                   workspace_root)
 
 __all__ = ['NodeProcess', 'executable_path', 'ros_env', 'free_domain_id', 'wait_until',
-           'call_service', 'module_ros_domain_fixture', 'stop_all', 'workspace_root']
+           'call_service', 'module_ros_domain_fixture', 'stop_all', 'workspace_root',
+           'dds_profile', 'install_prefix']
 
 
 def module_ros_domain_fixture():
-    """The autouse, module-scoped pytest fixture that gives each test module its own
-    ROS_DOMAIN_ID (its attribute DOMAIN, from free_domain_id()) while it runs, restoring
-    the previous value after it. All modules are imported at collection time, so a module
-    that sets os.environ['ROS_DOMAIN_ID'] at import (or a fixture that sets it without
-    restoring it) would otherwise leave its domain in force for the rclpy contexts of
-    the modules after it. Used by the workspace's conftest.py and by each package's
+    """
+    Return an autouse, module-scoped pytest fixture: each test module its own ROS_DOMAIN_ID.
+
+    The domain is the module's attribute DOMAIN (from free_domain_id()), in force while the
+    module runs; the previous value is restored after it. All modules are imported at
+    collection time, so a module that sets os.environ['ROS_DOMAIN_ID'] at import (or a fixture
+    that sets it without restoring it) would otherwise leave its domain in force for the rclpy
+    contexts of the modules after it. Used by the workspace's conftest.py and by each package's
     test/conftest.py (so `colcon test`, which runs pytest in the package, gets it too).
     """
     import pytest  # the test-only dependency stays out of the nodes' imports
@@ -43,15 +48,18 @@ def module_ros_domain_fixture():
 
 
 def call_service(client, request, wait, timeout: float = 30.0, attempt: float = 4.0):
-    """The response of ``client`` (an rclpy Client) to ``request``, sent again when none
-    came within ``attempt`` s, until ``timeout`` s; for idempotent services only.
+    """
+    Return the response of ``client`` (an rclpy Client) to ``request``; idempotent services only.
+
+    The request is sent again when no response came within ``attempt`` s, until ``timeout`` s.
 
     ``wait(pred, seconds) -> bool`` waits until ``pred()`` (spinning the client's node if
     no executor thread does). A service's response can be lost on a loaded machine:
     ``wait_for_service`` is true once the server's request reader has matched, and the
     server (rmw_fastrtps) waits only 100 ms for the client's response reader to match
     before it drops the response. A CI run lost a lifecycle get_state response that way
-    (no answer in 10 s)."""
+    (no answer in 10 s).
+    """
     deadline = time.monotonic() + timeout
     assert client.wait_for_service(timeout_sec=timeout), \
         f'service {client.srv_name} not available in {timeout} s'

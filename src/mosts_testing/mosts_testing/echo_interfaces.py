@@ -1,4 +1,5 @@
-"""Test peer: republishes every scvt_msgs type it receives (separate process).
+"""
+Test peer: republishes every scvt_msgs type it receives (separate process).
 
 For each message type T (messages, and the Request/Response/Goal/Result/Feedback parts
 of services and actions) it subscribes `echo/in/T` and publishes what it got on
@@ -6,15 +7,12 @@ of services and actions) it subscribes `echo/in/T` and publishes what it got on
 with success and a message that echoes the request.
 """
 import importlib
-import os
-import sys
 
+from mosts_testing import interface_doc as gen
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
-
-from mosts_testing import interface_doc as gen
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 
 def all_types():
@@ -31,6 +29,7 @@ def all_types():
 
 
 class Echo(Node):
+
     def __init__(self):
         super().__init__('interface_echo')
         qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,

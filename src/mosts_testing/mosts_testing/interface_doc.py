@@ -1,6 +1,9 @@
 #!/usr/bin/env python3
-"""Regenerate the generated parts of docs/interfaces.md: the graph's tables from the
-contract (scvt_core.interfaces) and the field lists from src/scvt_msgs.
+"""
+Regenerate the generated parts of docs/interfaces.md: the graph's tables and the field lists.
+
+The graph's tables come from the contract (scvt_core.interfaces), the field lists from
+src/scvt_msgs.
 
     python -m mosts_testing.interface_doc          # rewrite the generated sections
     python -m mosts_testing.interface_doc --check  # exit 1 if the document is out of date
@@ -94,7 +97,7 @@ def _type(t: str) -> str:
 
 
 def render_graph() -> str:
-    """The topic, service and action tables of the contract (scvt_core.interfaces)."""
+    """Return the topic, service and action tables of the contract (scvt_core.interfaces)."""
     from scvt_core import interfaces as g
     lines = ['### Topics', '',
              '| topic | type | QoS | rate | publisher → subscribers | contents |',
@@ -107,7 +110,7 @@ def render_graph() -> str:
     lines += ['', f'The hardware interface publishes {hw_pub} and `/diagnostics`, and '
               f'subscribes {hw_sub}. Names owned by a node are private to it (`~/status` '
               'there). Not recorded: ' + ', '.join(f'`{t.name}`' for t in g.TOPICS
-                                                    if not t.recorded) + '.', '',
+                                                   if not t.recorded) + '.', '',
               '### Services', '', '| service | type | server | purpose |', '|---|---|---|---|']
     for s in g.SERVICES:
         lines.append(f'| `{s.name}` | {_type(s.type)} | {s.owner} | {s.purpose} |')
@@ -131,12 +134,12 @@ def splice(doc: str, generated: str, begin: str = BEGIN, end: str = END) -> str:
 
 
 def regenerate(doc: str) -> str:
-    """The document with both generated sections current."""
+    """Return the document with both generated sections current."""
     return splice(splice(doc, render()), render_graph(), GRAPH_BEGIN, GRAPH_END)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     ap.add_argument('--check', action='store_true', help='only check, do not write')
     args = ap.parse_args(argv)
     with open(DOC, encoding='utf-8') as fh:

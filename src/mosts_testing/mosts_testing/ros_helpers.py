@@ -1,6 +1,8 @@
-"""rclpy helpers of the process-level node tests: a probe node spun by the test's own
-thread, action goals, parameters, the graph's node names, and test-only node modules
-run as processes.
+"""
+rclpy helpers of the process-level node tests.
+
+A probe node spun by the test's own thread, action goals, parameters, the graph's node names,
+and test-only node modules run as processes.
 
 Everything of a probe runs on the thread that calls it: it spins its executor only
 while it waits (:meth:`Probe.wait`, :meth:`Probe.spin_for`). rclpy 7.1.6's
@@ -16,12 +18,11 @@ import sys
 import time
 import uuid
 
-import rclpy
+from mosts_bringup.process import NodeProcess, ros_env
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+import rclpy
 from rclpy.executors import SingleThreadedExecutor
-
-from mosts_bringup.process import NodeProcess, ros_env
 
 from . import call_service
 
@@ -38,8 +39,11 @@ def log_of(proc) -> str:
 
 
 def stop_cleanly(*procs) -> None:
-    """Stop every process (Ctrl-C, escalating), then assert that each exited 0 without
-    a traceback."""
+    """
+    Stop every process (Ctrl-C, escalating), then assert that each exited 0.
+
+    Each must also have exited without a traceback.
+    """
     codes = []
     for p in procs:
         try:
@@ -53,7 +57,7 @@ def stop_cleanly(*procs) -> None:
 
 
 def stamp_of(msg) -> float:
-    """A message's header stamp [s]."""
+    """Return a message's header stamp [s]."""
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
@@ -63,16 +67,19 @@ SIM_TIME_LIMIT = 1.0e6
 
 
 def current(msg, since: float) -> bool:
-    """Whether a message is of the test that began at ``since`` (the machine's clock,
-    [s]): stamped since then, or on a simulated clock. A process of an earlier test can
-    have its last messages delivered late on a loaded machine, and its entries linger in
-    the graph for a while; the tests go by stamps and namespaces, not by arrival."""
+    """
+    Return whether a message is of the test that began at ``since`` (the machine's clock, [s]).
+
+    It is when stamped since then, or on a simulated clock. A process of an earlier test can
+    have its last messages delivered late on a loaded machine, and its entries linger in the
+    graph for a while; the tests go by stamps and namespaces, not by arrival.
+    """
     t = stamp_of(msg)
     return t >= since or t < SIM_TIME_LIMIT
 
 
 def parameter_value(value) -> ParameterValue:
-    """The ParameterValue of a Python bool, int, float or str."""
+    """Return the ParameterValue of a Python bool, int, float or str."""
     if isinstance(value, bool):
         return ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=value)
     if isinstance(value, int):
@@ -109,12 +116,15 @@ class Probe:
         return True
 
     def call(self, client, request, timeout: float = 30.0):
-        """The response to an idempotent service request (mosts_testing.call_service)."""
+        """Return the response to an idempotent service request (mosts_testing.call_service)."""
         return call_service(client, request, self.wait, timeout)
 
     def set_parameters(self, node_name: str, values: dict, timeout: float = 30.0) -> list:
-        """SetParameters of ``values`` ({name: value}) on ``node_name`` (as this probe
-        resolves it) in one request; the SetParametersResults."""
+        """
+        Set ``values`` ({name: value}) on ``node_name`` in one SetParameters request.
+
+        ``node_name`` as this probe resolves it. Return the SetParametersResults.
+        """
         client = self._param_clients.get(node_name)
         if client is None:
             client = self.node.create_client(SetParameters, f'{node_name}/set_parameters')
@@ -124,7 +134,7 @@ class Probe:
         return list(self.call(client, req, timeout).results)
 
     def set_parameter(self, node_name: str, name: str, value, timeout: float = 30.0):
-        """The SetParametersResult of one parameter."""
+        """Set one parameter; return its SetParametersResult."""
         return self.set_parameters(node_name, {name: value}, timeout)[0]
 
     def node_names(self) -> list:
@@ -133,8 +143,11 @@ class Probe:
 
     def nodes_named(self, name: str, namespace: str, timeout: float = 10.0,
                     settle: float = 1.0) -> list:
-        """The graph's nodes ``name`` in ``namespace``, once one is seen and the graph
-        stayed ``settle`` s more."""
+        """
+        Return the graph's nodes ``name`` in ``namespace``.
+
+        The answer comes once one is seen and the graph stayed ``settle`` s more.
+        """
         def found():
             return [(n, ns) for n, ns in self.node_names() if (n, ns) == (name, namespace)]
         self.wait(found, timeout)
@@ -144,12 +157,14 @@ class Probe:
     # -- actions ---------------------------------------------------------------------
     def send_goal(self, client, goal, timeout: float = 30.0, feedback_callback=None,
                   settle: float = 0.5):
-        """The goal handle (accepted or not) of ``goal`` sent by ``client``.
+        """
+        Send ``goal`` by ``client``; return its goal handle (accepted or not).
 
         The server (rmw_fastrtps) drops a response when the client's response reader
         has not matched yet, and ``wait_for_server`` only says that the client has seen
         the server: after it, the probe spins ``settle`` s before it sends. A goal is
-        not idempotent and is sent once."""
+        not idempotent and is sent once.
+        """
         assert self.wait(client.server_is_ready, timeout), \
             f'action server not available in {timeout} s'
         self.spin_for(settle)
@@ -160,7 +175,7 @@ class Probe:
         return fut.result()
 
     def result(self, goal_handle, timeout: float):
-        """The result response (``.status``, ``.result``) of an accepted goal."""
+        """Return the result response (``.status``, ``.result``) of an accepted goal."""
         fut = goal_handle.get_result_async()
         assert self.wait(fut.done, timeout), f'no result in {timeout} s'
         return fut.result()
@@ -176,9 +191,12 @@ def _uuid():
 
 
 class ModuleProcess(NodeProcess):
-    """A test-only Python module run as ``python -m <module> <args>`` in its own
-    process, with the graph's environment, as :class:`NodeProcess` runs an executable
-    (the same output, signal and stop methods)."""
+    """
+    A test-only Python module run as ``python -m <module> <args>`` in its own process.
+
+    It runs with the graph's environment, as :class:`NodeProcess` runs an executable (the same
+    output, signal and stop methods).
+    """
 
     def __init__(self, module: str, args=(), domain_id: int | None = None,
                  env: dict | None = None, log_dir: str | None = None,

@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
-"""Test-only plant process: integrates eq. 3 (scvt_core.model, RK4 at 1 ms) and
-publishes scvt/state and motor/state; subscribes scvt/shift_command. Run as ``python -m
-mosts_testing.shift_test_plant [options] [--ros-args ...]``.
+"""
+Test-only plant process: integrates eq. 3 (scvt_core.model, RK4 at 1 ms).
+
+It publishes scvt/state and motor/state and subscribes scvt/shift_command. Run as
+``python -m mosts_testing.shift_test_plant [options] [--ros-args ...]``.
 
 Not the project's plant (that is mosts_sim); a minimal stand-in so the shift controller
 can be tested across processes over DDS, with the forces, stamps and timing the test
@@ -60,6 +62,7 @@ def _time_msg(ns: int) -> Time:
 
 
 class TestPlant(Node):
+
     def __init__(self, a):
         super().__init__('shift_test_plant')
         self.p = load_parameters()

@@ -1,5 +1,7 @@
-"""Test-only node for scvt_ros.spin.run_node, run as ``python -m
-mosts_testing.spin_test_node [--fatal] [--ros-args ...]``.
+"""
+Test-only node for scvt_ros.spin.run_node.
+
+Run as ``python -m mosts_testing.spin_test_node [--fatal] [--ros-args ...]``.
 
 The node ``spin_test`` serves the action ``spin_test/wait`` (scvt_msgs/SwitchMode as a
 stand-in type): each goal is a coroutine that awaits a future nothing completes but

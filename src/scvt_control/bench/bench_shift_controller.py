@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Benchmark of the shift controller (not a test: prints figures, asserts nothing).
+"""
+Benchmark of the shift controller (not a test: prints figures, asserts nothing).
 
 1. Per-step compute time of the control core (ShiftSupervisor.decide +
    ShiftControlLaw.compute, and the ForceEstimator update), median and p99.
@@ -129,11 +130,11 @@ def bench_node(seconds: float) -> dict:
             'node_jitter_p99_ms': float(np.percentile(jitter, 99) * 1e3),
             'status_received_per_s': float(len(periods) / seconds),
             'fraction_running': running,
-            'states_seen': sorted(set(int(s) for s in states)), 'seconds': seconds}
+            'states_seen': sorted({int(s) for s in states}), 'seconds': seconds}
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(description=__doc__.strip().split('\n')[0])
     ap.add_argument('--seconds', type=float, default=5.0)
     ap.add_argument('--steps', type=int, default=20000)
     ap.add_argument('--no-node', action='store_true', help='only the core benchmark')

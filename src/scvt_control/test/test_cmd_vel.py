@@ -1,6 +1,9 @@
-"""MOSTS driven by cmd_vel through the real graph: plant (mosts_sim) + shift_controller +
-pivot_sequencer + variator_planner, started by mosts_bringup.launcher as `make demo`
-starts them (no recorder), and this test's probe publishing geometry_msgs/Twist.
+"""
+MOSTS driven by cmd_vel through the real graph, from this test's probe.
+
+The plant (mosts_sim), shift_controller, pivot_sequencer and variator_planner are started by
+mosts_bringup.launcher as `make demo` starts them (no recorder), and this test's probe
+publishes geometry_msgs/Twist.
 
 The simulation runs on the plant's /clock and every node follows it (use_sim_time). The
 command streams last so long in simulated time, read from the stamps of odom and
@@ -33,20 +36,20 @@ import pytest
 import yaml
 
 rclpy = pytest.importorskip('rclpy')
-from geometry_msgs.msg import Twist, TwistStamped  # noqa: E402
+# the imports after the guard are a sorted block of their own (I100 compares across the guard)
+from geometry_msgs.msg import Twist, TwistStamped  # noqa: E402, I100
+from mosts_bringup.launcher import Graph, GraphOptions  # noqa: E402
+from mosts_testing import free_domain_id, NodeProcess, workspace_root  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-
-from mosts_bringup.launcher import Graph, GraphOptions  # noqa: E402
-from mosts_testing import NodeProcess, free_domain_id, workspace_root  # noqa: E402
 from scvt_core import interfaces as contract  # noqa: E402
 from scvt_core.params import load_parameters  # noqa: E402
 from scvt_core.vehicle import wrap_angle, yaw_of_quaternion  # noqa: E402
 from scvt_msgs.action import FollowMission  # noqa: E402
 from scvt_msgs.msg import PivotState, ShiftReference  # noqa: E402
 from scvt_ros.qos import of  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 
 DOMAIN = free_domain_id()
 # half real time: the shift loop's staleness limits are on the wall clock, so a stall of
@@ -65,8 +68,11 @@ STOP_BUDGET = TIMEOUT + 0.7 + 0.3 + 1.0 + 1.0
 
 
 def _stopped_wheel_speed() -> float:
-    """The pivot sequencer's stopped_speed (config/pivot_sequencer.yaml, at the output
-    shaft) at the wheel: the graph's own 'at rest' [rad/s]."""
+    """
+    Return the pivot sequencer's stopped_speed at the wheel: the graph's own 'at rest' [rad/s].
+
+    stopped_speed is in config/pivot_sequencer.yaml, at the output shaft.
+    """
     with open(os.path.join(workspace_root(), 'config', 'pivot_sequencer.yaml')) as fh:
         cfg = yaml.safe_load(fh)
     return (cfg['/**/pivot_sequencer']['ros__parameters']['stopped_speed']
@@ -80,8 +86,11 @@ STOPPED = _stopped_wheel_speed()
 
 
 class Probe:
-    """The test's node: cmd_vel out; odom, wheels and variator (joint_states), the
-    reference and the sequencer's state in. Spun on the calling thread only."""
+    """
+    The test's node: cmd_vel out; odom, joint_states, the reference and the sequencer's state in.
+
+    joint_states carries the wheels and the variator. Spun on the calling thread only.
+    """
 
     def __init__(self, context):
         self.node = rclpy.create_node('cmd_vel_probe', context=context)
@@ -113,7 +122,7 @@ class Probe:
         return store
 
     def now(self) -> float:
-        """Simulated time: the newest plant stamp seen."""
+        """Return the simulated time: the newest plant stamp seen."""
         return self.sim_time
 
     def send(self, command) -> None:
@@ -162,8 +171,11 @@ class Probe:
         return self.joints is not None and max(map(abs, self.wheel_speeds())) < tol
 
     def settle(self, sim_seconds: float = 0.3, timeout: float = 30.0) -> bool:
-        """Wait until the planner's reference is REGULATE (neutral) and the wheels stay
-        at rest for ``sim_seconds`` of simulated time."""
+        """
+        Wait until the planner's reference is REGULATE (neutral) and the wheels stay at rest.
+
+        They must stay at rest for ``sim_seconds`` of simulated time.
+        """
         since = [None]
 
         def settled():
@@ -176,7 +188,7 @@ class Probe:
         return self.wait(settled, timeout / RTF)
 
     def send_goal(self, mission_yaml: str, timeout: float = 30.0):
-        """The goal handle of a follow_mission goal (accepted or not)."""
+        """Send a follow_mission goal; return its goal handle (accepted or not)."""
         assert self.wait(self.missions.server_is_ready, timeout), 'no follow_mission server'
         fut = self.missions.send_goal_async(FollowMission.Goal(mission_yaml=mission_yaml))
         assert self.wait(fut.done, timeout), 'no goal response'
@@ -364,8 +376,12 @@ def test_angular_z_stream_turns_ninety_degrees(rig):
 
 
 def test_cmd_vel_stamped_takes_twist_stamped():
-    """A planner of its own (namespace /stamped, no graph) with cmd_vel_stamped: a
-    TwistStamped reaches the follower (a NaN one is refused and logged)."""
+    """
+    A planner of its own with cmd_vel_stamped: a TwistStamped reaches the follower.
+
+    The planner runs in the namespace /stamped, without the graph; a NaN TwistStamped is
+    refused and logged.
+    """
     proc = NodeProcess('scvt_control', 'variator_planner', [
         '--ros-args', '-r', '__ns:=/stamped', '-p', 'cmd_vel_stamped:=true'],
         domain_id=DOMAIN, name='stamped_planner')

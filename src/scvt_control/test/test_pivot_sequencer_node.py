@@ -1,7 +1,10 @@
-"""pivot_sequencer node in its own process against a small simulated pivot switch in
-this test's probe: switch to PIVOT and back, a second goal for the same switch joins
-it, refusals with their reasons, the switch timeout, the `pivot` action through a fake
-follow_mission server, Ctrl-C mid-swing, one node in the graph.
+"""
+pivot_sequencer node in its own process against a small simulated pivot switch.
+
+The simulated switch runs in this test's probe. Tested: switch to PIVOT and back, a second
+goal for the same switch joins it, refusals with their reasons, the switch timeout, the
+`pivot` action through a fake follow_mission server, Ctrl-C mid-swing, one node in the
+graph.
 
 The simulated switch (:class:`FakeHardware`) publishes pivot_switch/state (50 Hz),
 joint_states (wheel speeds the test sets) and odom (a heading the test sets), and follows
@@ -14,25 +17,24 @@ import math
 import signal
 import time
 
+import mosts_testing as testing
 import pytest
 import yaml
-
-import mosts_testing as testing
 
 DOMAIN = testing.free_domain_id()
 
 rclpy = pytest.importorskip('rclpy')
-from action_msgs.msg import GoalStatus  # noqa: E402
+# the imports after the guard are a sorted block of their own (I100 compares across the guard)
+from action_msgs.msg import GoalStatus  # noqa: E402, I100
+from mosts_testing.ros_helpers import current, Probe, PROCESS_STARTUP, stop_cleanly  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse  # noqa: E402
 from rclpy.task import Future  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-
-from mosts_testing.ros_helpers import PROCESS_STARTUP, Probe, current, stop_cleanly  # noqa: E402
 from scvt_core import interfaces as graph  # noqa: E402
 from scvt_msgs.action import FollowMission, Pivot, SwitchMode  # noqa: E402
 from scvt_msgs.msg import PivotState, PivotSwitchCommand, PivotSwitchState  # noqa: E402
 from scvt_ros.qos import of  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 
 # Generous staleness: the simulated switch runs in this (Python, possibly starved)
 # process. switch_timeout 6 s against a 1 s swing; the join test slows the swing down.
@@ -175,7 +177,7 @@ class FakeHardware(Probe):
         return self.states[-1][0] if self.states else None
 
     def switch_to(self, mode, timeout=30.0, settle=0.5):
-        """The result response of a switch_mode goal (None: rejected)."""
+        """Send a switch_mode goal; return its result response (None: rejected)."""
         gh = self.send_goal(self.switch, SwitchMode.Goal(target_mode=mode), settle=settle)
         if not gh.accepted:
             return None
@@ -337,8 +339,12 @@ def test_pivot_action_through_follow_mission(hw):
 
 
 def test_ctrl_c_mid_swing_aborts_the_goal_and_switches_the_motor_off(hw):
-    """SIGINT while the switch motor runs: the switch_mode client gets its goal's end
-    (ABORTED, 'shutting down'), an OFF command goes out after the signal, exit code 0."""
+    """
+    SIGINT while the switch motor runs: the goal ends, the motor goes OFF, exit code 0.
+
+    The switch_mode client gets its goal's end (ABORTED, 'shutting down'), an OFF command
+    goes out after the signal, and the exit code is 0.
+    """
     hw.swing_time = 5.0
     seq = start(hw)
     try:

@@ -1,4 +1,5 @@
-"""shift_controller node in its own process against a plant process over DDS.
+"""
+shift_controller node in its own process against a plant process over DDS.
 
 The plant (mosts_testing.shift_test_plant) integrates eq. 3 with scvt_core.model, in
 real time at the contract's state rate or in lockstep with the controller. Asserted:
@@ -15,23 +16,22 @@ import os
 import signal
 import time
 
+import mosts_testing as testing
 import numpy as np
 import pytest
-
-import mosts_testing as testing
 
 DOMAIN = testing.free_domain_id()
 
 rclpy = pytest.importorskip('rclpy')
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from std_srvs.srv import SetBool  # noqa: E402
-
-from mosts_testing.ros_helpers import (PROCESS_STARTUP, ModuleProcess, Probe,  # noqa: E402
-                                       current, stamp_of, stop_cleanly)
+# the imports after the guard are a sorted block of their own (I100 compares across the guard)
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402, I100
+from mosts_testing.ros_helpers import (current, ModuleProcess, Probe,  # noqa: E402
+                                       PROCESS_STARTUP, stamp_of, stop_cleanly)
 from scvt_core import interfaces as graph  # noqa: E402
 from scvt_msgs.msg import (ScvtState, ShiftCommand, ShiftControllerStatus,  # noqa: E402
                            ShiftReference)
 from scvt_ros.qos import of  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
 
 ROOT = testing.workspace_root()
 MOSTS_YAML = os.path.join(ROOT, 'config', 'mosts.yaml')
@@ -44,8 +44,11 @@ RUNNING = ShiftControllerStatus.STATE_RUNNING
 
 
 class ControllerProbe(Probe):
-    """Publishes references (and, for the fault test, states); records the plant's
-    states, the controller's commands, status and diagnostics."""
+    """
+    Publishes references (and, for the fault test, states); records what comes back.
+
+    It records the plant's states, the controller's commands, status and diagnostics.
+    """
 
     def __init__(self):
         super().__init__('shift_controller_probe')
@@ -127,8 +130,12 @@ class ControllerProbe(Probe):
         return lambda: self.status is not None and self.status.state in states
 
     def regulate(self, target, tol=2e-3, timeout=30.0):
-        """Send a REGULATE target (again every 0.2 s: the topic is not latched and
-        discovery may still be under way) until the variator rests there."""
+        """
+        Send a REGULATE target until the variator rests there.
+
+        The target is sent again every 0.2 s: the topic is not latched and discovery may
+        still be under way.
+        """
         def converged():
             s, st = self.state, self.status
             return s is not None and abs(s.variator_angle - target) < tol and \
@@ -158,8 +165,7 @@ def ros(probe):
 
 
 def controller(*params, name='shift_controller', ros_args=()):
-    """The controller with the workspace's parameter files and ``name:=value``
-    overrides."""
+    """Start the controller with the workspace's parameter files and ``name:=value`` overrides."""
     extra = [a for p in params for a in ('-p', f'shift_controller:{p}')]
     return testing.NodeProcess(
         'scvt_control', 'shift_controller',
@@ -245,13 +251,16 @@ def test_closed_loop_regulation_then_hold_when_the_plant_stops(ros):
 
 
 def test_paper_tracking_test_over_dds(ros):
-    """The paper's test (theta0 = 42 deg, F_i = F_o = 1 N, theta_d = pi/3 sin(pi t/2 +
-    phi)) with the controller and the plant in separate processes, in lockstep: the
-    plant advances one control period per command and publishes the reference on its
-    own simulated clock, so the loop is the sampled loop of the model
-    (control.simulate_shift, case A, a zero-order hold at the contract's rate), whatever
-    the machine's load. The delay compensation is off: in lockstep the plant waits for
-    the command, so a state is never older than it says."""
+    """
+    The paper's test over DDS, the controller and the plant in separate processes, in lockstep.
+
+    The paper's test: theta0 = 42 deg, F_i = F_o = 1 N, theta_d = pi/3 sin(pi t/2 + phi). In
+    lockstep the plant advances one control period per command and publishes the reference
+    on its own simulated clock, so the loop is the sampled loop of the model
+    (control.simulate_shift, case A, a zero-order hold at the contract's rate), whatever the
+    machine's load. The delay compensation is off: in lockstep the plant waits for the
+    command, so a state is never older than it says.
+    """
     from scvt_core import control
     from scvt_core.params import load_parameters
     duration = 3.0
@@ -264,8 +273,8 @@ def test_paper_tracking_test_over_dds(ros):
                       name='ctrl_track')
     trace_path = os.path.join(ctrl.log_dir, 'trace.csv')
     plant = start_plant('--lockstep', '--period', period, '--track-paper', '--log-every', 250,
-                       '--theta0', repr(control.PAPER_INITIAL_ANGLE), '--trace', trace_path,
-                       log_dir=ctrl.log_dir)
+                        '--theta0', repr(control.PAPER_INITIAL_ANGLE), '--trace', trace_path,
+                        log_dir=ctrl.log_dir)
     try:
         wait_ready(ros, ctrl, plant)
         # lockstep runs as fast as the two processes answer: wait for the periods, not time
@@ -298,9 +307,12 @@ def test_paper_tracking_test_over_dds(ros):
 
 
 def test_rejected_states_hold_in_fault(ros):
-    """States sent by this test: a NaN angle, an angle beyond the mechanical range and
-    a velocity beyond the rate limit are each answered with HOLD (FAULT); a valid state
-    closes the loop again."""
+    """
+    Invalid states sent by this test are answered with HOLD (FAULT); a valid state closes the loop.
+
+    Each of a NaN angle, an angle beyond the mechanical range and a velocity beyond the rate
+    limit is answered with HOLD (FAULT); a valid state closes the loop again.
+    """
     # (timeouts 1 s: this test process sends the states and may stall)
     ctrl = controller('force_source:=state', 'state_timeout:=1.0', 'force_timeout:=1.0',
                       name='ctrl_fault')
@@ -315,8 +327,11 @@ def test_rejected_states_hold_in_fault(ros):
         assert ros.wait(running, PROCESS_STARTUP), (ros.status, ctrl.output())
 
         def answer(kind):
-            """The mode of the commands answering the states sent since ``kind`` was set
-            (best effort: a state may be lost on the way, so any of them)."""
+            """
+            Return the mode of the commands answering the states sent since ``kind`` was set.
+
+            Best effort: a state may be lost on the way, so any of them.
+            """
             since = max(ros.sent_states)
 
             def answered():
@@ -351,7 +366,7 @@ def test_estimated_forces_gains_and_hold_service(ros):
     # load's tanh smoothing: F_o = 31.5 N * tanh(0.05) = 1.57 N, so the open-loop pole
     # stays near the paper's ~12 1/s). F_i = 0.67 N: phi ~ 0.4 rad.
     plant = start_plant('--forces', 'estimate', '--theta0', 0.35, '--fi', 0.67,
-                       '--output-speed', 0.01, log_dir=ctrl.log_dir)
+                        '--output-speed', 0.01, log_dir=ctrl.log_dir)
     try:
         wait_ready(ros, ctrl, plant)
         assert ros.regulate(0.45), f'{ros.status}\n{ctrl.output()}'
@@ -410,10 +425,14 @@ def test_estimated_forces_gains_and_hold_service(ros):
 
 
 def test_late_states_are_stale_and_other_clocks_fall_back(ros):
-    """States that keep arriving but were sampled 200 ms ago (their stamps, on the node
-    clock) are stale: STALE and HOLD although the feed never stops. Then the lockstep
-    plant with its simulated time as stamps (another clock): the controller says so,
-    judges staleness by arrival, and the loop runs."""
+    """
+    Late states are stale; stamps on another clock fall back to the arrival.
+
+    States that keep arriving but were sampled 200 ms ago (their stamps, on the node clock)
+    are stale: STALE and HOLD although the feed never stops. Then the lockstep plant with
+    its simulated time as stamps (another clock): the controller says so, judges staleness
+    by arrival, and the loop runs.
+    """
     ctrl = controller('force_source:=state', name='ctrl_late')
     plant = start_plant('--theta0', 0.3, '--stamp-lag', 0.2, log_dir=ctrl.log_dir)
     try:
@@ -436,7 +455,7 @@ def test_late_states_are_stale_and_other_clocks_fall_back(ros):
         stop_cleanly(plant)
 
         plant = start_plant('--lockstep', '--sim-stamps', '--theta0', 0.3,
-                           log_dir=ctrl.log_dir, name='shift_test_plant_sim')
+                            log_dir=ctrl.log_dir, name='shift_test_plant_sim')
         assert ros.regulate(0.5, timeout=PROCESS_STARTUP), f'{ros.status}\n{ctrl.output()}'
         assert stamp_of(ros.state) < 1e6                      # simulated time indeed
         assert ctrl.wait_for_output("away from this node's clock", 5.0), ctrl.output()
@@ -445,8 +464,11 @@ def test_late_states_are_stale_and_other_clocks_fall_back(ros):
 
 
 def test_one_node_in_the_graph_and_sigterm(ros):
-    """Started with its name remapped to its own, the process is one node of that name;
-    SIGTERM ends it with exit code 0."""
+    """
+    Started with its name remapped to its own, the process is one node of that name.
+
+    SIGTERM ends it with exit code 0.
+    """
     # (a namespace of its own: an earlier test's controller may linger in the graph)
     ctrl = controller(name='ctrl_one_node', ros_args=('-r', '__ns:=/one_node',
                                                       '-r', '__node:=shift_controller'))

@@ -1,4 +1,5 @@
-"""variator_planner node in its own process.
+"""
+variator_planner node in its own process.
 
 With the whole graph (plant, shift_controller, pivot_sequencer, planner, each its own
 process) on the plant's /clock: a mission with a pivot completes, and the planner's
@@ -14,28 +15,27 @@ import os
 import signal
 import time
 
-import pytest
-
 import mosts_testing as testing
+import pytest
 
 DOMAIN = testing.free_domain_id()
 
 rclpy = pytest.importorskip('rclpy')
-from action_msgs.msg import GoalStatus  # noqa: E402
+# the imports after the guard are a sorted block of their own (I100 compares across the guard)
+from action_msgs.msg import GoalStatus  # noqa: E402, I100
+from mosts_testing.ros_helpers import (current, Probe, PROCESS_STARTUP, stamp_of,  # noqa: E402
+                                       stop_cleanly)
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse  # noqa: E402
 from rclpy.task import Future  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
-from sensor_msgs.msg import JointState  # noqa: E402
-
-from mosts_testing.ros_helpers import (PROCESS_STARTUP, Probe, current, stamp_of,  # noqa: E402
-                                       stop_cleanly)
 from scvt_core import interfaces as graph  # noqa: E402
 from scvt_core.params import load_parameters  # noqa: E402
 from scvt_core.planning import load_mission, plan_mission  # noqa: E402
 from scvt_msgs.action import FollowMission, SwitchMode  # noqa: E402
 from scvt_msgs.msg import MissionState, MotorState, PivotState, ShiftReference  # noqa: E402
 from scvt_ros.qos import of  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
 
 ROOT = testing.workspace_root()
 CFG = os.path.join(ROOT, 'config')
@@ -69,17 +69,20 @@ GRAPH_RTF = 0.5
 
 
 def planned(text):
-    """The plan of a mission text (its duration, distance and segments)."""
+    """Return the plan of a mission text (its duration, distance and segments)."""
     return plan_mission(load_mission(text), PARAMS, predict=False)
 
 
 class FakeRobot:
-    """On the probe's node while started: motor/state and joint_states of a kinematic
-    drive whose variator angle is the reference (the wheels integrated on the
-    references' stamps, so a starved test process does not distort them), and a pivot
-    sequencer: ``pivot_sequencer/state`` (latched) as the test sets it, and a switch_mode
-    server that accepts every goal and lets its latched state go to the target (STOPPING,
-    SWITCHING, the mode) without ever answering."""
+    """
+    On the probe's node while started: a kinematic drive and a pivot sequencer.
+
+    The drive publishes motor/state and joint_states; its variator angle is the reference
+    (the wheels integrated on the references' stamps, so a starved test process does not
+    distort them). The pivot sequencer: ``pivot_sequencer/state`` (latched) as the test sets
+    it, and a switch_mode server that accepts every goal and lets its latched state go to
+    the target (STOPPING, SWITCHING, the mode) without ever answering.
+    """
 
     def __init__(self, node):
         self.node = node
@@ -168,8 +171,11 @@ class FakeRobot:
         self.joint_pub.publish(j)
 
     def stop(self, spin):
-        """Every entity gone (the graph test runs the real nodes on these names); the
-        goals never answered end first (``spin(seconds)`` lets them)."""
+        """
+        Destroy every entity (the graph test runs the real nodes on these names).
+
+        The goals never answered end first (``spin(seconds)`` lets them).
+        """
         n = self.node
         for fut in self.unanswered:
             if not fut.done():
@@ -188,6 +194,7 @@ class FakeRobot:
 
 
 class PlannerProbe(Probe):
+
     def __init__(self):
         super().__init__('variator_planner_probe')
         n = self.node
@@ -233,8 +240,11 @@ class PlannerProbe(Probe):
         return self.node.get_clock().now().nanoseconds * 1e-9
 
     def caught_up(self, since, timeout=20.0):
-        """Wait until the references stamped 0.5 s after ``since`` came (on a loaded
-        machine this probe works through a backlog of the reliable stream)."""
+        """
+        Wait until the references stamped 0.5 s after ``since`` came.
+
+        On a loaded machine this probe works through a backlog of the reliable stream.
+        """
         assert self.wait(lambda: self.refs and stamp_of(self.refs[-1]) > since + 0.5,
                          timeout), 'no references after the end'
 
@@ -244,7 +254,7 @@ class PlannerProbe(Probe):
                               feedback_callback=feedback, settle=settle)
 
     def refused(self, text='', mission_file='', timeout=30.0):
-        """The message of a mission goal that was accepted and then aborted."""
+        """Return the message of a mission goal that was accepted and then aborted."""
         gh = self.mission(text, mission_file)
         assert gh.accepted
         r = self.result(gh, timeout)
@@ -270,7 +280,7 @@ def ros(probe):
 
 
 def node(pkg, exe, *params, name=None, ros_args=()):
-    """A node of the graph with the workspace's parameter files and overrides."""
+    """Start a node of the graph with the workspace's parameter files and overrides."""
     extra = [a for p in params for a in ('-p', f'{exe}:{p}')]
     return testing.NodeProcess(
         pkg, exe, ['--ros-args', *ros_args, '--params-file', os.path.join(CFG, 'mosts.yaml'),
@@ -283,18 +293,26 @@ def planner(*params, name='variator_planner', ros_args=()):
 
 
 def ready(ros, proc):
-    """The planner is up and this probe sees it: its mission/state (stamped since the
-    test began: this planner's) and its follow_mission server."""
+    """
+    Assert that the planner is up and this probe sees it.
+
+    It sees its mission/state (stamped since the test began: this planner's) and its
+    follow_mission server.
+    """
     assert proc.wait_for_output('variator_planner ready', PROCESS_STARTUP), proc.output()
     assert ros.wait(lambda: ros.states and ros.client.server_is_ready(), PROCESS_STARTUP), \
         proc.output()
 
 
 def test_mission_through_the_graph_on_the_plants_clock(ros):
-    """plant (publish_clock, half real time) + shift_controller + pivot_sequencer +
-    planner, all on use_sim_time: the mission with a pivot completes, its elapsed time
-    is simulated time (at least the plan's, at most what this test saw of /clock from
-    the goal to the result) and took about twice as long on the wall clock."""
+    """
+    A mission with a pivot completes through the whole graph, on the plant's simulated time.
+
+    The graph: plant (publish_clock, half real time) + shift_controller + pivot_sequencer +
+    planner, all on use_sim_time. The mission with a pivot completes, its elapsed time is
+    simulated time (at least the plan's, at most what this test saw of /clock from the goal
+    to the result) and took about twice as long on the wall clock.
+    """
     sim = ('use_sim_time:=true',)
     procs = [node('mosts_sim', 'plant', 'publish_clock:=true',
                   f'real_time_factor:={GRAPH_RTF}'),
@@ -339,9 +357,13 @@ def test_mission_through_the_graph_on_the_plants_clock(ros):
 
 
 def test_a_lost_switch_answer_is_recovered_from_the_sequencers_state(ros):
-    """The sequencer takes each switch_mode goal and never answers it; its latched state
-    goes to the target mode: the planner takes that as the switch done, and the mission
-    completes. While it runs, a second goal and a parameter change are refused."""
+    """
+    A switch_mode goal the sequencer never answers is recovered from its latched state.
+
+    The sequencer takes each switch_mode goal and never answers it; its latched state goes
+    to the target mode: the planner takes that as the switch done, and the mission
+    completes. While it runs, a second goal and a parameter change are refused.
+    """
     proc = planner(*FAKE_ROBOT_PARAMS, name='planner_lost_answer')
     ros.robot.sequencer()
     ros.robot.drive()

@@ -1,4 +1,5 @@
-"""Differential-drive baseline of the paper (§5.3, Table 3): the benchmark robot.
+"""
+Differential-drive baseline of the paper (§5.3, Table 3): the benchmark robot.
 
 Pure Python (numpy), no rclpy. Two 150 W motors with Table 2's constants, one per wheel,
 each through a reduction gear (6:1 in the paper), the same vehicle, the same load, and
@@ -6,7 +7,8 @@ the same wheel-speed trajectory. The motors are voltage-controlled so the wheels
 the trajectory exactly (inverse dynamics, computed torque):
 
     body:   m v_dot = (F_l + F_r),  I_z psi_ddot = (F_r - F_l) b/2,  F = T_wheel / r_w
-            -> T_l = r_w (m v_dot / 2 - I_z psi_ddot / b),  T_r = r_w (m v_dot / 2 + I_z psi_ddot / b)
+            -> T_l = r_w (m v_dot / 2 - I_z psi_ddot / b),
+               T_r = r_w (m v_dot / 2 + I_z psi_ddot / b)
     load:   each wheel carries half of the wheel load (vehicle.load_torque) and of the
             grade torque, opposing its own motion
     motor:  omega_m = G omega_w, T_m = T_wheel / (G eta) + J_r omega_dot_m (+ friction),
@@ -22,8 +24,8 @@ supply (rated voltage) the trajectory could not be followed: ``saturated`` count
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 

@@ -1,4 +1,5 @@
-"""Energy accounting: E = ∫ |e_a(t) · i_a(t)| dt (paper §5.3, Table 3).
+"""
+Energy accounting: E = ∫ |e_a(t) · i_a(t)| dt (paper §5.3, Table 3).
 
 Pure Python (numpy). One implementation, used by the batch simulator, the
 differential-drive baseline, the planner's running total and the offline bag report.
@@ -44,7 +45,8 @@ def absolute_power(voltage, current) -> np.ndarray:
 
 
 def integrate_energy(t, voltage, current, max_gap: float = 0.05) -> EnergyResult:
-    """E = ∫|e·i| dt by the trapezoid rule over stamps ``t`` [s].
+    """
+    E = ∫|e·i| dt by the trapezoid rule over stamps ``t`` [s].
 
     Non-finite samples and samples whose stamp does not increase are dropped and
     counted; intervals longer than ``max_gap`` seconds are reported and skipped.
@@ -82,9 +84,12 @@ def integrate_energy(t, voltage, current, max_gap: float = 0.05) -> EnergyResult
 
 
 class EnergyMeter:
-    """E = ∫|e·i| dt sample by sample, by the same rule as :func:`integrate_energy`
-    (trapezoid over the stamps; a gap longer than ``max_gap`` or a stamp that does not
-    increase is not bridged; non-finite samples are dropped)."""
+    """
+    Energy meter: E = ∫|e·i| dt sample by sample, by the rule of :func:`integrate_energy`.
+
+    Trapezoid over the stamps; a gap longer than ``max_gap`` or a stamp that does not
+    increase is not bridged; non-finite samples are dropped.
+    """
 
     def __init__(self, max_gap: float = 0.05):
         if not (np.isfinite(max_gap) and max_gap > 0):
@@ -114,12 +119,15 @@ class EnergyMeter:
 
 
 def flywheel_recharge(motor_params, omega_start: float, omega_end: float) -> float:
-    """The energy a motor at the rated voltage V draws to bring the input side (J_eq) back
-    from ``omega_end`` to ``omega_start`` [rad/s]: (V / K_t) J_eq (omega_start - omega_end)
-    [J] (the torque K_t i that accelerates J_eq needs i, and V i is drawn meanwhile).
-    ``raw + recharge`` is a run's energy counted back to its starting motor speed, the
-    figure comparable with a run that ends where it began (Table 3's); NaN when either
-    speed is not finite."""
+    """
+    Return the energy to bring the input side (J_eq) back from ``omega_end`` to ``omega_start``.
+
+    A motor at the rated voltage V draws (V / K_t) J_eq (omega_start - omega_end) [J] for it,
+    speeds in [rad/s] (the torque K_t i that accelerates J_eq needs i, and V i is drawn
+    meanwhile). ``raw + recharge`` is a run's energy counted back to its starting motor
+    speed, the figure comparable with a run that ends where it began (Table 3's); NaN when
+    either speed is not finite.
+    """
     per = motor_params.rated_voltage / motor_params.torque_constant * \
         motor_params.equivalent_inertia
     if not (np.isfinite(omega_start) and np.isfinite(omega_end)):

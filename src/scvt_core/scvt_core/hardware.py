@@ -1,4 +1,5 @@
-"""What a hardware interface publishes, as data: one sample of the robot in SI units.
+"""
+What a hardware interface publishes, as data: one sample of the robot in SI units.
 
 Pure Python (no rclpy). The simulated plant (mosts_sim) and the hardware driver
 (mosts_driver) both turn their own state into :class:`HardwareSample` values; the one
@@ -12,8 +13,8 @@ is seen (events the sequencer decides on, which a decimation must not lose).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 __all__ = ['HardwareSample', 'Decimator', 'PivotStateLatch', 'TelemetrySchedule']
 
@@ -21,6 +22,7 @@ __all__ = ['HardwareSample', 'Decimator', 'PivotStateLatch', 'TelemetrySchedule'
 @dataclass
 class HardwareSample:
     """One sample of the robot, SI units (docs/interfaces.md, the HW rows)."""
+
     stamp: float                 # sample time on the publishing node's clock [s]
     variator_angle: float        # theta [rad]
     variator_velocity: float     # theta_dot [rad/s]
@@ -51,9 +53,12 @@ class HardwareSample:
 
 
 class Decimator:
-    """``due(t)`` is true once per ``period`` of sample time, on a steady cadence; a jump
-    of the time base (backwards by more than ``resync`` s, or forwards past a period)
-    restarts the cadence."""
+    """
+    Decimator: ``due(t)`` is true once per ``period`` of sample time, on a steady cadence.
+
+    A jump of the time base (backwards by more than ``resync`` s, or forwards past a period)
+    restarts the cadence.
+    """
 
     def __init__(self, period: float, resync: float = 1.0):
         if not (math.isfinite(period) and period > 0):
@@ -72,7 +77,8 @@ class Decimator:
 
 
 class PivotStateLatch:
-    """What pivot_switch/state must carry between two decimated publications.
+    """
+    What pivot_switch/state must carry between two decimated publications.
 
     ``observe`` every sample; ``due`` is true when the switch's discrete state (mode,
     motor on, direction) or the end-stop flag differs from what was last published;
@@ -101,10 +107,14 @@ class PivotStateLatch:
 
 
 class TelemetrySchedule:
-    """Which topics a sample goes out on. ``observe(sample)`` for every sample the
-    interface has (also those it does not publish on the fast topics: the end-stop
-    latch must see them); returns ``(slow, pivot, end_stop)``: publish odometry, joint
-    states and TF; publish pivot_switch/state, with this end-stop flag."""
+    """
+    Which topics a sample goes out on.
+
+    ``observe(sample)`` for every sample the interface has (also those it does not publish
+    on the fast topics: the end-stop latch must see them); returns
+    ``(slow, pivot, end_stop)``: publish odometry, joint states and TF; publish
+    pivot_switch/state, with this end-stop flag.
+    """
 
     def __init__(self, slow_period: float):
         self._slow = Decimator(slow_period)
@@ -116,8 +126,11 @@ class TelemetrySchedule:
 
     def decide(self, stamp: float, mode: int, motor_on: bool, direction: int,
                end_stop: bool) -> tuple:
-        """:meth:`observe` from the few fields it needs (a plant step need not build a
-        sample unless something is due)."""
+        """
+        Decide as :meth:`observe` does, from the few fields it needs.
+
+        A plant step need not build a sample unless something is due.
+        """
         latch = self._latch
         latch.observe(mode, motor_on, direction, end_stop)
         slow = self._slow.due(stamp)

@@ -1,7 +1,9 @@
-"""The graph contract: every topic, service and action of the MOSTS graph, with its type,
-QoS and rate. Pure data (no rclpy): the nodes build their publishers and subscriptions
-from it (``scvt_ros.qos``), the recorder takes its topic list from it, and
-``docs/interfaces.md`` is checked against it.
+"""
+The graph contract: every topic, service and action of the MOSTS graph.
+
+Each comes with its type, QoS and rate. Pure data (no rclpy): the nodes build their
+publishers and subscriptions from it (``scvt_ros.qos``), the recorder takes its topic list
+from it, and ``docs/interfaces.md`` is checked against it.
 
 Names are relative, so the whole graph can be pushed into a namespace. A name owned by
 one node (its status, its services) is private to it: the owner uses ``~/<name>``, every
@@ -68,8 +70,13 @@ ODOM_TWIST_COVARIANCE = tuple(
 
 @dataclass(frozen=True)
 class QoS:
-    """A QoS profile as data: ``reliability`` 'reliable' | 'best_effort', ``durability``
-    'volatile' | 'transient_local', keep-last ``depth``."""
+    """
+    A QoS profile as data.
+
+    ``reliability`` 'reliable' | 'best_effort', ``durability`` 'volatile' |
+    'transient_local', keep-last ``depth``.
+    """
+
     reliability: str
     durability: str = 'volatile'
     depth: int = 10
@@ -78,7 +85,8 @@ class QoS:
         if self.reliability not in ('reliable', 'best_effort'):
             raise ValueError(f'reliability must be reliable or best_effort: {self.reliability!r}')
         if self.durability not in ('volatile', 'transient_local'):
-            raise ValueError(f'durability must be volatile or transient_local: {self.durability!r}')
+            raise ValueError('durability must be volatile or transient_local: '
+                             f'{self.durability!r}')
         if not (isinstance(self.depth, int) and self.depth >= 1):
             raise ValueError(f'depth must be an integer >= 1: {self.depth!r}')
 
@@ -93,8 +101,9 @@ LATCHED = QoS('reliable', 'transient_local', 1)
 @dataclass(frozen=True)
 class Topic:
     """One topic. ``owner`` set: the name is private to that node (``~/<base>`` there)."""
+
     base: str
-    type: str
+    type: str  # noqa: A003 - public API field (the interface type), read across the graph
     qos: QoS
     rate: str
     publisher: str
@@ -105,19 +114,19 @@ class Topic:
 
     @property
     def name(self) -> str:
-        """The name every node but the owner uses (relative, or absolute with '/')."""
+        """Return the name every node but the owner uses (relative, or absolute with '/')."""
         return f'{self.owner}/{self.base}' if self.owner else self.base
 
     @property
     def own_name(self) -> str:
-        """The name the owner uses."""
+        """Return the name the owner uses."""
         return f'~/{self.base}' if self.owner else self.base
 
 
 @dataclass(frozen=True)
 class Service:
     base: str
-    type: str
+    type: str  # noqa: A003 - public API field (the interface type), read across the graph
     owner: str
     purpose: str
 
@@ -133,7 +142,7 @@ class Service:
 @dataclass(frozen=True)
 class Action:
     name: str
-    type: str
+    type: str  # noqa: A003 - public API field (the interface type), read across the graph
     server: str
     clients: tuple
 
@@ -221,7 +230,7 @@ ACTIONS = (
 
 
 def topic(name: str) -> Topic:
-    """The topic of the contract with that name (as others see it)."""
+    """Return the topic of the contract with that name (as others see it)."""
     for t in TOPICS:
         if t.name == name:
             return t
@@ -229,5 +238,5 @@ def topic(name: str) -> Topic:
 
 
 def recorded_topics() -> list:
-    """The recorder's default topic list: every recorded topic, as others name it."""
+    """Return the recorder's default topic list: every recorded topic, as others name it."""
     return [t.name for t in TOPICS if t.recorded]

@@ -1,4 +1,5 @@
-"""Latency accounting for the nodes' diagnostics: a fixed-bin histogram.
+"""
+Latency accounting for the nodes' diagnostics: a fixed-bin histogram.
 
 A node adds one latency per control step (the age of the sensor sample a decision used,
 the age of a command when the plant applies it) at the cost of one division and one
@@ -7,13 +8,14 @@ so a benchmark can read them from the bag without any stamp the messages do not 
 """
 from __future__ import annotations
 
-import math
 from bisect import bisect_left
 from itertools import accumulate
+import math
 
 
 class LatencyHistogram:
-    """Counts of latencies [s] in bins of ``bin_width`` up to ``upper``, one overflow bin.
+    """
+    Counts of latencies [s] in bins of ``bin_width`` up to ``upper``, one overflow bin.
 
     Percentiles are the upper edge of the bin they fall in (resolution ``bin_width``);
     those beyond ``upper`` read as ``inf``. Non-finite samples are not counted but
@@ -55,7 +57,7 @@ class LatencyHistogram:
             self.maximum = latency
 
     def percentile(self, q: float) -> float:
-        """The q-th percentile (0 < q <= 100) [s]; nan without samples."""
+        """Return the q-th percentile [s] for 0 < q <= 100; nan without samples."""
         if not 0.0 < q <= 100.0:
             raise ValueError(f'percentile {q!r} outside (0, 100]')
         if self.count == 0:

@@ -1,4 +1,5 @@
-"""The spherical CVT model of Kim, Park & Park (IJRR 2002): eqs. 1-3 and 11-14.
+"""
+The spherical CVT model of Kim, Park & Park (IJRR 2002): eqs. 1-3 and 11-14.
 
 Pure Python (no rclpy). Every equation of the S-CVT lives here once; the plant, the
 control law, the planner and the estimator import it. ``p`` is always a
@@ -62,7 +63,8 @@ def speed_ratio(theta, p: ScvtParams):
 
 
 def torque_ratio(theta, p: ScvtParams):
-    """Eq. 2: T_out / T_in = (r_o / r_i) cot θ.
+    """
+    Eq. 2: T_out / T_in = (r_o / r_i) cot θ.
 
     Ideal (lossless) transmission: the product with :func:`speed_ratio` is 1. At neutral
     (θ = 0) the ratio is infinite: returned as ``inf`` (``copysign`` of θ's sign, so
@@ -89,7 +91,8 @@ def ratio_limits(p: ScvtParams) -> tuple[float, float]:
 
 
 def variator_angle_for_ratio(ratio, p: ScvtParams, strict: bool = False):
-    """Inverse of eq. 1: θ = atan(ratio · r_o / r_i). 0 → neutral, ratio < 0 → reverse.
+    """
+    Inverse of eq. 1: θ = atan(ratio · r_o / r_i). 0 → neutral, ratio < 0 → reverse.
 
     The result always lies in (-π/2, π/2). With ``strict=True`` a ratio the variator
     cannot reach (outside :func:`ratio_limits`) raises ``ValueError``; otherwise use
@@ -126,7 +129,8 @@ def clip_variator_angle(theta: float, p: ScvtParams) -> float:
 # --------------------------------------------------------------------------------------
 
 def traction_limit(p: ScvtParams, radius: float | None = None) -> float:
-    """Largest torque one contact transmits without slipping: T_max = r µ_s N.
+    """
+    Largest torque one contact transmits without slipping: T_max = r µ_s N.
 
     ``radius`` is the disc's contact radius; default the smaller of r_i and r_o (the
     weakest disc contact). Paper example: 0.02 m · 0.1 · 981 N = 1.962 Nm.
@@ -138,7 +142,8 @@ def traction_limit(p: ScvtParams, radius: float | None = None) -> float:
 
 
 def slip_check(torque: float, p: ScvtParams, radius: float | None = None) -> tuple[bool, float]:
-    """Does a contact carrying ``torque`` slip? Returns ``(slips, margin)``.
+    """
+    Check whether a contact carrying ``torque`` slips; return ``(slips, margin)``.
 
     margin = 1 − |T| / T_max: 1 unloaded, 0 at the limit, < 0 slipping. A NaN torque
     gives ``(False, nan)`` (unknown); an infinite one slips with margin -inf.
@@ -153,6 +158,7 @@ def slip_check(torque: float, p: ScvtParams, radius: float | None = None) -> tup
 
 class TractionCheck(NamedTuple):
     """Traction at the contacts for one operating point (see :func:`traction_check`)."""
+
     slips: bool
     margin: float                 # of the most loaded contact; < 0 slips
     input_contact_torque: float   # |T| at the input-disc contact [Nm]
@@ -163,7 +169,8 @@ class TractionCheck(NamedTuple):
 
 def traction_check(input_force: float, output_force: float, p: ScvtParams,
                    output_contacts: int = 2) -> TractionCheck:
-    """Slip check of an operating point given the contact forces of eq. 3.
+    """
+    Slip check of an operating point given the contact forces of eq. 3.
 
     The input torque T_in = F_i r_i passes through the input-disc contact; the output
     torque T_out = F_o r_o is shared by ``output_contacts`` output discs (two: one per
@@ -186,6 +193,7 @@ def traction_check(input_force: float, output_force: float, p: ScvtParams,
 
 class ShiftCoefficients(NamedTuple):
     """Entries of A (eq. 3) and D = a11 a22 − a12 a21."""
+
     a11: float
     a12: float
     a21: float
@@ -206,7 +214,7 @@ def shift_coefficients(p: ScvtParams) -> ShiftCoefficients:
 
 
 def shift_matrix(p: ScvtParams) -> np.ndarray:
-    """The 2x2 inertia matrix A of eq. 3 (units: kg m on row 1 col 1 etc.)."""
+    """Return the 2x2 inertia matrix A of eq. 3 (units: kg m on row 1 col 1 etc.)."""
     c = shift_coefficients(p)
     return np.array([[c.a11, c.a12], [c.a21, c.a22]])
 
@@ -217,7 +225,7 @@ def shift_determinant(p: ScvtParams) -> float:
 
 
 def shift_determinant_closed_form(p: ScvtParams) -> float:
-    """The paper's printed D = 2 I_s (I_a+I_v+mε²)/(εR) + 4 R I_v (I_a+mε²)/ε³ (> 0)."""
+    """Return the paper's printed D = 2 I_s (I_a+I_v+mε²)/(εR) + 4 R I_v (I_a+mε²)/ε³ (> 0)."""
     eps, R = p.eccentric_distance, p.sphere_radius
     i_a, i_v, i_s, m = p.actuator_inertia, p.variator_inertia, p.sphere_inertia, p.variator_mass
     return (2.0 * i_s * (i_a + i_v + m * eps * eps) / (eps * R)
@@ -232,7 +240,8 @@ def sphere_load(theta: float, input_force: float, output_force: float) -> float:
 def shift_dynamics(theta: float, theta_dot: float, shifting_force: float,
                    input_force: float, output_force: float,
                    p: ScvtParams) -> tuple[float, float]:
-    """Eq. 3 solved for the accelerations: returns ``(theta_ddot, omega_dot)``.
+    """
+    Eq. 3 solved for the accelerations: returns ``(theta_ddot, omega_dot)``.
 
     θ̈ = (a22 F_s − a12 (F_i cos θ − F_o sin θ)) / D   (eq. 12)
     ω̇ = (a11 (F_i cos θ − F_o sin θ) − a21 F_s) / D
@@ -247,11 +256,13 @@ def shift_accelerations(theta: float, shifting_force: float, input_force: float,
                         output_force: float, c: ShiftCoefficients,
                         cos_theta: float | None = None,
                         sin_theta: float | None = None) -> tuple[float, float]:
-    """:func:`shift_dynamics` with the coefficients ``c`` = :func:`shift_coefficients`
-    given: the plant's RK4 stages hold them, and looking them up by the (hashed)
-    parameter set costs more than the equation. A caller that already has cos θ and
-    sin θ (the plant's stages do) may pass both; they must be ``math.cos(theta)`` and
-    ``math.sin(theta)``."""
+    """
+    Evaluate :func:`shift_dynamics` with the coefficients ``c`` = :func:`shift_coefficients`.
+
+    The plant's RK4 stages hold them, and looking them up by the (hashed) parameter set
+    costs more than the equation. A caller that already has cos θ and sin θ (the plant's
+    stages do) may pass both; they must be ``math.cos(theta)`` and ``math.sin(theta)``.
+    """
     a11, a12, a21, a22, det = c      # one unpack: cheaper than five field lookups
     if cos_theta is None or sin_theta is None:
         cos_theta, sin_theta = _cos(theta), _sin(theta)
@@ -279,7 +290,8 @@ def force_magnitude(input_force: float, output_force: float) -> float:
 
 
 def phase_angle(input_force: float, output_force: float) -> float:
-    """atan2(F_i, F_o): the exact phase of F_o sin θ − F_i cos θ = ρ sin(θ − φ).
+    """
+    atan2(F_i, F_o): the exact phase of F_o sin θ − F_i cos θ = ρ sin(θ − φ).
 
     Equal to :func:`equilibrium_angle` when F_o ≥ 0 (the forward-drive case, and the
     paper's); when F_o < 0 it lies in (π/2, π] or (−π, −π/2) outside the variator range.
@@ -288,7 +300,8 @@ def phase_angle(input_force: float, output_force: float) -> float:
 
 
 def equilibrium_angle(input_force: float, output_force: float) -> float:
-    """Eq. 13: φ = atan(F_i / F_o), the variator angle where F_i cos θ = F_o sin θ.
+    """
+    Eq. 13: φ = atan(F_i / F_o), the variator angle where F_i cos θ = F_o sin θ.
 
     Computed from atan2(F_i, F_o) folded into (−π/2, π/2], so it is defined for F_o = 0
     (φ = ±π/2) and F_i = F_o = 0 (φ = 0, no load: every angle is an equilibrium), and
@@ -314,7 +327,8 @@ def state_jacobian(theta: float, input_force: float, output_force: float,
 
 
 def jacobian(input_force: float, output_force: float, p: ScvtParams) -> np.ndarray:
-    """Eq. 14: Jacobian at the equilibrium θ = φ, θ̇ = 0, F_s = 0.
+    """
+    Eq. 14: Jacobian at the equilibrium θ = φ, θ̇ = 0, F_s = 0.
 
     [[0, 1], [(a12/D) ρ, 0]] for F_o ≥ 0 (a saddle: eigenvalues ±√((a12/D) ρ)). With
     F_o < 0 the in-range equilibrium has −ρ there (a centre), see :func:`phase_angle`.

@@ -1,4 +1,7 @@
-"""DC drive motor at an armature voltage (paper Table 2). Pure Python, no rclpy.
+"""
+DC drive motor at an armature voltage (paper Table 2).
+
+Pure Python, no rclpy.
 
 Electrical:  L_a di/dt = e_a - R_a i - K_b omega
 Mechanical:  T_m = K_t i   (the shaft dynamics, with the load and the inertia, are the
@@ -14,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-from .params import MotorParams, load_parameters
+from .params import load_parameters, MotorParams
 
 __all__ = ['MotorModel', 'RPM_PER_RAD_S', 'rad_s_to_rpm', 'rpm_to_rad_s']
 
@@ -48,7 +51,7 @@ class MotorModel:
         return (voltage - self.R_a * current - self.K_b * speed) / self.L_a
 
     def steady_state_current(self, voltage, speed):
-        """Current when di/dt = 0 at shaft speed ``speed`` [A]."""
+        """Return the current when di/dt = 0 at shaft speed ``speed`` [A]."""
         return (voltage - self.K_b * speed) / self.R_a
 
     def back_emf(self, speed):
@@ -63,8 +66,11 @@ class MotorModel:
         return torque / self.K_t
 
     def friction_torque(self, speed, losses: bool = True, speed_eps: float = 1.0):
-        """Bearing/brush friction opposing the motion [Nm] (smoothed Coulomb,
-        ``tanh(omega/speed_eps)`` so that RK4 sees no discontinuity at rest)."""
+        """
+        Return the bearing/brush friction opposing the motion [Nm].
+
+        Smoothed Coulomb, ``tanh(omega/speed_eps)`` so that RK4 sees no discontinuity at rest.
+        """
         if not losses or self.friction == 0.0:
             return 0.0
         return self.friction * math.tanh(speed / speed_eps)

@@ -1,4 +1,5 @@
-"""Physical parameters of MOSTS: declared here once, valued in config/mosts.yaml.
+"""
+Physical parameters of MOSTS: declared here once, valued in config/mosts.yaml.
 
 Pure Python (no rclpy). Each parameter is declared once, as a field of a frozen dataclass
 with its unit, range and meaning (:data:`SPEC`); its value lives in one place, the
@@ -12,10 +13,10 @@ groups ``scvt``, ``motor``, ``vehicle``, ``pivot``: every node takes it with
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass, field, fields
 import functools
 import math
 import os
-from dataclasses import dataclass, field, fields
 from typing import Any, Mapping, NamedTuple
 
 import yaml
@@ -34,8 +35,12 @@ class ParameterError(ValueError):
 
 
 def _p(unit: str, doc: str, lo: float = 0.0, hi: float = _INF, closed: bool = False):
-    """Field of a parameter group: its unit, meaning and range. ``closed``: ``lo`` is
-    allowed (>=), else excluded (>); ``hi`` is always excluded unless infinite."""
+    """
+    Return a field of a parameter group with its unit, meaning and range.
+
+    ``closed``: ``lo`` is allowed (>=), else excluded (>); ``hi`` is always excluded unless
+    infinite.
+    """
     return field(metadata={'unit': unit, 'doc': doc, 'range': (lo, hi), 'closed': closed})
 
 
@@ -146,11 +151,15 @@ class MostsParams:
 
     @classmethod
     def default(cls) -> 'MostsParams':
-        """The values of config/mosts.yaml (:func:`load_parameters`)."""
+        """Return the values of config/mosts.yaml (:func:`load_parameters`)."""
         return load_parameters()
 
     def replace(self, **groups: Mapping[str, Any]) -> 'MostsParams':
-        """Copy with some values changed: ``p.replace(motor={'rated_voltage': 11.0})``."""
+        """
+        Return a copy with some values changed.
+
+        Example: ``p.replace(motor={'rated_voltage': 11.0})``.
+        """
         kw = {}
         for g, changes in groups.items():
             if g not in GROUPS:
@@ -164,15 +173,20 @@ class MostsParams:
 
 class ParameterSpec(NamedTuple):
     """One physical parameter as a node declares it."""
+
     name: str            # dotted: 'scvt.sphere_radius'
     default: float       # from config/mosts.yaml
     description: str     # meaning [unit]
-    range: tuple         # (lo, hi), finite ends for the ROS descriptor
+    range: tuple         # noqa: A003 - API field: (lo, hi), finite ends for the ROS descriptor
 
 
 def parameter_spec(params: 'MostsParams | None' = None) -> list:
-    """Every physical parameter with its default (``params``, else config/mosts.yaml),
-    description and range: what each node declares (``scvt_ros.parameters``)."""
+    """
+    Return every physical parameter with its default, description and range.
+
+    The default is ``params``'s, else config/mosts.yaml's. This is what each node declares
+    (``scvt_ros.parameters``).
+    """
     params = params or load_parameters()
     out = []
     for g, cls in GROUPS.items():
@@ -186,8 +200,11 @@ def parameter_spec(params: 'MostsParams | None' = None) -> list:
 
 
 def default_config_path() -> str:
-    """config/mosts.yaml: $MOSTS_CONFIG, else the source tree, else the installed share
-    of scvt_core."""
+    """
+    Return the path of config/mosts.yaml.
+
+    $MOSTS_CONFIG, else the source tree, else the installed share of scvt_core.
+    """
     env = os.environ.get('MOSTS_CONFIG')
     if env:
         return env
@@ -212,8 +229,11 @@ def flatten(params: MostsParams) -> dict:
 
 
 def from_flat(values: Mapping[str, Any], base: MostsParams | None = None) -> MostsParams:
-    """Build from dotted names (e.g. a node's parameters), over ``base`` (default the
-    file's values) for the names not given; unknown names are refused."""
+    """
+    Build from dotted names (e.g. a node's parameters), over ``base`` for the names not given.
+
+    ``base`` defaults to the file's values; unknown names are refused.
+    """
     groups: dict = {}
     for name, v in values.items():
         g, _, k = name.partition('.')
@@ -230,7 +250,7 @@ def from_flat(values: Mapping[str, Any], base: MostsParams | None = None) -> Mos
 
 
 def load_parameters(path: str | None = None) -> MostsParams:
-    """The physical parameters of a ROS 2 parameter file (default config/mosts.yaml)."""
+    """Load the physical parameters of a ROS 2 parameter file (default config/mosts.yaml)."""
     return _load(os.path.realpath(path or default_config_path()))
 
 

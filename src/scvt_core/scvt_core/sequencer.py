@@ -1,4 +1,5 @@
-"""Pivot sequencer core: the state machine that swings the pivot switch (paper §5.1).
+"""
+Pivot sequencer core: the state machine that swings the pivot switch (paper §5.1).
 
 Pure Python (no rclpy); time is passed in (``now`` [s], any monotonic clock: the node's
 clock, sim time or a fake clock in tests).
@@ -29,9 +30,9 @@ once. The motor command is OFF in every state except the swing itself: the safe 
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from enum import IntEnum
+import math
 from typing import NamedTuple, Optional
 
 __all__ = ['SeqState', 'SequencerConfig', 'SwitchFeedback', 'Decision', 'SwitchEvent',
@@ -84,6 +85,7 @@ class SequencerConfig:
 @dataclass(frozen=True)
 class SwitchFeedback:
     """pivot_switch/state in SI units; ``stamp`` on the sequencer's clock."""
+
     stamp: float
     mode: int
     motor_on: bool
@@ -100,6 +102,7 @@ class Decision(NamedTuple):
 @dataclass(frozen=True)
 class SwitchEvent:
     """End of a requested switch: success (target engaged) or failure with a message."""
+
     success: bool
     message: str
     mode: int            # PivotSwitchState.MODE_* reported at the end (UNKNOWN if none)
@@ -161,8 +164,8 @@ class PivotSequencer:
             # (one sample of it may be followed at once by the motor-off samples)
             job.peak_current = max(job.peak_current, abs(fb.motor_current))
             blanked = fb.stamp - job.t_swing < self.config.end_stop_blanking
-            if job.end_stop_fb is None and not blanked and (fb.end_stop
-                                            or abs(fb.motor_current) >= self.config.current_limit):
+            if job.end_stop_fb is None and not blanked and (
+                    fb.end_stop or abs(fb.motor_current) >= self.config.current_limit):
                 job.end_stop_fb = fb
         return None
 
@@ -182,12 +185,13 @@ class PivotSequencer:
         return max(abs(self._wheels[1]), abs(self._wheels[2]))
 
     def switch_fresh(self, now: float) -> bool:
-        """A pivot_switch/state younger than feedback_timeout has been seen."""
-        return self._switch is not None and now - self._switch.stamp <= self.config.feedback_timeout
+        """Return whether a pivot_switch/state younger than feedback_timeout has been seen."""
+        return (self._switch is not None
+                and now - self._switch.stamp <= self.config.feedback_timeout)
 
     @property
     def last_switch(self) -> Optional[SwitchFeedback]:
-        """The newest pivot_switch/state taken (None before the first)."""
+        """Return the newest pivot_switch/state taken (None before the first)."""
         return self._switch
 
     # ---- commands --------------------------------------------------------------------
@@ -221,8 +225,12 @@ class PivotSequencer:
         return Decision(True, 'accepted')
 
     def cancel(self, now: float) -> Optional[SwitchEvent]:
-        """Abort the current request. Before the swing: back where it was. During the
-        swing the gear is between its end stops: FAULT (switch OFF)."""
+        """
+        Abort the current request.
+
+        Before the swing: back where it was. During the swing the gear is between its end
+        stops: FAULT (switch OFF).
+        """
         job = self._job
         if job is None:
             return None
@@ -301,7 +309,8 @@ class PivotSequencer:
             elif now - job.t_swing > c.switch_timeout:
                 return self._fault(now, f'switch timed out: no end stop within '
                                         f'{c.switch_timeout:.1f} s (peak current '
-                                        f'{job.peak_current:.2f} A, limit {c.current_limit:.2f} A)')
+                                        f'{job.peak_current:.2f} A, limit '
+                                        f'{c.current_limit:.2f} A)')
             return None
         if fb.mode == target_mode and fb.stamp >= job.t_end_stop - 1e-9 and not fb.motor_on:
             goal = _TARGETS[job.target]

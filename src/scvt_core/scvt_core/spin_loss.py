@@ -1,4 +1,7 @@
-"""Spin loss of the S-CVT (paper §3, eqs. 4-10). Pure Python (numpy/scipy), no rclpy.
+"""
+Spin loss of the S-CVT (paper §3, eqs. 4-10).
+
+Pure Python (numpy/scipy), no rclpy.
 
 * Friction law (4): µ(ΔV) = µ_k + (µ_s − µ_k) exp(−(ΔV/V_str)²), no viscous part.
 * Hertz contact (5): c = 1.109 (P R / E)^(1/3) (sphere on a plane, two steel bodies).
@@ -32,7 +35,7 @@ import numpy as np
 from scipy.integrate import quad
 from scipy.special import i1e
 
-from .params import ScvtParams, load_parameters
+from .params import load_parameters, ScvtParams
 
 __all__ = ['HERTZ_COEFFICIENT', 'hertz_radius', 'hertz_approach', 'friction_coefficient',
            'contact_pressure', 'spin_moment', 'spin_moment_numeric', 'spin_moment_constant_mu',
@@ -60,13 +63,15 @@ def hertz_approach(normal_force, sphere_radius, youngs_modulus):
 
 def friction_coefficient(dv, p: ScvtParams):
     """Eq. 4 coefficient µ(ΔV) (magnitude; the force opposes ΔV)."""
-    return p.mu_kinetic + (p.spin_mu_static - p.mu_kinetic) * np.exp(-(np.asarray(dv) / p.stribeck_velocity) ** 2)
+    return p.mu_kinetic + (p.spin_mu_static - p.mu_kinetic) * np.exp(
+        -(np.asarray(dv) / p.stribeck_velocity) ** 2)
 
 
 def contact_pressure(r, normal_force, c):
     """Eq. 8: p(r) = 3P/(2πc³) √(c² − r²) [Pa], zero outside the patch."""
     r = np.asarray(r, dtype=float)
-    return 3.0 * normal_force / (2.0 * math.pi * c ** 3) * np.sqrt(np.clip(c * c - r * r, 0.0, None))
+    return 3.0 * normal_force / (2.0 * math.pi * c ** 3) * np.sqrt(
+        np.clip(c * c - r * r, 0.0, None))
 
 
 def _c(p: ScvtParams) -> float:
@@ -85,7 +90,8 @@ def spin_moment_numeric(spin_rate: float, p: ScvtParams, form: str = 'polar') ->
     c, P = _c(p), p.normal_force
     if form == 'polar':
         def f(r):
-            return float(friction_coefficient(w * r, p)) * float(contact_pressure(r, P, c)) * 2.0 * math.pi * r * r
+            return (float(friction_coefficient(w * r, p)) * float(contact_pressure(r, P, c))
+                    * 2.0 * math.pi * r * r)
         return quad(f, 0.0, c, limit=200, epsabs=0.0, epsrel=1e-10)[0]
     if form == 'axis':
         # double integral; inner over η for each ξ (2D quadrature, symmetric quarter x4)
@@ -102,9 +108,12 @@ def spin_moment_numeric(spin_rate: float, p: ScvtParams, form: str = 'polar') ->
 
 
 class SpinConstants(NamedTuple):
-    """What the closed forms need of a parameter set, computed once
-    (:func:`spin_constants`): the Hertz radius (eq. 5, a cube root) and the friction
-    and geometry constants."""
+    """
+    What the closed forms need of a parameter set, computed once (:func:`spin_constants`).
+
+    The Hertz radius (eq. 5, a cube root) and the friction and geometry constants.
+    """
+
     c: float            # Hertz contact radius [m]
     mu_kinetic: float
     dmu: float          # spin_mu_static - mu_kinetic
@@ -120,9 +129,12 @@ class SpinConstants(NamedTuple):
 
 
 def spin_constants(p: ScvtParams) -> SpinConstants:
-    """The per-parameter-set constants of :func:`spin_moment` (the plant holds them:
-    recomputing the Hertz radius for every contact of every RK4 stage costs more than
-    the closed form)."""
+    """
+    Compute the per-parameter-set constants of :func:`spin_moment`.
+
+    The plant holds them: recomputing the Hertz radius for every contact of every RK4 stage
+    costs more than the closed form.
+    """
     c, P = _c(p), p.normal_force
     dmu = p.spin_mu_static - p.mu_kinetic
     return SpinConstants(
@@ -140,8 +152,11 @@ def spin_moment(spin_rate: float, p: ScvtParams, form: str = 'polar') -> float:
 
 
 def spin_moment_c(w: float, sc: SpinConstants, form: str = 'polar') -> float:
-    """:func:`spin_moment` of a spin rate ``w`` >= 0 (a float) with the constants ``sc``
-    = :func:`spin_constants` given."""
+    """
+    Return :func:`spin_moment` of a spin rate ``w`` >= 0 (a float), from given constants.
+
+    The constants ``sc`` = :func:`spin_constants` are given.
+    """
     if form == 'polar':
         x = 0.5 * (w * sc.c / sc.stribeck_velocity) ** 2
         g = 1.0 if x < 1e-8 else 2.0 * float(i1e(x)) / x
@@ -165,8 +180,11 @@ def contact_spin_rates(theta: float, input_speed: float, p: ScvtParams) -> dict:
 
 
 def contact_spin_rates_c(theta: float, input_speed: float, sc: SpinConstants) -> tuple:
-    """:func:`contact_spin_rates` as a tuple in the order of ``CONTACTS``, with the
-    constants ``sc`` = :func:`spin_constants` given."""
+    """
+    Return :func:`contact_spin_rates` as a tuple in the order of ``CONTACTS``.
+
+    The constants ``sc`` = :func:`spin_constants` are given.
+    """
     return (abs(input_speed),
             abs(sc.k * math.tan(theta) * input_speed),
             abs(sc.r_i * input_speed / (sc.eccentric_distance * math.cos(theta))))
@@ -179,7 +197,8 @@ def spin_moments(theta: float, input_speed: float, p: ScvtParams, form: str = 'p
             for k, w in zip(CONTACTS, contact_spin_rates_c(theta, input_speed, sc))}
 
 
-def total_spin_moment(theta: float, input_speed: float, p: ScvtParams, form: str = 'polar') -> float:
+def total_spin_moment(theta: float, input_speed: float, p: ScvtParams,
+                      form: str = 'polar') -> float:
     """Sum of the spin moments over the six contacts [Nm] (Fig. 8's total)."""
     return 2.0 * sum(spin_moments(theta, input_speed, p, form).values())
 
@@ -198,16 +217,23 @@ def spin_power_c(theta: float, input_speed: float, sc: SpinConstants,
                   + spin_moment_c(w3, sc, form) * w3)
 
 
-def input_loss_torque(theta: float, input_speed: float, p: ScvtParams, form: str = 'polar') -> float:
-    """Spin loss as a resisting torque at the input shaft [Nm] (power / |ω_in|), signed
-    against ω_in. Used by the plant; 0 at rest."""
+def input_loss_torque(theta: float, input_speed: float, p: ScvtParams,
+                      form: str = 'polar') -> float:
+    """
+    Return the spin loss as a resisting torque at the input shaft [Nm] (power / |ω_in|).
+
+    It is signed against ω_in. Used by the plant; 0 at rest.
+    """
     return input_loss_torque_c(theta, input_speed, spin_constants(p), form)
 
 
 def input_loss_torque_c(theta: float, input_speed: float, sc: SpinConstants,
                         form: str = 'polar') -> float:
-    """:func:`input_loss_torque` with the constants ``sc`` = :func:`spin_constants`
-    given (the plant's RK4 stages call this)."""
+    """
+    Return :func:`input_loss_torque` with the constants ``sc`` = :func:`spin_constants` given.
+
+    The plant's RK4 stages call this.
+    """
     if input_speed == 0.0:
         return 0.0
     return math.copysign(spin_power_c(theta, input_speed, sc, form) / abs(input_speed),
@@ -262,12 +288,15 @@ def main(argv=None) -> int:
     else:
         print(f'# spin moments at {a.input_speed_rpm:.0f} rpm, form={a.form}, '
               f'c={res["hertz_radius"] * 1e3:.3f} mm, mu_s={p.mu_static}, mu_k={p.mu_kinetic}')
-        print(f'{"theta[deg]":>10} {"input":>9} {"output":>9} {"variator":>9} {"total6":>9} {"T_in_loss":>9}')
+        print(f'{"theta[deg]":>10} {"input":>9} {"output":>9} {"variator":>9} {"total6":>9} '
+              f'{"T_in_loss":>9}')
         for r in res['rows'][::max(1, len(res['rows']) // 12)]:
-            print(f'{math.degrees(r["theta"]):10.1f} {r["input_disc"]:9.5f} {r["output_disc"]:9.5f} '
+            print(f'{math.degrees(r["theta"]):10.1f} {r["input_disc"]:9.5f} '
+                  f'{r["output_disc"]:9.5f} '
                   f'{r["variator"]:9.5f} {r["total"]:9.5f} {r["input_loss_torque"]:9.5f}')
         print(f'total max {res["total_max"]:.4f} Nm, mean {res["total_mean"]:.4f} Nm '
-              f'({res["mean_over_static_percent"]:.2f} % of {res["static_friction_torque"]:.3f} Nm)'
+              f'({res["mean_over_static_percent"]:.2f} % of '
+              f'{res["static_friction_torque"]:.3f} Nm)'
               '   paper: ~0.076 max, 0.072 mean, 3.67 %')
     return 0
 

@@ -1,4 +1,5 @@
-"""Vehicle kinematics and load of MOSTS (planar, differential wheels + caster).
+"""
+Vehicle kinematics and load of MOSTS (planar, differential wheels + caster).
 
 Pure Python, no rclpy. SI units, REP-103 (x forward, z up, yaw counter-clockwise +).
 
@@ -19,7 +20,8 @@ import math
 
 from .params import VehicleParams
 
-__all__ = ['wrap_angle', 'yaw_of_quaternion', 'quaternion_of_yaw', 'wheel_speeds_to_twist', 'twist_to_wheel_speeds', 'pivot_wheel_angle',
+__all__ = ['wrap_angle', 'yaw_of_quaternion', 'quaternion_of_yaw', 'wheel_speeds_to_twist',
+           'twist_to_wheel_speeds', 'pivot_wheel_angle',
            'pivot_heading_change', 'integrate_pose', 'load_torque', 'grade_torque',
            'rolling_torque', 'wheel_inertia', 'output_to_wheel_speed',
            'wheel_to_output_speed', 'wheel_speeds_from_output', 'LOAD_MODELS',
@@ -30,7 +32,7 @@ _cos, _sin, _atan2 = math.cos, math.sin, math.atan2
 
 
 def wrap_angle(a: float) -> float:
-    """An angle in (-pi, pi] [rad]."""
+    """Return the angle ``a`` wrapped to (-pi, pi] [rad]."""
     return _atan2(_sin(a), _cos(a))
 
 
@@ -60,7 +62,8 @@ def twist_to_wheel_speeds(v, yaw_rate, vp: VehicleParams):
 
 
 def pivot_wheel_angle(heading_change, vp: VehicleParams):
-    """Wheel rotation [rad] each wheel needs for a pivot of ``heading_change`` [rad].
+    """
+    Wheel rotation [rad] each wheel needs for a pivot of ``heading_change`` [rad].
 
     Signed as the RIGHT wheel's rotation: + for a counter-clockwise pivot (right wheel
     forward, left wheel backward by the same amount). Magnitude: (b/2) |dpsi| / r_w.
@@ -106,7 +109,8 @@ def wheel_to_output_speed(omega_wheel, vp: VehicleParams):
 
 
 def wheel_speeds_from_output(omega_output, pivot: bool, vp: VehicleParams):
-    """(omega_left, omega_right) of the wheels for S-CVT output speed ``omega_output``.
+    """
+    (omega_left, omega_right) of the wheels for S-CVT output speed ``omega_output``.
 
     Drive: both = omega_output / G. Pivot: right = +omega_output / G, left = -right.
     """
@@ -118,14 +122,18 @@ _LOAD_SMOOTHING_SPEED = 0.05
 
 
 def load_smoothing_speed() -> float:
-    """Wheel speed [rad/s] below which the Coulomb load is blended to zero (tanh).
-    0.05 rad/s at the wheel = 4 mm/s at 80 mm: keeps RK4 free of a discontinuity
-    at rest without changing the mission's energy (< 0.1 %)."""
+    """
+    Return the wheel speed [rad/s] below which the Coulomb load is blended to zero (tanh).
+
+    0.05 rad/s at the wheel = 4 mm/s at 80 mm: keeps RK4 free of a discontinuity at rest
+    without changing the mission's energy (< 0.1 %).
+    """
     return _LOAD_SMOOTHING_SPEED
 
 
 def load_torque(wheel_speed, vp: VehicleParams, model: str = 'paper'):
-    """Resisting torque at the wheels [Nm], total of both wheels, opposing motion.
+    """
+    Resisting torque at the wheels [Nm], total of both wheels, opposing motion.
 
     'paper': the paper's constant 2.5215 Nm (vehicle.load_torque), Coulomb-like,
     signed against ``wheel_speed`` (smoothed by tanh below ``load_smoothing_speed``).
@@ -147,8 +155,11 @@ def rolling_torque(vp: VehicleParams):
 
 
 def grade_torque(vp: VehicleParams):
-    """Torque of gravity along the grade at the wheels [Nm] (total): -m g sin(a) r_w
-    (negative = resists forward motion on a climb)."""
+    """
+    Return the torque of gravity along the grade at the wheels [Nm] (total): -m g sin(a) r_w.
+
+    Negative = resists forward motion on a climb.
+    """
     return -vp.mass * vp.gravity * math.sin(vp.road_grade) * vp.wheel_radius
 
 

@@ -1,4 +1,5 @@
-"""Shared fixtures of the scvt_core tests."""
+"""Shared fixtures of the scvt_core tests: each plan is made once per pytest process."""
+import functools
 import os
 
 import pytest
@@ -7,15 +8,18 @@ from scvt_core.params import load_parameters
 from scvt_core.planning import default_missions_dir, load_mission, plan_mission
 
 
-@pytest.fixture(scope='session')
+@functools.lru_cache(maxsize=None)
+def _plan(path):
+    return plan_mission(load_mission(path), load_parameters())
+
+
+@pytest.fixture(scope='module')
 def plan():
-    """The paper mission's plan, with the offline prediction."""
-    return plan_mission(load_mission(os.path.join(default_missions_dir(), 'paper.yaml')),
-                        load_parameters())
+    """Return the paper mission's plan, with the offline prediction."""
+    return _plan(os.path.join(default_missions_dir(), 'paper.yaml'))
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope='module')
 def rig_plan():
-    """The runner tests' plan: data/rig_mission.yaml (timings of its own, not the paper's)."""
-    return plan_mission(load_mission(os.path.join(os.path.dirname(__file__), 'data',
-                                                  'rig_mission.yaml')), load_parameters())
+    """Return the runner tests' plan: data/rig_mission.yaml (own timings, not the paper's)."""
+    return _plan(os.path.join(os.path.dirname(__file__), 'data', 'rig_mission.yaml'))

@@ -1,20 +1,26 @@
-"""Test rig of the MissionRunner tests: a fake clock, a motor feed, simple drives and a
-scripted pivot sequencer (the states the runner sees, by time since a request)."""
+"""
+Test rig of the MissionRunner tests.
+
+A fake clock, a motor feed, simple drives and a scripted pivot sequencer (the states the
+runner sees, by time since a request).
+"""
 import math
 
 from scvt_core.params import load_parameters
-from scvt_core.planning import Mode, MissionRunner, RunnerConfig, SegmentType
+from scvt_core.planning import MissionRunner, Mode, RunnerConfig, SegmentType
 from scvt_core.sequencer import SeqState
 
 PARAMS = load_parameters()
 G = PARAMS.vehicle.wheel_gear_ratio
 
 # pure feed-forward, settled at once: the plan alone, no wheel measurement needed
-FEED_FORWARD = dict(position_gain=0.0, switch_speed=math.inf, heading_tolerance=None,
-                    closing_integral_gain=0.0, max_position_error=math.inf, stop_accel=None)
+FEED_FORWARD = {'position_gain': 0.0, 'switch_speed': math.inf, 'heading_tolerance': None,
+                'closing_integral_gain': 0.0, 'max_position_error': math.inf,
+                'stop_accel': None}
 
 
 class RunnerRig:
+
     def __init__(self, plan, omega=731.0, **config):
         self.r = MissionRunner(plan, RunnerConfig(**{**FEED_FORWARD, **config}))
         self.now = 0.0
@@ -54,9 +60,13 @@ def ok(rig, o):
 
 
 class ScriptedSequencer:
-    """A request reaches it `delay` s after it is sent (the first `drop` ones never do);
-    then STOPPING for `stop` s, SWITCHING_TO_* for `swing` s, then the target state (or
-    `end`, with `end_detail`). A request for the state it is in changes nothing."""
+    """
+    Pivot sequencer that follows a fixed script of states after each request.
+
+    A request reaches it `delay` s after it is sent (the first `drop` ones never do); then
+    STOPPING for `stop` s, SWITCHING_TO_* for `swing` s, then the target state (or `end`, with
+    `end_detail`). A request for the state it is in changes nothing.
+    """
 
     def __init__(self, stop=0.05, swing=1.5, drop=0, end=None, end_detail='',
                  state=SeqState.DRIVE, delay=0.0):
@@ -94,9 +104,13 @@ class ScriptedSequencer:
 
 
 def lagging_drive(rig, slip=0.9, tau=0.08, n=6000, dt=1e-3):
-    """A drive that realises only `slip` of the commanded wheel speed, with a first-order
-    lag `tau` (a stand-in for the graph's delays); feeds back wheel positions and speeds.
-    Returns (wheel angle, |wheel speed|) at the first switch request."""
+    """
+    Drive the rig until the first switch request, realising `slip` of the wheel speed.
+
+    A drive that realises only `slip` of the commanded wheel speed, with a first-order lag
+    `tau` (a stand-in for the graph's delays); feeds back wheel positions and speeds.
+    Return (wheel angle, |wheel speed|) at the first switch request.
+    """
     w = angle = 0.0
     for _ in range(n):
         o = rig.tick(1, dt)
@@ -111,15 +125,18 @@ def lagging_drive(rig, slip=0.9, tau=0.08, n=6000, dt=1e-3):
 
 def fly_mission(rig, tau=0.08, dt=1e-3, n=40000, speeds_only=False, nudge=None,
                 dead_band=0.0, on_switch=ok, stuck=None, slip=1.0, creep=0.0):
-    """The whole plan through a drive with a first-order lag `tau`: both wheels turn
-    with the reference wheel in drive mode, opposite in pivot mode. `nudge(o)` at a
-    switch request may return a pivot-coordinate offset added to the wheels then (the
-    wheels creeping after the request). Reference speeds below `dead_band` [rad/s] do not
-    move the wheels; `stuck(rig, drive coordinate)` True holds them where they are; they
-    make `slip` of the reference; in a switch period the output shafts turn at `creep`
+    """
+    Fly the whole plan through a drive with a first-order lag `tau`.
+
+    Both wheels turn with the reference wheel in drive mode, opposite in pivot mode.
+    `nudge(o)` at a switch request may return a pivot-coordinate offset added to the wheels
+    then (the wheels creeping after the request). Reference speeds below `dead_band` [rad/s]
+    do not move the wheels; `stuck(rig, drive coordinate)` True holds them where they are;
+    they make `slip` of the reference; in a switch period the output shafts turn at `creep`
     [rad/s] at least (a variator that does not reach neutral).
-    Returns the final (drive, pivot) coordinates, the runner's closed_run records and the
-    last output."""
+    Return the final (drive, pivot) coordinates, the runner's closed_run records and the
+    last output.
+    """
     st = {'w': 0.0, 'l': 0.0, 'r': 0.0}
     closed = []
 

@@ -5,10 +5,9 @@ import numpy as np
 import pytest
 
 from scvt_core import control, model
-from scvt_core.control import (CASE_A, CASE_B, Gains, ShiftControlLaw, ShiftSupervisor,
-                                  SupervisorState, gains_from_natural_frequency,
-                                  paper_reference, settling_time, simulate_shift,
-                                  validate_gains)
+from scvt_core.control import (CASE_A, CASE_B, Gains, gains_from_natural_frequency,
+                               paper_reference, settling_time, ShiftControlLaw, ShiftSupervisor,
+                               simulate_shift, SupervisorState, validate_gains)
 from scvt_core.params import load_parameters
 
 P = load_parameters().scvt
@@ -53,8 +52,8 @@ def test_law_linearizes_the_error_dynamics():
     # with the law in the loop, theta_ddot = nu exactly (eq. 27)
     law = ShiftControlLaw(P)
     for th, thd, fi, fo, td, tdd, tddd in [(0.7, 0.1, 1.0, 1.0, 0.74, 0.5, -1.0),
-                                             (-0.3, -0.2, 2.0, 0.5, -0.2, 0.0, 0.0),
-                                             (0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)]:
+                                           (-0.3, -0.2, 2.0, 0.5, -0.2, 0.0, 0.0),
+                                           (0.1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)]:
         out = law.compute(th, thd, fi, fo, td, tdd, tddd)
         assert not out.saturated
         acc, _ = model.shift_dynamics(th, thd, out.shifting_force, fi, fo, P)
@@ -90,7 +89,7 @@ def test_angle_and_rate_limits():
     assert 'rate' in out.limits and out.error_rate == pytest.approx(-P.variator_rate_max)
     # moving faster than the rate limit: the demand may only slow it down
     out = law.compute(-0.5, P.variator_rate_max + 1.0, 1.0, 1.0, 1.0, 0.0, 0.0)
-    assert "rate" in out.limits and out.nu == pytest.approx(-20.0 * 1.0)
+    assert 'rate' in out.limits and out.nu == pytest.approx(-20.0 * 1.0)
     out = law.compute(0.0, 0.0, 1.0, 1.0, 0.1)
     assert not out.saturated and out.limits == ()
 
@@ -213,9 +212,12 @@ def test_sample_time_by_age_with_clock_mismatch_fallback():
 
 
 def test_supervisor_late_arriving_samples_are_stale():
-    """A backlog that keeps arriving is as stale as a feed that stopped: given the
-    samples' own times (sample_time), the supervisor holds on 100 ms old states that
-    arrive every millisecond, and runs again on fresh ones."""
+    """
+    A backlog that keeps arriving is as stale as a feed that stopped.
+
+    Given the samples' own times (sample_time), the supervisor holds on 100 ms old states
+    that arrive every millisecond, and runs again on fresh ones.
+    """
     s = _running()
     for k in range(1, 200):
         now = 0.001 * k
@@ -313,4 +315,3 @@ def test_advance_reference_is_exact_for_constant_acceleration():
     assert th == pytest.approx(0.1 + 0.2 * 0.004 - 0.2 * 0.004 ** 2, abs=1e-15)
     assert thd == pytest.approx(0.2 - 0.4 * 0.004, abs=1e-15)
     assert advance_reference(0.3, -1.0, 2.0, 0.0) == (0.3, -1.0)
-

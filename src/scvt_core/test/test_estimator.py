@@ -92,7 +92,7 @@ def test_filtered_derivative_tracks_a_ramp():
 
 def test_sampled_estimate_recovers_accelerating_drive():
     est = ForceEstimator(PARAMS)
-    theta, a_m, a_out = 0.1, 20.0, 4.0
+    a_m, a_out = 20.0, 4.0
     for k in range(300):
         t = k * 1e-3
         wm = 600.0 + a_m * t
@@ -128,9 +128,13 @@ def test_bad_input_rejected_and_nothing_lost():
 
 
 def test_given_forces_are_the_paper_plants_and_the_switch_mode_sets_the_frame():
-    """'given' reads eq. 3 as the plant's force_model 'paper': the motor's net torque and
-    the load's reaction, whatever the accelerations; the reported switch mode sets the
-    load's frame (pivot: the wheels counter-rotate) and no load while the switch swings."""
+    """
+    The 'given' method reads eq. 3 as the plant's force_model 'paper'.
+
+    It takes the motor's net torque and the load's reaction, whatever the accelerations; the
+    reported switch mode sets the load's frame (pivot: the wheels counter-rotate) and no load
+    while the switch swings.
+    """
     from scvt_core.plant import Plant, PlantOptions
     plant = Plant(PARAMS, PlantOptions(force_model='paper', initial_variator_angle=0.1))
     for _ in range(300):                               # accelerating from rest

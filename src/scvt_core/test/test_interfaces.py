@@ -1,5 +1,9 @@
-"""scvt_core.interfaces: the graph contract is consistent, and the hardware schedule
-publishes every pivot-switch event."""
+"""
+Tests of scvt_core.interfaces and the hardware telemetry schedule.
+
+The graph contract is consistent, and the hardware schedule publishes every pivot-switch
+event.
+"""
 import math
 
 import pytest

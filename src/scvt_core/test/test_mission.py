@@ -4,9 +4,9 @@ import os
 
 import pytest
 
-from scvt_core.planning.mission import (EntryType, Mission, MissionError, PivotSegment,
-                                       StraightSegment, WaitSegment, default_missions_dir,
-                                       load_mission, mission_to_yaml, one_pivot_mission)
+from scvt_core.planning.mission import (default_missions_dir, EntryType, load_mission, Mission,
+                                        mission_to_yaml, MissionError, one_pivot_mission,
+                                        PivotSegment, StraightSegment, WaitSegment)
 
 MISSIONS = default_missions_dir()
 PAPER = os.path.join(MISSIONS, 'paper.yaml')
@@ -77,7 +77,8 @@ def test_one_pivot_mission():
     ('name: t\nsegments:\n  - {type: jump, distance: 1}\n', 'segments[0]', "'type'"),
     ('name: t\nsegments:\n  - {type: [straight], distance: 1}\n', 'segments[0]', "'type'"),
     ('name: t\nsegments:\n  - {type: straight, distance: 1}\n', 'segments[0]', "'time'"),
-    ('name: t\nsegments:\n  - {type: straight, time: 1}\n', 'segments[0]', "'distance' is required"),
+    ('name: t\nsegments:\n  - {type: straight, time: 1}\n', 'segments[0]',
+     "'distance' is required"),
     ('name: t\nsegments:\n  - {type: straight, distance: 1, time: 2, ramp_time: 1.5}\n',
      'segments[0]', 'more than half'),
     ('name: t\nsegments:\n  - {type: pivot, angle_deg: 90, direction: left, time: 1}\n',
@@ -95,8 +96,10 @@ def test_one_pivot_mission():
     ('segments:\n  - {type: wait, time: 1}\n', 'mission', "'name'"),
     ('name: t\nspeed: 3\nsegments:\n  - {type: wait, time: 1}\n', 'mission', 'unknown key'),
     ('name: t\nduration: -1\nsegments:\n  - {type: wait, time: 1}\n', 'mission', "'duration'"),
-    ('name: t\nlimits: {max_speed: -1}\nsegments:\n  - {type: wait, time: 1}\n', 'limits', 'max_speed'),
-    ('name: t\nlimits: {top_speed: 1}\nsegments:\n  - {type: wait, time: 1}\n', 'limits', 'unknown key'),
+    ('name: t\nlimits: {max_speed: -1}\nsegments:\n  - {type: wait, time: 1}\n', 'limits',
+     'max_speed'),
+    ('name: t\nlimits: {top_speed: 1}\nsegments:\n  - {type: wait, time: 1}\n', 'limits',
+     'unknown key'),
     ('name: t\nsegments:\n  - 3\n', 'segments[0]', 'mapping'),
     ('- 1\n- 2\n', '<text>', 'mapping at the top level'),
 ])

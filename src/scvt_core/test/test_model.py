@@ -2,12 +2,12 @@
 import dataclasses
 import math
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 
 from scvt_core import model
-from scvt_core.params import ScvtParams, load_parameters
+from scvt_core.params import load_parameters
 
 P = load_parameters().scvt
 angles = st.floats(-1.5, 1.5, allow_nan=False)
@@ -124,7 +124,8 @@ def test_equilibrium_angle_is_an_equilibrium_in_range(fi, fo):
     phi = model.equilibrium_angle(fi, fo)
     assert -math.pi / 2 < phi <= math.pi / 2
     # second row of eq. 3 balanced: F_i cos(phi) = F_o sin(phi), so theta_ddot = 0 at F_s = 0
-    assert model.sphere_load(phi, fi, fo) == pytest.approx(0.0, abs=1e-12 * (1 + abs(fi) + abs(fo)))
+    assert model.sphere_load(phi, fi, fo) == pytest.approx(
+        0.0, abs=1e-12 * (1 + abs(fi) + abs(fo)))
     if fo > 1e-6:
         assert phi == pytest.approx(math.atan(fi / fo))
         assert phi == pytest.approx(model.phase_angle(fi, fo))

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from scvt_core.motor import MotorModel, rad_s_to_rpm
-from scvt_core.params import MotorParams, load_parameters
+from scvt_core.params import load_parameters
 
 
 @pytest.fixture(scope='module')

@@ -1,21 +1,25 @@
-"""Least-energy profiles (pure Python): the spline move, the limits the optimised moves
-keep, never more energy than the sine moves in the model they are optimised in, the
-mission's `profile` field, the report and the refusal of bad missions."""
+"""
+Least-energy profiles (pure Python).
+
+The spline move, the limits the optimised moves keep, never more energy than the sine moves
+in the model they are optimised in, the mission's `profile` field, the report and the refusal
+of bad missions.
+"""
 import json
 import math
 import os
 
 import numpy as np
 import pytest
-import yaml
 
 from scvt_core.energy import flywheel_recharge
 from scvt_core.params import load_parameters
-from scvt_core.planning import (EnergyModel, MissionError, OptimalConfig, ProfileKind,
-                                SineProfile, SplineProfile, default_missions_dir,
-                                load_mission, mission_to_yaml, plan_mission)
+from scvt_core.planning import (default_missions_dir, EnergyModel, load_mission, mission_to_yaml,
+                                MissionError, OptimalConfig, plan_mission, ProfileKind,
+                                SineProfile, SplineProfile)
 from scvt_core.planning.optimal_report import compare, format_report, main as report_main
 from scvt_core.planning.plan import acceleration_limits, speed_limit
+import yaml
 
 PARAMS = load_parameters()
 MISSIONS = default_missions_dir()
@@ -46,8 +50,11 @@ def sine():
 
 @pytest.fixture(scope='module')
 def lossy():
-    """paper_least_energy.yaml optimised as by default: losses on, E counted back to the
-    starting motor speed."""
+    """
+    Return the plan of paper_least_energy.yaml optimised as by default.
+
+    Losses on, E counted back to the starting motor speed.
+    """
     return plan_mission(PAPER_LE, PARAMS, predict=False)
 
 
@@ -213,7 +220,7 @@ def test_the_motor_speed_band_is_a_checked_limit(sine):
     idle = model.idle_speed() * RPM
     doc = _doc(PAPER_LE)
     doc['limits'] = {'motor_speed_min_rpm': idle - 1.0}      # no run can keep that
-    with pytest.raises(MissionError, match=r"segments\[0\].*run 1.*motor speed band \(low\)"):
+    with pytest.raises(MissionError, match=r'segments\[0\].*run 1.*motor speed band \(low\)'):
         plan_mission(_text(doc), PARAMS, predict=False)
     doc['limits'] = {'motor_speed_max_rpm': idle - 1.0, 'motor_speed_min_rpm': 5000.0}
     with pytest.raises(MissionError, match=r'motor speed band \(high\)'):

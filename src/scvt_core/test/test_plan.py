@@ -1,5 +1,9 @@
-"""The plan: the paper's mission plan, profile continuity, the limits and the refusal of
-unreachable missions (pure Python)."""
+"""
+Mission planning (pure Python).
+
+The paper's mission plan, profile continuity, the limits and the refusal of unreachable
+missions.
+"""
 import math
 import os
 
@@ -8,9 +12,9 @@ import pytest
 
 from scvt_core import model, vehicle
 from scvt_core.params import load_parameters
-from scvt_core.planning.mission import (MissionError, PivotSegment, default_missions_dir,
-                                        load_mission)
-from scvt_core.planning.plan import SegmentType, plan_mission
+from scvt_core.planning.mission import (default_missions_dir, load_mission, MissionError,
+                                        PivotSegment)
+from scvt_core.planning.plan import plan_mission, SegmentType
 from scvt_core.planning.predictor import Mode, mode_wheel_inertia, traction_acceleration_limit
 
 PARAMS = load_parameters()
@@ -158,7 +162,8 @@ segments:
     # explicit ramp that breaks the acceleration limit
     ('name: t\nsegments:\n  - {type: straight, distance: 5, time: 4, ramp_time: 0.1}\n',
      'segments[0]', 'ramp_time'),
-    ('name: t\nlimits: {max_speed: 1}\nsegments:\n  - {type: straight, distance: 5, max_speed: 2}\n',
+    ('name: t\nlimits: {max_speed: 1}\nsegments:\n'
+     '  - {type: straight, distance: 5, max_speed: 2}\n',
      'segments[0]', 'exceeds the mission limit'),
 ])
 def test_unreachable_missions_refused(text, entry, words):

@@ -3,11 +3,11 @@ import math
 
 import pytest
 
+from scvt_core.control import ShiftControlLaw
+from scvt_core.params import load_parameters
 from scvt_core.plant import (DIRECTION_OFF, DIRECTION_TO_DRIVE, DIRECTION_TO_PIVOT, MODE_FORCE,
                              MODE_HOLD, PIVOT_DRIVE, PIVOT_MOVING, PIVOT_PIVOT, Plant,
                              PlantOptions, wrap_int32)
-from scvt_core.control import ShiftControlLaw
-from scvt_core.params import load_parameters
 
 
 @pytest.fixture(scope='module')

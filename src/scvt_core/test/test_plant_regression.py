@@ -1,6 +1,8 @@
-"""Regression reference of the plant: every PlantState and Sensors record (and the
-energy balance) of a set of scenarios is bit-identical to the stored reference
-(data/plant_reference.json.gz).
+"""
+Regression reference of the plant.
+
+Every PlantState and Sensors record (and the energy balance) of a set of scenarios is
+bit-identical to the stored reference (data/plant_reference.json.gz).
 
 The scenarios cover HOLD, the shift and pivot watchdogs, slip and re-stick, the angle
 and rate limits, pivot swings (with and without the traction limit), losses, road
@@ -46,15 +48,19 @@ FORMAT = 1
 
 # ---------------------------------------------------------------------- command schedule
 def pd_force(plant, theta_d, kp=40.0, kd=3.0):
-    """A PD shifting force on the true state (the plant saturates it)."""
+    """Return a PD shifting force on the true state (the plant saturates it)."""
     s = plant.state
     return kp * (theta_d - s.variator_angle) - kd * s.variator_velocity
 
 
 def drive(plant, rec, steps, theta_d=None, force=None, pivot=None, dt=None):
-    """``steps`` steps: each sends a shift command (PD towards ``theta_d``, the constant
-    ``force``, or HOLD when both are None; none at all when ``force`` is False), the
-    pivot command ``pivot`` (none when None), steps and records."""
+    """
+    Step the plant ``steps`` times, sending commands and recording each step.
+
+    Each step sends a shift command (PD towards ``theta_d``, the constant ``force``, or HOLD
+    when both are None; none at all when ``force`` is False), the pivot command ``pivot``
+    (none when None), steps and records.
+    """
     for _ in range(steps):
         if force is False:
             pass
@@ -179,7 +185,8 @@ def _spin_axis(p, rec):
 
 def _rolling(p, rec):
     friction = p.replace(motor={'friction_torque': 0.02})
-    plant = Plant(friction, PlantOptions(force_model='contact', load_model='rolling', losses=True, spin_loss=False))
+    plant = Plant(friction, PlantOptions(force_model='contact', load_model='rolling',
+                                         losses=True, spin_loss=False))
     plant.reset(variator_angle=0.03)
     rec(plant)
     drive(plant, rec, 600, theta_d=0.08)
@@ -218,14 +225,15 @@ def _half_ms(p, rec):
 
 
 def _noise(p, rec):
-    plant = Plant(p, PlantOptions(force_model='contact', current_noise=0.1, voltage_noise=0.05, angle_noise=1e-3,
-                                  pivot_current_noise=0.02, seed=7))
+    plant = Plant(p, PlantOptions(force_model='contact', current_noise=0.1, voltage_noise=0.05,
+                                  angle_noise=1e-3, pivot_current_noise=0.02, seed=7))
     rec(plant)
     drive(plant, rec, 400, theta_d=0.03, pivot=DIRECTION_TO_PIVOT)
 
 
 def _initial_options(p, rec):
-    plant = Plant(p, PlantOptions(force_model='contact', initial_variator_angle=0.1, initial_motor_speed=500.0,
+    plant = Plant(p, PlantOptions(force_model='contact', initial_variator_angle=0.1,
+                                  initial_motor_speed=500.0,
                                   initial_pivot_mode=PIVOT_PIVOT, voltage=10.0,
                                   traction_limit=False, command_timeout=0.05,
                                   pivot_command_timeout=0.1, pivot_current_tau=0.01,
@@ -251,10 +259,13 @@ def _fields(cls):
 
 
 class Recorder:
-    """Collects one record per call: the PlantState and Sensors fields named by the
-    reference, plus the energy balance; hashes them in blocks of BLOCK records. Also
-    notes which cases the records show (``seen``: the test checks each scenario still
-    reaches the cases it is there for)."""
+    """
+    Collects one record per call and hashes the records in blocks of BLOCK records.
+
+    A record holds the PlantState and Sensors fields named by the reference, plus the energy
+    balance. Also notes which cases the records show (``seen``: the test checks each scenario
+    still reaches the cases it is there for).
+    """
 
     def __init__(self, state_fields, sensor_fields):
         self.state_fields, self.sensor_fields = state_fields, sensor_fields
@@ -325,7 +336,7 @@ EXPECTED = {
 
 
 def generate(params=None) -> dict:
-    """The reference document of the current plant."""
+    """Return the reference document of the current plant."""
     params = params or load_parameters()
     sf, mf = _fields(type(Plant(params).state)), _fields(type(Plant(params).sensors()))
     return {'format': FORMAT, 'block': BLOCK, 'params': flatten(params),

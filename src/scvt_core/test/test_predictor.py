@@ -6,7 +6,7 @@ import pytest
 
 from scvt_core import vehicle
 from scvt_core.params import load_parameters
-from scvt_core.planning.predictor import (Mode, MotorSpeedPredictor, mode_wheel_inertia,
+from scvt_core.planning.predictor import (Mode, mode_wheel_inertia, MotorSpeedPredictor,
                                           traction_acceleration_limit, variator_reference)
 
 PARAMS = load_parameters()

@@ -1,12 +1,15 @@
-"""MissionRunner: the plan clock, the switch handshake, the motor feed, cancel and the
-API's refusals (pure Python, fake clock). Position feedback and closing:
-test_runner_closing.py."""
+"""
+MissionRunner tests (pure Python, fake clock).
+
+The plan clock, the switch handshake, the motor feed, cancel and the API's refusals.
+Position feedback and closing: test_runner_closing.py.
+"""
 import math
 
 import numpy as np
 import pytest
 
-from runner_rig import PARAMS, RunnerRig, ScriptedSequencer, ok
+from runner_rig import ok, PARAMS, RunnerRig, ScriptedSequencer
 from scvt_core.planning import (Fault, MissionResult, MissionRunner, Mode, Phase, RunnerConfig,
                                 SegmentType, SwitchRequest, variator_reference)
 from scvt_core.sequencer import SeqState
@@ -14,7 +17,7 @@ from scvt_core.sequencer import SeqState
 
 @pytest.fixture(scope='module')
 def plan(rig_plan):
-    """The runner is tested on the rig mission (conftest.rig_plan)."""
+    """Return the rig mission's plan: the runner is tested on it (conftest.rig_plan)."""
     return rig_plan
 
 
@@ -63,8 +66,12 @@ def test_runner_holds_plan_clock_until_switch_confirmed(plan):
 
 
 def test_a_late_confirmation_makes_the_mission_late_not_failed(plan):
-    """The first switch is confirmed 20 s after its planned period: the plan clock waits
-    at the period's end all that time, then the mission goes on and succeeds, 20 s late."""
+    """
+    The first switch is confirmed 20 s after its planned period.
+
+    The plan clock waits at the period's end all that time, then the mission goes on and
+    succeeds, 20 s late.
+    """
     rig = RunnerRig(plan)
     o = rig.tick(6100 + 20000, on_switch=lambda r, o: ok(r, o) if o.segment_index != 1 else None)
     assert not o.finished and o.phase == Phase.SWITCHING and o.result is None
@@ -86,8 +93,12 @@ def test_runner_fails_on_a_failed_switch_result(plan):
 
 
 def test_a_lost_switch_result_is_confirmed_by_the_sequencer_state(plan):
-    """No switch_mode result ever arrives; the sequencer's state (STOPPING, SWITCHING,
-    then the target) confirms each switch, and the mission completes."""
+    """
+    No switch_mode result ever arrives, yet the sequencer's state confirms each switch.
+
+    The sequencer's state (STOPPING, SWITCHING, then the target) confirms each switch, and
+    the mission completes.
+    """
     rig = RunnerRig(plan)
     rig.sequencer = ScriptedSequencer(swing=1.5)
     o = rig.tick(30000)
@@ -100,8 +111,12 @@ def test_a_lost_switch_result_is_confirmed_by_the_sequencer_state(plan):
 
 
 def test_a_lost_goal_is_asked_again_after_resend_after(plan):
-    """The first goal never reaches the sequencer: it stays in DRIVE, and resend_after
-    (0.7 s) later the step asks again; that one is taken and the mission goes on."""
+    """
+    The first goal never reaches the sequencer, so the step asks again.
+
+    The sequencer stays in DRIVE, and resend_after (0.7 s) later the step asks again; that
+    one is taken and the mission goes on.
+    """
     rig = RunnerRig(plan, resend_after=0.7)
     rig.sequencer = ScriptedSequencer(drop=1, swing=1.5)
     o = rig.tick(30000)
@@ -135,9 +150,13 @@ def test_sequencer_fault_fails_the_mission_with_its_detail(plan):
 
 
 def test_a_fault_left_from_before_the_request_is_a_retry_not_a_failure(plan):
-    """The sequencer still shows FAULT (of an earlier switch) when the first request goes
-    out, and for the 0.2 s the request takes to reach it; then the request takes it out
-    of FAULT, and the switch succeeds."""
+    """
+    A FAULT shown from an earlier switch does not fail the next request.
+
+    The sequencer still shows FAULT (of an earlier switch) when the first request goes out,
+    and for the 0.2 s the request takes to reach it; then the request takes it out of FAULT,
+    and the switch succeeds.
+    """
     rig = RunnerRig(plan)
     rig.sequencer = ScriptedSequencer(state=SeqState.FAULT, delay=0.2)
     rig.r.observe_sequencer(rig.now, SeqState.FAULT, 'switch timed out')
@@ -198,8 +217,11 @@ def test_runner_stale_motor_speed_stops(plan):
 
 
 def test_a_stale_feed_back_within_the_grace_goes_on(plan):
-    """The motor speed pauses for 0.55 s (motor_timeout 0.1 + 0.45 < feed_grace 0.5):
-    the runner predicts it forward meanwhile and the mission completes."""
+    """
+    The motor speed pauses for 0.55 s (motor_timeout 0.1 + 0.45 < feed_grace 0.5).
+
+    The runner predicts it forward meanwhile and the mission completes.
+    """
     rig = RunnerRig(plan, motor_timeout=0.1, feed_grace=0.5)
     rig.tick(1500)
     rig.feed = False

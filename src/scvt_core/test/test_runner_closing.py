@@ -1,15 +1,19 @@
-"""MissionRunner: position feedback, closing a run or turn before its switch and its
-bound, and the runaway guard (pure Python, fake clock)."""
+"""
+MissionRunner position feedback tests (pure Python, fake clock).
+
+Position feedback, closing a run or turn before its switch and its bound, and the runaway
+guard.
+"""
 import pytest
 
-from runner_rig import G, PARAMS, RunnerRig, fly_mission, lagging_drive, ok, planned_totals
+from runner_rig import fly_mission, G, lagging_drive, ok, PARAMS, planned_totals, RunnerRig
 from scvt_core.planning import (Fault, MissionResult, MissionRunner, Phase, RunnerConfig,
                                 SegmentType)
 
 
 @pytest.fixture(scope='module')
 def plan(rig_plan):
-    """The runner is tested on the rig mission (conftest.rig_plan)."""
+    """Return the rig mission's plan: the runner is tested on it (conftest.rig_plan)."""
     return rig_plan
 
 
@@ -35,8 +39,12 @@ def test_without_feedback_the_lagging_drive_falls_short(plan):
 
 
 def test_rotation_feedback_counts_from_the_mission_start(plan):
-    """What the first turn leaves over (here: the wheels creep 0.1 rad after its switch
-    request) the second turn takes back, so the heading errors do not add up."""
+    """
+    What the first turn leaves over the second turn takes back.
+
+    Here the wheels creep 0.1 rad after the first turn's switch request; the second turn
+    takes that back, so the heading errors do not add up.
+    """
     tol = 0.05
     rig = RunnerRig(plan, position_gain=2.0, switch_speed=0.5, position_tolerance=tol)
     turns = [s.index for s in plan.segments if s.type == SegmentType.PIVOT]
@@ -77,28 +85,36 @@ def test_rotation_feedback_from_output_speeds_alone(plan):
 
 
 def test_closing_integral_gets_through_a_dead_band(plan):
-    """Reference wheel speeds below 0.15 rad/s do not move the wheels (as one count of the
+    """
+    The closing integral closes the runs where the wheels do not follow small speeds.
+
+    Reference wheel speeds below 0.15 rad/s do not move the wheels (as one count of the
     variator-angle sensor on the robot): the proportional correction alone stalls up to
     0.075 rad off the plan, beyond the 0.05 rad tolerance, so each switch is asked for only
-    after its closing bound, with the residual left over; with the integral the runs
-    close within tolerance."""
-    kw = dict(position_gain=2.0, switch_speed=0.5, position_tolerance=0.05)
+    after its closing bound, with the residual left over; with the integral the runs close
+    within tolerance.
+    """
+    kw = {'position_gain': 2.0, 'switch_speed': 0.5, 'position_tolerance': 0.05}
     _, closed, o = fly_mission(RunnerRig(plan, **kw), dead_band=0.15)
     assert o.finished and o.result == MissionResult.SUCCEEDED, o.message
     assert len(closed) == 4 and max(abs(c.residual) for c in closed) > 0.05
     (drive, pivot), closed, o = fly_mission(RunnerRig(plan, closing_integral_gain=1.0, **kw),
-                                             dead_band=0.15)
+                                            dead_band=0.15)
     assert o.finished and o.result == MissionResult.SUCCEEDED, o.message
     assert len(closed) == 4 and all(abs(c.residual) < 0.05 for c in closed)
     assert abs(pivot - planned_totals(plan)[1]) < 0.05 + 1e-3
 
 
 def test_a_late_confirmation_does_not_shorten_the_next_wait(plan):
-    """The first switch is confirmed 0.55 s after its planned period (the plan clock
-    waits for it); at the second, the wheels still turn until 1 s after its period, so
-    its request waits. That wait is its own: its closing bound (closing_settle 1.5 s
-    here, no residual without the feedback) counts from the end of the second period, not
-    from the end of the first."""
+    """
+    A late first confirmation does not shorten the wait of the second switch.
+
+    The first switch is confirmed 0.55 s after its planned period (the plan clock waits for
+    it); at the second, the wheels still turn until 1 s after its period, so its request
+    waits. That wait is its own: its closing bound (closing_settle 1.5 s here, no residual
+    without the feedback) counts from the end of the second period, not from the end of the
+    first.
+    """
     rig = RunnerRig(plan, switch_speed=0.5, closing_settle=1.5)
     second = plan.segments[3]
     assert second.type == SegmentType.SWITCH_TO_DRIVE
@@ -126,8 +142,12 @@ def test_a_late_confirmation_does_not_shorten_the_next_wait(plan):
 
 
 def test_turns_close_on_the_heading_tolerance(plan):
-    """heading_tolerance is the heading a turn may be off before the switch after it is
-    requested; as wheel rotation (b/2)/r of it: 0.008 rad -> 0.02 rad."""
+    """
+    A turn closes on heading_tolerance, converted to wheel rotation.
+
+    heading_tolerance is the heading a turn may be off before the switch after it is
+    requested; as wheel rotation (b/2)/r of it: 0.008 rad -> 0.02 rad.
+    """
     r = MissionRunner(plan, RunnerConfig(position_tolerance=0.05, heading_tolerance=0.008))
     assert r.turn_tolerance == pytest.approx(0.008 * 0.5 * PARAMS.vehicle.track_width
                                              / PARAMS.vehicle.wheel_radius)
@@ -143,9 +163,12 @@ def test_turns_close_on_the_heading_tolerance(plan):
 
 
 def test_one_slow_reading_of_turning_wheels_is_not_settled(plan):
-    """A quantised output speed flickers 0.785 / 0.262 rad/s while the wheels still turn
-    at ~0.5 rad/s: the switch is requested only after switch_settle of readings below
-    switch_speed without a break, not at the first low one."""
+    """
+    A quantised output speed flickers 0.785 / 0.262 rad/s while the wheels still turn.
+
+    The wheels turn at ~0.5 rad/s: the switch is requested only after switch_settle of
+    readings below switch_speed without a break, not at the first low one.
+    """
     rig = RunnerRig(plan, switch_speed=0.5, switch_settle=0.05)
     first = plan.segments[1]
     stop_at = first.t_start + 0.5
@@ -162,9 +185,13 @@ def test_one_slow_reading_of_turning_wheels_is_not_settled(plan):
 
 
 def test_a_runaway_stops_the_mission(plan):
-    """Wheels that turn at three times the reference (a stand-in for the variator at its
-    stops) leave the plan further and further behind them: past max_position_error the
-    mission stops as on a cancel (ramp to neutral, failed), it does not drive on."""
+    """
+    Wheels that run away from the plan stop the mission past max_position_error.
+
+    Wheels that turn at three times the reference (a stand-in for the variator at its stops)
+    leave the plan further and further behind them: past max_position_error the mission
+    stops as on a cancel (ramp to neutral, failed), it does not drive on.
+    """
     rig = RunnerRig(plan, position_gain=2.0, switch_speed=0.5, max_position_error=10.0)
     angle = 0.0
     o = None
@@ -185,16 +212,24 @@ def test_a_runaway_stops_the_mission(plan):
 
 
 def test_without_feedback_no_runaway_guard(plan):
-    """position_gain 0 (pure feed-forward, no wheel measurement): the guard has nothing to
-    measure against and the plan runs to its end."""
+    """
+    Without feedback the runaway guard has nothing to measure against.
+
+    With position_gain 0 (pure feed-forward, no wheel measurement) the guard has nothing to
+    measure against and the plan runs to its end.
+    """
     rig = RunnerRig(plan, position_gain=0.0, max_position_error=1.0)
     o = rig.tick(30000, on_switch=ok)
     assert o.finished and o.result == MissionResult.SUCCEEDED, o.message
 
 
 def test_wheels_behind_the_plan_are_not_a_runaway(plan):
-    """Wheels that make only 30 % of the reference fall far behind the plan (a starved
-    plant on the wall clock): the guard does not stop that, the mission goes on."""
+    """
+    Wheels that make only 30 % of the reference fall far behind the plan.
+
+    That is a starved plant on the wall clock: the guard does not stop that, the mission goes
+    on.
+    """
     rig = RunnerRig(plan, position_gain=2.0, switch_speed=0.5, max_position_error=10.0)
     angle = 0.0
     worst = 0.0
@@ -209,13 +244,17 @@ def test_wheels_behind_the_plan_are_not_a_runaway(plan):
     assert worst > 10.0                               # far behind, still running
 
 
-CLOSING = dict(position_gain=2.0, switch_speed=0.5, position_tolerance=0.05,
-               closing_integral_gain=1.0, closing_factor=3.0, closing_settle=1.5)
+CLOSING = {'position_gain': 2.0, 'switch_speed': 0.5, 'position_tolerance': 0.05,
+           'closing_integral_gain': 1.0, 'closing_factor': 3.0, 'closing_settle': 1.5}
 
 
 def _stuck_short_of_run_1(plan, short, free_at=None):
-    """Run 1 through a lagging drive whose wheels stop `short` rad of wheel before its
-    end and stay there (until `free_at` [s], if given)."""
+    """
+    Fly run 1 through a lagging drive whose wheels get stuck `short` rad before its end.
+
+    The wheels stop `short` rad of wheel before the end of run 1 and stay there (until
+    `free_at` [s], if given).
+    """
     end = plan.segments[0].wheel_angle - short
     rig = RunnerRig(plan, **CLOSING)
     _, closed, o = fly_mission(rig, n=30000, stuck=lambda r, d: d >= end and (
@@ -225,10 +264,14 @@ def _stuck_short_of_run_1(plan, short, free_at=None):
 
 @pytest.mark.parametrize('short', [1.0, 20.0])
 def test_a_run_that_cannot_close_switches_after_its_bound(plan, short):
-    """The wheels do not move `short` rad before the end of run 1: once the plan clock
-    has waited at the end of the switch period for 3 |e| / (0.25 peak) + 1.5 s (1.9 s for
-    1 rad, 9.1 s for 20 rad: not a fixed time) the switch is asked for with the residual
-    left over (the wheels are at rest): late, not failed."""
+    """
+    A run that cannot close asks for its switch after its bound: late, not failed.
+
+    The wheels do not move `short` rad before the end of run 1: once the plan clock has
+    waited at the end of the switch period for 3 |e| / (0.25 peak) + 1.5 s (1.9 s for 1 rad,
+    9.1 s for 20 rad: not a fixed time) the switch is asked for with the residual left over
+    (the wheels are at rest): late, not failed.
+    """
     rig, o, closed = _stuck_short_of_run_1(plan, short)
     lim = 0.25 * plan.segments[0].peak_wheel_speed
     bound = 3.0 * short / lim + 1.5
@@ -241,9 +284,13 @@ def test_a_run_that_cannot_close_switches_after_its_bound(plan, short):
 
 
 def test_wheels_that_do_not_come_to_rest_fail_stalled(plan):
-    """Wheels that keep turning faster than switch_speed in the switch period after a
-    run (a variator that cannot reach neutral) fail STALLED after twice the closing
-    bound, and the message says so."""
+    """
+    Wheels that do not come to rest in a switch period fail STALLED.
+
+    Wheels that keep turning faster than switch_speed in the switch period after a run (a
+    variator that cannot reach neutral) fail STALLED after twice the closing bound, and the
+    message says so.
+    """
     rig = RunnerRig(plan, **CLOSING)
     _, _, o = fly_mission(rig, n=30000, creep=2.0)
     assert o.finished and o.result == MissionResult.FAILED and o.fault == Fault.STALLED
@@ -253,11 +300,14 @@ def test_wheels_that_do_not_come_to_rest_fail_stalled(plan):
 
 
 def test_a_large_residual_closes_within_its_scaled_bound(plan):
-    """Wheels that make half the reference leave run 1 about 20 rad short when the plan
-    clock starts waiting at the end of the switch period after it; the correction,
-    limited to 0.25 of the run's peak speed (and halved by the wheels), needs more than 3 s
-    to close that: within the bound that scales with it (about 10 s), so the mission goes
-    on, late."""
+    """
+    A large residual closes within its scaled bound, and the mission goes on, late.
+
+    Wheels that make half the reference leave run 1 about 20 rad short when the plan clock
+    starts waiting at the end of the switch period after it; the correction, limited to 0.25
+    of the run's peak speed (and halved by the wheels), needs more than 3 s to close that:
+    within the bound that scales with it (about 10 s), so the mission goes on, late.
+    """
     rig = RunnerRig(plan, **CLOSING)
     _, closed, o = fly_mission(rig, slip=0.5, n=80000)
     assert o.finished and o.result == MissionResult.SUCCEEDED, o.message

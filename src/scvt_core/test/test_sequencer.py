@@ -4,17 +4,21 @@ import math
 import pytest
 
 from scvt_core.sequencer import (DIRECTION_OFF, DIRECTION_TO_DRIVE, DIRECTION_TO_PIVOT,
-                                    SWITCH_MODE_DRIVE, SWITCH_MODE_MOVING, SWITCH_MODE_PIVOT,
-                                    SWITCH_MODE_UNKNOWN, PivotSequencer, SeqState,
-                                    SequencerConfig, SwitchFeedback)
+                                 PivotSequencer, SeqState, SequencerConfig, SWITCH_MODE_DRIVE,
+                                 SWITCH_MODE_MOVING, SWITCH_MODE_PIVOT, SWITCH_MODE_UNKNOWN,
+                                 SwitchFeedback)
 
 DT = 0.01
 
 
 class FakeSwitch:
-    """Pivot-switch device: swings in `swing_time` while driven, then the current rises
-    to the stall current at the end stop (unless `jammed`: runs forever at low current,
-    or `no_limit`: the current never reaches the limit)."""
+    """
+    Fake pivot-switch device.
+
+    It swings in `swing_time` while driven, then the current rises to the stall current at
+    the end stop (unless `jammed`: runs forever at low current, or `no_limit`: the current
+    never reaches the limit).
+    """
 
     def __init__(self, mode=SWITCH_MODE_DRIVE, swing_time=2.0, running=0.6, stall=3.0,
                  stall_reaches_limit=True, wrong_mode=False):
@@ -48,6 +52,7 @@ class FakeSwitch:
 
 
 class Rig:
+
     def __init__(self, seq=None, switch=None, wheel=0.0):
         self.seq = seq or PivotSequencer(SequencerConfig())
         self.sw = switch or FakeSwitch()
@@ -302,12 +307,18 @@ def test_config_validation():
 
 
 def test_end_stop_pulse_between_steps_is_latched():
-    """One end-stop sample followed at once by motor-off samples (a burst of messages
-    between two steps) must not be missed."""
+    """
+    One end-stop sample followed at once by motor-off samples must not be missed.
+
+    The samples come as a burst of messages between two steps.
+    """
     s = PivotSequencer(SequencerConfig())
     now = 0.0
-    fb = lambda t, **kw: SwitchFeedback(t, kw.get('mode', SWITCH_MODE_DRIVE), kw.get('on', False),
-                                        kw.get('dir', 0), kw.get('i', 0.0), kw.get('end', False))
+
+    def fb(t, **kw):
+        return SwitchFeedback(t, kw.get('mode', SWITCH_MODE_DRIVE), kw.get('on', False),
+                              kw.get('dir', 0), kw.get('i', 0.0), kw.get('end', False))
+
     s.observe_wheels(now, 0.0, 0.0)
     s.observe_switch(fb(now))
     assert s.request('pivot', now).accepted
@@ -334,8 +345,12 @@ def test_end_stop_pulse_between_steps_is_latched():
 
 
 def test_target_mode_without_current_limit_is_not_enough():
-    """The switch reports the target mode with its motor off, but the current never
-    crossed the limit: not confirmed, FAULT at the timeout (switch OFF)."""
+    """
+    The target mode without the current limit does not confirm a switch.
+
+    The switch reports the target mode with its motor off, but the current never crossed the
+    limit: not confirmed, FAULT at the timeout (switch OFF).
+    """
     s = PivotSequencer(SequencerConfig())
     now = 0.0
     s.observe_wheels(now, 0.0, 0.0)
@@ -352,8 +367,12 @@ def test_target_mode_without_current_limit_is_not_enough():
 
 
 def test_end_stop_blanking_ignores_inrush_and_stale_flag():
-    """An end stop (inrush current or the previous end stop's held flag) in the first
-    end_stop_blanking of the swing is ignored; a real one later ends the swing."""
+    """
+    An end stop in the first end_stop_blanking of the swing is ignored.
+
+    Such an end stop (inrush current or the previous end stop's held flag) is ignored; a real
+    one later ends the swing.
+    """
     cfg = SequencerConfig()
     s = PivotSequencer(cfg)
     now = 0.0

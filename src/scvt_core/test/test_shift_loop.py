@@ -15,7 +15,7 @@ def _loop(**kw):
 
 
 def _run(loop, n, t0=0.0, theta=0.0, ref=(0.05, 0.0, 0.0), track=True, forces=(2.0, 30.0)):
-    """n states at 250 Hz, a fresh TRACK reference with each; returns the outputs."""
+    """Feed n states at 250 Hz, a fresh TRACK reference with each; return the outputs."""
     outs = []
     for k in range(n):
         now = t0 + k * T
@@ -76,9 +76,13 @@ def test_hold_service_and_release():
 
 
 def test_delay_compensation_predicts_over_the_state_age():
-    """The same state answered later is predicted further ahead: with a positive rate
-    the error the law sees grows with the age (the command acts later). At theta = 0
-    with F_i = 0 the sphere-load term of eq. 23 vanishes: F_s is D nu / a22 alone."""
+    """
+    The same state answered later is predicted further ahead.
+
+    With a positive rate the error the law sees grows with the age (the command acts later).
+    At theta = 0 with F_i = 0 the sphere-load term of eq. 23 vanishes: F_s is D nu / a22
+    alone.
+    """
     fresh, aged = _loop(), _loop()
     for lp, age in ((fresh, 0.0), (aged, 0.006)):
         lp.on_reference(0.0, 1, 0.0, 0.0, 0.0)

@@ -20,7 +20,8 @@ def test_hertz_radius(p):
     c = sl.hertz_radius(p.normal_force, p.sphere_radius, p.youngs_modulus)
     print(f'Hertz contact radius {c * 1e3:.3f} mm (paper 0.59 mm)')
     assert 0.55e-3 <= c <= 0.62e-3
-    assert sl.hertz_approach(p.normal_force, p.sphere_radius, p.youngs_modulus) < 1e-3 * p.sphere_radius
+    assert (sl.hertz_approach(p.normal_force, p.sphere_radius, p.youngs_modulus)
+            < 1e-3 * p.sphere_radius)
 
 
 @pytest.mark.parametrize('form', sl.FORMS)
@@ -36,9 +37,12 @@ def test_constant_mu_limit(p):
         q = dataclasses.replace(p, mu_static=mu, spin_mu_static=mu, mu_kinetic=mu)
         c = sl.hertz_radius(q.normal_force, q.sphere_radius, q.youngs_modulus)
         for w in (1.0, 500.0):
-            assert sl.spin_moment(w, q) == pytest.approx(3 * math.pi / 16 * mu * q.normal_force * c, rel=1e-12)
-            assert sl.spin_moment_numeric(w, q) == pytest.approx(3 * math.pi / 16 * mu * q.normal_force * c, rel=1e-8)
-            assert sl.spin_moment(w, q, 'axis') == pytest.approx(0.75 * mu * q.normal_force * c, rel=1e-12)
+            assert sl.spin_moment(w, q) == pytest.approx(
+                3 * math.pi / 16 * mu * q.normal_force * c, rel=1e-12)
+            assert sl.spin_moment_numeric(w, q) == pytest.approx(
+                3 * math.pi / 16 * mu * q.normal_force * c, rel=1e-8)
+            assert sl.spin_moment(w, q, 'axis') == pytest.approx(
+                0.75 * mu * q.normal_force * c, rel=1e-12)
 
 
 def test_moment_falls_with_speed(p):
@@ -63,7 +67,8 @@ def test_fig8_shape(p):
 def test_fig8_total_magnitude(p):
     """Paper: total over the six contacts 'almost 0.076 Nm', mean 0.072 Nm at 3000 rpm."""
     res = sl.sweep(p, RPM3000, np.radians(np.linspace(0, 60, 61)))
-    print(f"total spin moment at 3000 rpm: max {res['total_max']:.4f}, mean {res['total_mean']:.4f} Nm "
+    print(f"total spin moment at 3000 rpm: max {res['total_max']:.4f}, "
+          f"mean {res['total_mean']:.4f} Nm "
           f'with mu_k = {p.mu_kinetic}')
     assert 0.05 <= res['total_mean'] <= 0.10
 

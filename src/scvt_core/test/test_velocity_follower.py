@@ -1,15 +1,18 @@
-"""VelocityFollower (cmd_vel): the mixing rule and its hysteresis, the ramps and their
-limits, the command timeout, NaN refusal, the mode change through the pivot sequencer
-and the wheel-rotation feedback (pure Python, fake clock, a simple drive)."""
+"""
+VelocityFollower (cmd_vel) tests (pure Python, fake clock, a simple drive).
+
+The mixing rule and its hysteresis, the ramps and their limits, the command timeout, NaN
+refusal, the mode change through the pivot sequencer and the wheel-rotation feedback.
+"""
 import math
 
 import pytest
 
 from runner_rig import PARAMS, ScriptedSequencer
 from scvt_core import vehicle
-from scvt_core.planning import (FOLLOWER_PARAMETERS, FollowerConfig, FollowerState, Mode,
-                                VelocityFollower, follower_config, traction_acceleration_limit,
-                                variator_reference)
+from scvt_core.planning import (follower_config, FOLLOWER_PARAMETERS, FollowerConfig,
+                                FollowerState, Mode, traction_acceleration_limit,
+                                variator_reference, VelocityFollower)
 from scvt_core.planning.velocity import ramp_step
 from scvt_core.sequencer import SeqState
 
@@ -20,12 +23,14 @@ DT = 0.01
 
 
 class Rig:
-    """A follower on a fake clock with a motor feed, a drive and a scripted sequencer.
+    """
+    A follower on a fake clock with a motor feed, a drive and a scripted sequencer.
 
     The drive realises ``slip`` of the wheel speed sent with a first-order lag ``tau``
     in the mode the sequencer has engaged (the left wheel turns back in pivot mode), and
     feeds the wheel positions and output-shaft speeds back; a switch request reaches the
-    sequencer (the result goes back when ``confirm``)."""
+    sequencer (the result goes back when ``confirm``).
+    """
 
     def __init__(self, slip=1.0, tau=0.05, seq=SeqState.DRIVE, confirm=True, **config):
         self.f = VelocityFollower(PARAMS, FollowerConfig(**config))
@@ -43,14 +48,17 @@ class Rig:
 
     @property
     def pivot(self):
-        """The switch in pivot position (its last end position while it swings)."""
+        """Return whether the switch is in pivot position (while it swings: its last end one)."""
         if self.seq is not None and self.seq.state in (SeqState.DRIVE, SeqState.PIVOT):
             self._pivot = self.seq.state == SeqState.PIVOT
         return self._pivot
 
     def tick(self, seconds, cmd=None):
-        """Step for ``seconds``, sending ``cmd`` = (v, w) before each step (None: no
-        command). Returns the last output."""
+        """
+        Step for ``seconds``, sending ``cmd`` = (v, w) before each step.
+
+        ``cmd`` None sends no command. Return the last output.
+        """
         o = None
         for _ in range(max(1, round(seconds / DT))):
             self.now += DT
@@ -216,8 +224,11 @@ def test_no_command_for_the_timeout_ramps_to_a_stop_at_neutral():
 
 
 def test_a_starved_caller_stops_in_the_same_time():
-    """Stepped at 4 Hz instead of 100 Hz: the stop after the timeout takes the same
-    time on the clock (coarser, not slower)."""
+    """
+    Stepped at 4 Hz instead of 100 Hz, the stop after the timeout takes the same time.
+
+    The same time on the clock: coarser, not slower.
+    """
     rig = Rig(tau=DT, position_gain=0.0)
     rig.tick(2.0, (0.5, 0.0))
     f, t = rig.f, rig.now
@@ -238,8 +249,12 @@ def test_after_clear_the_follower_starts_from_rest():
 
 
 def test_a_timed_out_command_makes_nothing_up():
-    """A drive that lags (80 % of the wheel speed sent) behind a stream that stops: the
-    stop after the timeout only slows the wheels down; a zero command closes the lag."""
+    """
+    The stop after a command timeout only slows the wheels down.
+
+    A drive lags (80 % of the wheel speed sent) behind a stream that stops: the stop after
+    the timeout only slows the wheels down; a zero command closes the lag.
+    """
     quiet = Rig(slip=0.8, tau=0.05)
     quiet.tick(2.0, (0.5, 0.0))
     quiet.tick(3.0)
@@ -456,8 +471,11 @@ def test_rotation_feedback_turns_the_commanded_angle():
 
 
 def test_wheels_held_for_a_while_are_made_up():
-    """The shift loop holding the variator (HOLD on a late state) for 0.3 s twice: the
-    lag (about 2.5 rad of wheel) is made up, the distance is the one commanded."""
+    """
+    The shift loop holds the variator (HOLD on a late state) for 0.3 s twice.
+
+    The lag (about 2.5 rad of wheel) is made up, the distance is the one commanded.
+    """
     rig = Rig(tau=0.05)
     rig.tick(0.2, (0.5, 0.0))
     for _ in range(2):

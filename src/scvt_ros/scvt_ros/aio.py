@@ -1,5 +1,8 @@
-"""Waiting without blocking: futures an action coroutine awaits on a single-threaded
-executor (the executor keeps serving every other callback meanwhile)."""
+"""
+Waiting without blocking: futures an action coroutine awaits on a single-threaded executor.
+
+The executor keeps serving every other callback meanwhile.
+"""
 from __future__ import annotations
 
 from typing import Callable
@@ -10,7 +13,7 @@ __all__ = ['sleep', 'wait_until']
 
 
 def sleep(node, seconds: float) -> Future:
-    """A future done ``seconds`` from now on the node's clock (a one-shot timer)."""
+    """Return a future done ``seconds`` from now on the node's clock (a one-shot timer)."""
     fut = Future()
     timer = None
 
@@ -24,7 +27,7 @@ def sleep(node, seconds: float) -> Future:
 
 async def wait_until(node, predicate: Callable[[], bool], timeout: float,
                      period: float = 0.05) -> bool:
-    """True as soon as ``predicate()`` is, False after ``timeout`` seconds (node clock)."""
+    """Return True as soon as ``predicate()`` is, False after ``timeout`` seconds (node clock)."""
     clock = node.get_clock()
     deadline = clock.now().nanoseconds + int(timeout * 1e9)
     while not predicate():

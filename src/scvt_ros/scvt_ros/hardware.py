@@ -1,5 +1,8 @@
-"""The hardware-interface topics, published from samples: one implementation for the
-simulated plant and the hardware driver (docs/interfaces.md, the HW rows).
+"""
+The hardware-interface topics, published from samples.
+
+One implementation for the simulated plant and the hardware driver (docs/interfaces.md, the
+HW rows).
 
 A hardware interface turns its state into ``scvt_core.hardware.HardwareSample`` values
 and hands each to :meth:`HardwarePublisher.publish`: the fast topics (scvt/state,
@@ -14,11 +17,10 @@ import math
 
 from builtin_interfaces.msg import Time as TimeMsg
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import JointState
-
 from scvt_core import interfaces as graph
 from scvt_core.hardware import HardwareSample, TelemetrySchedule
 from scvt_msgs.msg import MotorState, PivotSwitchState, ScvtState
+from sensor_msgs.msg import JointState
 
 from .qos import of
 
@@ -41,9 +43,12 @@ def stamp_msg(t: float) -> TimeMsg:
 
 
 class HardwarePublisher:
-    """Publishers of the hardware-interface topics on ``node`` (created from the graph
-    contract). ``create``: the node creates them itself (a lifecycle node passes its
-    ``create_lifecycle_publisher``)."""
+    """
+    Publishers of the hardware-interface topics on ``node`` (created from the graph contract).
+
+    ``create``: the node creates them itself (a lifecycle node passes its
+    ``create_lifecycle_publisher``).
+    """
 
     def __init__(self, node, base_frame_id: str = graph.BASE_FRAME,
                  odom_frame_id: str = graph.ODOM_FRAME, publish_tf: bool = True,
@@ -71,29 +76,32 @@ class HardwarePublisher:
         return self._tf is not None
 
     def observe(self, s: HardwareSample) -> None:
-        """The slow topics this sample is due for (no scvt/state, motor/state)."""
+        """Publish the slow topics this sample is due for (no scvt/state, motor/state)."""
         self.publish_slow(s, self.schedule.observe(s))
 
     def due(self, stamp: float, mode: int, motor_on: bool, direction: int,
             end_stop: bool) -> tuple | None:
-        """What :meth:`observe` would publish for a sample with these fields, or None:
-        then no sample needs building (:meth:`publish_slow` takes the answer)."""
+        """
+        Return what :meth:`observe` would publish for a sample with these fields, or None.
+
+        With None no sample needs building (:meth:`publish_slow` takes the answer).
+        """
         decision = self.schedule.decide(stamp, mode, motor_on, direction, end_stop)
         return decision if decision[0] or decision[1] else None
 
     def publish_slow(self, s: HardwareSample, decision: tuple) -> None:
-        """The slow topics of a sample, as :meth:`due` or the schedule decided."""
+        """Publish the slow topics of a sample, as :meth:`due` or the schedule decided."""
         slow, pivot, end_stop = decision
         if pivot or slow:
             self._publish_slow(s, slow, pivot, end_stop)
 
     def publish(self, s: HardwareSample) -> None:
-        """scvt/state and motor/state of this sample, and the slow topics it is due for."""
+        """Publish scvt/state and motor/state of this sample, and the slow topics it is due for."""
         self.publish_fast(s)
         self.observe(s)
 
     def publish_fast(self, s: HardwareSample) -> None:
-        """scvt/state and motor/state of this sample only."""
+        """Publish scvt/state and motor/state of this sample only."""
         stamp = stamp_msg(s.stamp)
         a = self._scvt_msg
         a.header.stamp = stamp

@@ -1,10 +1,13 @@
-"""Declaring a node's parameters from one table, with ranges, choices and a reason for
-every refusal. The physical parameters come from their one declaration,
-scvt_core.params.parameter_spec (values from config/mosts.yaml)."""
+"""
+Declaring a node's parameters from one table, with ranges, choices and a reason for every refusal.
+
+The physical parameters come from their one declaration, scvt_core.params.parameter_spec (values
+from config/mosts.yaml).
+"""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Any, Callable, Mapping
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -17,11 +20,15 @@ __all__ = ['Param', 'descriptor', 'declare', 'declare_physical', 'check', 'watch
 
 @dataclass(frozen=True)
 class Param:
-    """One node parameter: its default, meaning, and either a numeric (lo, hi) range or
-    the string choices. ``read_only``: fixed at start."""
+    """
+    One node parameter: its default, its meaning, and its range or choices.
+
+    Either a numeric (lo, hi) range or the string choices. ``read_only``: fixed at start.
+    """
+
     default: Any
     description: str
-    range: tuple | None = None
+    range: tuple | None = None  # noqa: A003 (a field of the Param API, not the builtin)
     choices: tuple | None = None
     read_only: bool = False
 
@@ -51,8 +58,11 @@ def descriptor(name: str, p: Param) -> ParameterDescriptor:
 
 
 def check(table: Mapping[str, Param], values: Mapping[str, Any]) -> str | None:
-    """The reason a set of values is refused (not finite, out of range, not a choice),
-    or None."""
+    """
+    Return the reason a set of values is refused, or None.
+
+    Refused are values not finite, out of range, or not one of the choices.
+    """
     for name, p in table.items():
         if name not in values:
             continue
@@ -82,8 +92,11 @@ def declare(node, table: Mapping[str, Param]) -> dict:
 
 
 def declare_physical(node) -> dict:
-    """Declare the physical parameters (dotted names, ranges of their declaration,
-    defaults from config/mosts.yaml); the table, for :func:`watch` and ``values``."""
+    """
+    Declare the physical parameters; return the table, for :func:`watch` and ``values``.
+
+    Dotted names, the ranges of their declaration, defaults from config/mosts.yaml.
+    """
     table = {s.name: Param(s.default, s.description, s.range)
              for s in mosts_params.parameter_spec()}
     declare(node, table)
@@ -92,9 +105,12 @@ def declare_physical(node) -> dict:
 
 def watch(node, table: Mapping[str, Param],
           apply: Callable[[dict], str | None]) -> None:
-    """Refuse or take parameter changes: the new values (all of ``table``, changes
-    merged) are checked, then ``apply(values)`` builds from them and returns a reason to
-    refuse, or None."""
+    """
+    Refuse or take parameter changes.
+
+    The new values (all of ``table``, changes merged) are checked, then ``apply(values)`` builds
+    from them and returns a reason to refuse, or None.
+    """
     def on_set(changes):
         values = {name: node.get_parameter(name).value for name in table}
         for c in changes:

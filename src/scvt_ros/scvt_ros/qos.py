@@ -14,12 +14,12 @@ _DURABILITY = {'volatile': DurabilityPolicy.VOLATILE,
 
 
 def profile(q: interfaces.QoS, depth: int | None = None) -> QoSProfile:
-    """The QoSProfile of a contract QoS (``depth`` overrides its depth)."""
+    """Return the QoSProfile of a contract QoS (``depth`` overrides its depth)."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth or q.depth,
                       reliability=_RELIABILITY[q.reliability],
                       durability=_DURABILITY[q.durability])
 
 
 def of(topic: interfaces.Topic, depth: int | None = None) -> QoSProfile:
-    """The QoSProfile of a topic of the contract."""
+    """Return the QoSProfile of a topic of the contract."""
     return profile(topic.qos, depth)

@@ -1,17 +1,17 @@
-"""The one ``main()`` of every MOSTS node: one single-threaded executor, and a safe stop
-on Ctrl-C or SIGTERM.
+"""
+The one ``main()`` of every MOSTS node: one single-threaded executor, and a safe stop.
 
-As ``demo_nodes_py``'s mains, with two differences. rclpy's own signal handler shuts the
-context down from the signal, after which a node can no longer end its goals or send a
-last safe command; here a signal completes a future the executor spins until (and wakes
-it). Then the node's ``safe_stop()`` (if it has one) ends its goals and commands the safe
-state while the executor still runs, at most ``goal_timeout`` seconds (``stopped()``
-tells when it is done), and only then is the node destroyed and the context shut down.
-The executor spins until that future, with a finite timeout, never in a loop of
-``spin_once``: while a coroutine awaits (an action goal), rclpy 7.1's EventsExecutor
-returns from ``spin_once`` at once, a busy loop (ros2/rclpy#1405, fixed by
-ros2/rclpy#1469 after Jazzy's 7.1.6), and without a timeout its
-``spin_until_future_complete`` does not notice the future complete.
+The node stops safely on Ctrl-C or SIGTERM. As ``demo_nodes_py``'s mains, with two
+differences. rclpy's own signal handler shuts the context down from the signal, after
+which a node can no longer end its goals or send a last safe command; here a signal
+completes a future the executor spins until (and wakes it). Then the node's
+``safe_stop()`` (if it has one) ends its goals and commands the safe state while the
+executor still runs, at most ``goal_timeout`` seconds (``stopped()`` tells when it is
+done), and only then is the node destroyed and the context shut down. The executor spins
+until that future, with a finite timeout, never in a loop of ``spin_once``: while a
+coroutine awaits (an action goal), rclpy 7.1's EventsExecutor returns from ``spin_once``
+at once, a busy loop (ros2/rclpy#1405, fixed by ros2/rclpy#1469 after Jazzy's 7.1.6), and
+without a timeout its ``spin_until_future_complete`` does not notice the future complete.
 
 The executor is rclpy's EventsExecutor (rclpy.experimental, Jazzy's rclpy >= 7.1.4:
 its wait set, timers and dispatch in C++), else the SingleThreadedExecutor. Every callback
@@ -44,7 +44,7 @@ STARTUP_ERRORS: Mapping[type, int] = {ValueError: 1, ParameterException: 1}
 
 
 def make_executor(context=None):
-    """rclpy's EventsExecutor where this rclpy has it, else the SingleThreadedExecutor."""
+    """Return rclpy's EventsExecutor where this rclpy has it, else the SingleThreadedExecutor."""
     try:
         from rclpy.experimental import EventsExecutor
     except ImportError:                  # rclpy < 7.1.4
@@ -56,7 +56,8 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
              fatal: Mapping[type, int] = STARTUP_ERRORS, poll: float = 0.1,
              goal_timeout: float = 2.0, exit_timeout: float = 5.0,
              before_spin: Callable[[object], None] | None = None) -> int:
-    """Create the node, spin it until SIGINT/SIGTERM (or the context ends), stop it safely.
+    """
+    Create the node, spin it until SIGINT/SIGTERM (or the context ends), stop it safely.
 
     An exception of a type in ``fatal`` (raised while creating the node or from a
     callback) is logged as FATAL in one line and gives its exit code; any other
@@ -111,8 +112,11 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
 
 
 def _safe_stop(node, executor, timeout: float) -> None:
-    """The node's safe_stop() (end the goals, command the safe state), then spin until
-    it says stopped() and the action results went out, at most ``timeout`` seconds."""
+    """
+    Call the node's safe_stop() (end the goals, command the safe state), then spin.
+
+    Spin until it says stopped() and the action results went out, at most ``timeout`` seconds.
+    """
     safe_stop = getattr(node, 'safe_stop', None)
     if safe_stop is None:
         return

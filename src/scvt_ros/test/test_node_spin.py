@@ -1,26 +1,27 @@
-"""scvt_ros.spin.run_node in a node process (mosts_testing.spin_test_node): SIGINT and
-SIGTERM end the node with exit code 0; a goal that safe_stop() ends gets its result to
-the client before the node is destroyed; a fatal ValueError at construction is one
-FATAL line and exit code 1; the node spins rclpy's EventsExecutor without a busy loop
+"""
+scvt_ros.spin.run_node in a node process (mosts_testing.spin_test_node).
+
+SIGINT and SIGTERM end the node with exit code 0; a goal that safe_stop() ends gets its
+result to the client before the node is destroyed; a fatal ValueError at construction is
+one FATAL line and exit code 1; the node spins rclpy's EventsExecutor without a busy loop
 while a goal coroutine awaits.
 """
 import os
 import signal
 import time
 
-import pytest
-
 from mosts_testing import free_domain_id
+import pytest
 
 DOMAIN = free_domain_id()
 
 rclpy = pytest.importorskip('rclpy')
-from action_msgs.msg import GoalStatus  # noqa: E402
-from rclpy.action import ActionClient  # noqa: E402
-
-from mosts_testing.ros_helpers import PROCESS_STARTUP, ModuleProcess, Probe  # noqa: E402
+# the imports after the guard are a sorted block of their own (I100 compares across the guard)
+from action_msgs.msg import GoalStatus  # noqa: E402, I100
+from mosts_testing.ros_helpers import ModuleProcess, Probe, PROCESS_STARTUP  # noqa: E402
 from mosts_testing.spin_test_node import (ACTION, FATAL_MESSAGE,  # noqa: E402
                                           SHUTDOWN_MESSAGE)
+from rclpy.action import ActionClient  # noqa: E402
 from scvt_msgs.action import SwitchMode  # noqa: E402
 
 MODULE = 'mosts_testing.spin_test_node'
@@ -65,9 +66,12 @@ def test_a_signal_ends_the_node_with_exit_code_0(sig):
 
 
 def test_a_goal_ended_by_safe_stop_reaches_the_client_and_waiting_is_idle(probe):
-    """While the goal's coroutine awaits, the node uses little CPU (no busy loop of
-    spin_once on the EventsExecutor). At SIGINT safe_stop() ends the goal: the client
-    gets ABORTED with the node's message, then the node exits 0."""
+    """
+    While the goal's coroutine awaits, the node uses little CPU; SIGINT ends the goal.
+
+    No busy loop of spin_once on the EventsExecutor. At SIGINT safe_stop() ends the goal: the
+    client gets ABORTED with the node's message, then the node exits 0.
+    """
     proc = spin_node(name='spin_goal')
     client = ActionClient(probe.node, SwitchMode, ACTION)
     try:

@@ -1,4 +1,5 @@
-"""rosbag2 tooling: recording, reading, decoding and salvaging bags of any ROS 2 graph.
+"""
+rosbag2 tooling: recording, reading, decoding and salvaging bags of any ROS 2 graph.
 
 Pure Python (no rclpy); the recorder node is ``mosts_analysis.nodes.recorder``, the
 MOSTS analysis of a bag (run, energy account, report, figures) is in ``mosts_analysis``.

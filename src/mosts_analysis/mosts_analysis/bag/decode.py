@@ -1,4 +1,5 @@
-"""Decode the topics of a :class:`~.storage.RawBag`: bulk (fixed layout) or generic.
+"""
+Decode the topics of a :class:`~.storage.RawBag`: bulk (fixed layout) or generic.
 
 Pure Python (numpy + rosbags typesys/serde), no rclpy. Types come from the definitions
 embedded in the bag (so a bag from any recorder decodes without type registration);
@@ -11,8 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
 
 from . import fastcdr
 from .types import make_typestore, types_from_schema
@@ -68,8 +68,11 @@ class BagDecoder:
                 self.skipped[name] = str(exc).splitlines()[0] if str(exc) else repr(exc)
 
     def store_for(self, topic):
-        """The typestore that knows the type of ``topic`` (the bag's definitions, else
-        Jazzy + scvt_msgs); KeyError if none does."""
+        """
+        Return the typestore that knows the type of ``topic``.
+
+        The bag's definitions, else Jazzy + scvt_msgs; KeyError if none does.
+        """
         if topic in self._known:
             return self._known[topic]
         rt = self.bag.topics[topic]
@@ -151,7 +154,7 @@ def _verify(store, layout, rec, pieces):
 
 
 def _u32_at(pieces, buf_id, offs, idx, off):
-    """The little-endian uint32 at byte ``off`` of each message ``idx`` (global indices)."""
+    """Return the little-endian uint32 at byte ``off`` of each message ``idx`` (global indices)."""
     out = np.empty(idx.size, np.uint32)
     bid = buf_id[idx]
     for b in np.unique(bid).tolist():
@@ -163,9 +166,12 @@ def _u32_at(pieces, buf_id, offs, idx, off):
 
 
 def _bulk(store, rt, paths):
-    """Bulk decode: one fixed layout, or -- when strings or sequences vary in length --
-    one layout per group of messages with the same size and length fields, scattered
-    back into message order."""
+    """
+    Decode in bulk, with one fixed layout or one layout per group of messages.
+
+    One fixed layout, or -- when strings or sequences vary in length -- one layout per group of
+    messages with the same size and length fields, scattered back into message order.
+    """
     from .storage import Piece  # noqa: PLC0415
     pieces = [p for p in rt.pieces if len(p)]
     sizes = np.concatenate([p.lengths for p in pieces])

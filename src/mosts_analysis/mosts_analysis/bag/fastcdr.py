@@ -1,4 +1,5 @@
-"""Bulk decoding of CDR messages whose layout is fixed (numpy structured dtypes).
+"""
+Bulk decoding of CDR messages whose layout is fixed (numpy structured dtypes).
 
 Pure Python (numpy + a rosbags typestore for the field definitions). A message type
 whose strings and sequences have the same lengths in every message (e.g. a
@@ -34,6 +35,7 @@ class LayoutError(ValueError):
 
 
 class Layout:
+
     def __init__(self, msgtype, size, fields, checks):
         self.msgtype = msgtype
         self.size = size                  # bytes per message (incl. 4-byte header)
@@ -124,8 +126,11 @@ def compile_layout(store, msgtype: str, sample: bytes) -> Layout:
 
 
 def rows_view(u8: np.ndarray, size: int) -> np.ndarray:
-    """Zero-copy (len - size + 1, size) view whose row k is u8[k:k+size]: fancy-indexing
-    it with message offsets gathers whole messages with one index per message."""
+    """
+    Return a zero-copy (len - size + 1, size) view whose row k is u8[k:k+size].
+
+    Fancy-indexing it with message offsets gathers whole messages with one index per message.
+    """
     n = u8.size - size + 1
     if n <= 0:
         return np.zeros((0, size), np.uint8)
@@ -134,8 +139,11 @@ def rows_view(u8: np.ndarray, size: int) -> np.ndarray:
 
 
 def decode_fixed(layout: Layout, pieces) -> np.ndarray:
-    """All messages of ``pieces`` as one structured array; LayoutError if any message
-    does not have exactly this layout."""
+    """
+    Decode all messages of ``pieces`` as one structured array.
+
+    Raises LayoutError if any message does not have exactly this layout.
+    """
     out = []
     size = layout.size
     for p in pieces:
@@ -179,8 +187,11 @@ def _equal(a, b) -> bool:
 
 
 def verify_layout(store, layout: Layout, records: np.ndarray, raw_samples) -> None:
-    """Compare bulk-decoded ``records[k]`` with the library deserializer on
-    ``raw_samples = [(k, bytes)]``; raises LayoutError on any difference."""
+    """
+    Compare bulk-decoded ``records[k]`` with the library deserializer on ``raw_samples``.
+
+    ``raw_samples = [(k, bytes)]``; raises LayoutError on any difference.
+    """
     for k, raw in raw_samples:
         msg = store.deserialize_cdr(raw, layout.msgtype)
         rec = records[k]
@@ -196,9 +207,12 @@ def verify_layout(store, layout: Layout, records: np.ndarray, raw_samples) -> No
 
 
 def decode_generic(store, msgtype: str, raw_topic, paths, progress=None) -> dict:
-    """Per-message reference path: {path: array} (numbers -> float/int arrays,
-    strings -> object arrays). Messages that fail to deserialize are counted in
-    ``'__failed__'``."""
+    """
+    Decode one message at a time (the reference path) into {path: array}.
+
+    Numbers become float/int arrays, strings object arrays. Messages that fail to deserialize
+    are counted in ``'__failed__'``.
+    """
     cols = {p: [] for p in paths}
     failed = 0
     deser = store.deserialize_cdr
@@ -224,4 +238,3 @@ def decode_generic(store, msgtype: str, raw_topic, paths, progress=None) -> dict
                 out[p] = np.asarray(v, dtype=object)
     out['__failed__'] = failed
     return out
-

@@ -1,5 +1,7 @@
-"""A tolerant MCAP scanner: every complete chunk, and what can be decompressed of a cut
-last chunk, of an MCAP file that may be truncated, unclosed or corrupt.
+"""
+A tolerant MCAP scanner, for MCAP files that may be truncated, unclosed or corrupt.
+
+It reads every complete chunk, and what can be decompressed of a cut last chunk.
 
 Pure Python (numpy, zstd/lz4). Chunks are decompressed whole and their messages
 located with the chunk's message indexes when those are complete and consistent
@@ -81,6 +83,7 @@ def _decompress(compression: str, data, partial: bool = False) -> bytes:
 
 
 class _McapState:
+
     def __init__(self):
         self.schemas: dict = {}
         self.channels: dict = {}
@@ -95,8 +98,11 @@ class _McapState:
 
 def _walk_records(u8: np.ndarray, buf, start: int, end: int, st: _McapState,
                   collect_messages: bool):
-    """Python walk over records in buf[start:end]; returns (msg positions per channel,
-    position where a record ran past end (or None))."""
+    """
+    Walk over the records in buf[start:end] in Python.
+
+    Returns (msg positions per channel, position where a record ran past end (or None)).
+    """
     pos = start
     found: dict = {}
     while pos < end:
@@ -133,8 +139,12 @@ def _pieces_from_positions(u8, found: dict, st: _McapState):
 
 
 def _process_chunk_records(dec: bytes, index: list, st: _McapState, partial: bool):
-    """Messages of one decompressed chunk; uses the chunk's message indexes when they
-    are complete and consistent (vectorized), else walks the records."""
+    """
+    Locate the messages of one decompressed chunk.
+
+    Uses the chunk's message indexes when they are complete and consistent (vectorized), else
+    walks the records.
+    """
     u8 = np.frombuffer(dec, dtype=np.uint8)
     n = len(dec)
     if index and not partial:
@@ -172,7 +182,8 @@ def _process_chunk_records(dec: bytes, index: list, st: _McapState, partial: boo
 
 
 def scan_mcap(data, name: str = 'mcap', verify_crc: bool = True) -> tuple[_McapState, dict]:
-    """Scan an MCAP byte buffer, tolerating truncation and corrupt chunks.
+    """
+    Scan an MCAP byte buffer, tolerating truncation and corrupt chunks.
 
     Returns (state, info) where info has truncated, valid_bytes, total_bytes,
     lost_chunks.
@@ -245,7 +256,8 @@ def scan_mcap(data, name: str = 'mcap', verify_crc: bool = True) -> tuple[_McapS
                         dec = _decompress(comp, data[p + 8:p + 8 + clen_avail], partial=True)
                     except Exception:  # noqa: BLE001
                         dec = b''
-                    stop = _process_chunk_records(dec, [], st, partial=True) if dec else 0
+                    if dec:
+                        _process_chunk_records(dec, [], st, partial=True)
                     st.issues.append(f'{name}: last chunk truncated; recovered '
                                      f'{len(dec)} of {usize} bytes of it')
                     continue
@@ -323,4 +335,3 @@ def add_mcap_topics(st: _McapState, topics: dict, name: str, issues: list):
             if got != n and cid in st.channels:
                 issues.append(f'{name}: MCAP statistics give {n} messages on '
                               f'{st.channels[cid][1]!r}, read {got}')
-

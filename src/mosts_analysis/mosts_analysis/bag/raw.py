@@ -1,4 +1,5 @@
-"""The in-memory form of a bag read from its storage files (no copies of messages).
+"""
+The in-memory form of a bag read from its storage files (no copies of messages).
 
 Pure Python (numpy). Per topic, ``Piece`` objects hold a buffer (a decompressed MCAP
 chunk, or sqlite3 rows joined) and numpy arrays of the messages' data offsets, lengths
@@ -20,6 +21,7 @@ class BagError(Exception):
 @dataclass
 class Piece:
     """Messages of one topic inside one buffer (a decompressed chunk, or sqlite rows)."""
+
     buf: np.ndarray            # uint8
     offsets: np.ndarray        # int64, start of each message's CDR data in buf
     lengths: np.ndarray        # int64, CDR data length
@@ -56,7 +58,8 @@ class RawTopic:
     def iter_messages(self):
         """(log_time, bytes) one by one (generic path)."""
         for p in self.pieces:
-            buf, offs, lens, lt = p.buf, p.offsets.tolist(), p.lengths.tolist(), p.log_time.tolist()
+            buf, offs, lens, lt = (p.buf, p.offsets.tolist(), p.lengths.tolist(),
+                                   p.log_time.tolist())
             for o, n, t in zip(offs, lens, lt):
                 yield t, buf[o:o + n].tobytes()
 
@@ -77,4 +80,3 @@ class RawBag:
     @property
     def message_count(self) -> int:
         return sum(t.count for t in self.topics.values())
-

@@ -1,4 +1,5 @@
-"""bag_salvage: turn a truncated / never-closed recording into a complete, readable bag.
+"""
+bag_salvage: turn a truncated / never-closed recording into a complete, readable bag.
 
     bag_salvage BAG [-o OUT] [--storage mcap|sqlite3]
 
@@ -13,10 +14,10 @@ salvaged, 2 bad input (not a bag, nothing to salvage), 3 internal error.
 from __future__ import annotations
 
 import argparse
-import shutil
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
+import shutil
+import sys
 
 __all__ = ['salvage', 'main', 'SalvageResult']
 
@@ -116,7 +117,7 @@ def salvage(bag_path, out_path=None, storage: str | None = None,
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='bag_salvage', description=__doc__.split('\n\n')[0])
+    ap = argparse.ArgumentParser(prog='bag_salvage', description=__doc__.strip().split('\n\n')[0])
     ap.add_argument('bag', help='bag directory (or one .mcap / .db3 file)')
     ap.add_argument('-o', '--output', help='output bag directory (default BAG_salvaged)')
     ap.add_argument('--storage', choices=('mcap', 'sqlite3'),

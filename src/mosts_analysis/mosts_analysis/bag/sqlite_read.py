@@ -1,14 +1,15 @@
-"""Read a rosbag2 sqlite3 storage file (any schema version, also one never closed).
+"""
+Read a rosbag2 sqlite3 storage file (any schema version, also one never closed).
 
 Pure Python (sqlite3, numpy). A database with a hot journal left by a killed writer is
 recovered on a copy; the recording itself is never modified.
 """
 from __future__ import annotations
 
+from pathlib import Path
 import shutil
 import sqlite3
 import tempfile
-from pathlib import Path
 
 import numpy as np
 
@@ -99,4 +100,3 @@ def read_sqlite3(f: Path, topics: dict, issues: list) -> dict:
         if tmpdir:
             shutil.rmtree(tmpdir, ignore_errors=True)
     return info
-

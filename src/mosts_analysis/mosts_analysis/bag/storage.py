@@ -1,4 +1,5 @@
-"""Read rosbag2 storage files directly: MCAP (own tolerant scanner) and sqlite3.
+"""
+Read rosbag2 storage files directly: MCAP (own tolerant scanner) and sqlite3.
 
 Pure Python (numpy, sqlite3, zstd/lz4), no rclpy, no rosbags reader. Why not the
 rosbags directory reader: it trusts metadata.yaml, and silently yields zero messages
@@ -13,13 +14,13 @@ in-memory form of a bag (messages are not copied one by one) :mod:`.raw`.
 from __future__ import annotations
 
 import mmap
+from pathlib import Path
 import shutil
 import tempfile
-from pathlib import Path
 
 import yaml
 
-from .mcap_scan import MCAP_MAGIC, add_mcap_topics, scan_mcap
+from .mcap_scan import add_mcap_topics, MCAP_MAGIC, scan_mcap
 from .raw import BagError, Piece, RawBag, RawTopic
 from .sqlite_read import read_sqlite3
 
@@ -66,7 +67,6 @@ def _read_bytes(f: Path):
         return b''
     with f.open('rb') as fh:
         return mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
-
 
 
 def open_bag(path, verify_crc: bool = True) -> RawBag:

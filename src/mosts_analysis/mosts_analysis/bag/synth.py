@@ -1,4 +1,5 @@
-"""Synthetic MOSTS bags with known signals, for tests and benchmarks.
+"""
+Synthetic MOSTS bags with known signals, for tests and benchmarks.
 
 Pure Python (numpy + rosbags typestore). Messages are made in bulk: one message is
 serialized with the library, its fixed layout compiled (:mod:`.fastcdr`) and the
@@ -30,8 +31,11 @@ IDLE, DONE, ABORTED = 0, 6, 7
 
 
 def bulk_serialize(store, msgtype: str, template, n: int, values: dict) -> list:
-    """``n`` CDR messages equal to ``template`` except the fields in ``values``
-    (path -> array of n)."""
+    """
+    Serialize ``n`` CDR messages equal to ``template`` except the fields in ``values``.
+
+    ``values``: path -> array of n.
+    """
     raw = bytes(store.serialize_cdr(template, msgtype))
     layout = fastcdr.compile_layout(store, msgtype, raw)
     rows = np.tile(np.frombuffer(raw, dtype=np.uint8), (n, 1))   # keeps every byte
@@ -51,9 +55,14 @@ def _stamp(store, ns):
 
 @dataclass(frozen=True)
 class SyntheticMission:
-    """One goal: accepted at ``t_start``, ended at ``t_end`` with ``end_type`` (DONE or
-    ABORTED; ``t_end`` None: still running when the bag ends). The window is shared
-    equally by ``segment_types`` (MissionState segment types)."""
+    """
+    One goal of a synthetic run: its window, its end and its segment types.
+
+    Accepted at ``t_start``, ended at ``t_end`` with ``end_type`` (DONE or ABORTED; ``t_end``
+    None: still running when the bag ends). The window is shared equally by ``segment_types``
+    (MissionState segment types).
+    """
+
     name: str
     t_start: float
     t_end: float | None
@@ -62,9 +71,13 @@ class SyntheticMission:
 
 
 class SyntheticRun:
-    """v(t) = v0 + v1 sin(w t), i(t) = i0 + i1 cos(2 w t) at ``rate`` Hz; motor speed
-    wm0 + wm1 t; variator angle ``theta``; mission segments switch at
-    ``segment_times`` (or ``missions``); the robot drives along x at ``speed``."""
+    """
+    A synthetic run with known signals.
+
+    v(t) = v0 + v1 sin(w t), i(t) = i0 + i1 cos(2 w t) at ``rate`` Hz; motor speed wm0 + wm1 t;
+    variator angle ``theta``; mission segments switch at ``segment_times`` (or ``missions``);
+    the robot drives along x at ``speed``.
+    """
 
     def __init__(self, duration=10.0, rate=1000.0, v0=12.0, v1=0.5, i0=5.0, i1=2.0,
                  w=1.3, segment_times=(0.0, 4.0, 6.0, 9.0), speed=0.8, wheel_gear=4.0,
@@ -111,8 +124,11 @@ class SyntheticRun:
         return float(F(b) - F(a))
 
     def mission_states(self):
-        """[(t, name, index, count, type, label)] of mission/state: the 10 Hz grid plus
-        every change."""
+        """
+        Return the rows of mission/state: the 10 Hz grid plus every change.
+
+        Each row is (t, name, index, count, type, label).
+        """
         t_last = float(self.t[-1])
         if self.missions is None:
             types = [1, 2, 3, 4, 1, 6]
@@ -146,8 +162,11 @@ class SyntheticRun:
 def write_synthetic_bag(path, run: SyntheticRun | None = None, storage='mcap',
                         with_scvt=True, with_odom=True, with_mission=True, with_joints=True,
                         drop=None, store=None):
-    """Write a bag of ``run``; ``drop`` = (t_a, t_b) removes motor samples in a gap.
-    Returns the SyntheticRun."""
+    """
+    Write a bag of ``run`` and return the SyntheticRun.
+
+    ``drop`` = (t_a, t_b) removes motor samples in a gap.
+    """
     run = run or SyntheticRun()
     store = store or make_typestore()
     rec = BagRecorder(path, storage=storage, compression='zstd' if storage == 'mcap'
@@ -196,18 +215,18 @@ def write_synthetic_bag(path, run: SyntheticRun | None = None, storage='mcap',
         streams.append(('/joint_states', 'sensor_msgs/msg/JointState', nj, joints,
                         make_qos('best_effort', depth=5)))
     if with_odom:
-        O = store.types['nav_msgs/msg/Odometry']
-        tmpl = O(_stamp(store, 0), 'base_link',
-                 store.types['geometry_msgs/msg/PoseWithCovariance'](
-                     store.types['geometry_msgs/msg/Pose'](
-                         store.types['geometry_msgs/msg/Point'](0.0, 0.0, 0.0),
-                         store.types['geometry_msgs/msg/Quaternion'](0.0, 0.0, 0.0, 1.0)),
-                     np.zeros(36)),
-                 store.types['geometry_msgs/msg/TwistWithCovariance'](
-                     store.types['geometry_msgs/msg/Twist'](
-                         store.types['geometry_msgs/msg/Vector3'](0.0, 0.0, 0.0),
-                         store.types['geometry_msgs/msg/Vector3'](0.0, 0.0, 0.0)),
-                     np.zeros(36)))
+        Od = store.types['nav_msgs/msg/Odometry']
+        tmpl = Od(_stamp(store, 0), 'base_link',
+                  store.types['geometry_msgs/msg/PoseWithCovariance'](
+                      store.types['geometry_msgs/msg/Pose'](
+                          store.types['geometry_msgs/msg/Point'](0.0, 0.0, 0.0),
+                          store.types['geometry_msgs/msg/Quaternion'](0.0, 0.0, 0.0, 1.0)),
+                      np.zeros(36)),
+                  store.types['geometry_msgs/msg/TwistWithCovariance'](
+                      store.types['geometry_msgs/msg/Twist'](
+                          store.types['geometry_msgs/msg/Vector3'](0.0, 0.0, 0.0),
+                          store.types['geometry_msgs/msg/Vector3'](0.0, 0.0, 0.0)),
+                      np.zeros(36)))
         tmpl.header.frame_id = 'odom'
         ostep = max(1, int(round(run.rate / 100.0)))
         to, no = t[::ostep], ns[::ostep]

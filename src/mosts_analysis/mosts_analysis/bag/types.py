@@ -1,4 +1,6 @@
-"""Type definitions for bags: the Jazzy standard types plus scvt_msgs, for rosbags.
+# noqa: A005 - mosts_analysis.bag.types, the bags' message types (not the stdlib types module)
+"""
+Type definitions for bags: the Jazzy standard types plus scvt_msgs, for rosbags.
 
 Pure Python (rosbags.typesys), no rclpy. The scvt_msgs ``.msg`` files are read from the
 source tree (``src/scvt_msgs/msg``) or from an installed ``share/scvt_msgs/msg`` on
@@ -10,7 +12,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from rosbags.typesys import Stores, get_typestore, get_types_from_idl, get_types_from_msg
+from rosbags.typesys import get_types_from_idl, get_types_from_msg, get_typestore, Stores
 
 __all__ = ['scvt_msg_dir', 'scvt_types', 'make_typestore', 'types_from_schema',
            'find_msg_file', 'ensure_type', 'IDL_SEP']
@@ -41,7 +43,7 @@ def scvt_msg_dir() -> Path:
 
 
 def scvt_types() -> dict:
-    """rosbags Typesdict of every scvt_msgs message."""
+    """Return the rosbags Typesdict of every scvt_msgs message."""
     typs: dict = {}
     for f in sorted(scvt_msg_dir().glob('*.msg')):
         typs.update(get_types_from_msg(f.read_text(), f'scvt_msgs/msg/{f.stem}'))
@@ -88,7 +90,8 @@ def ensure_type(store, msgtype: str) -> bool:
 
 
 def types_from_schema(msgtype: str, encoding: str, data: str) -> dict:
-    """Typesdict from a bag's embedded definition (ros2msg with deps, or ros2idl).
+    """
+    Typesdict from a bag's embedded definition (ros2msg with deps, or ros2idl).
 
     Raises ValueError naming the type when the definition cannot be parsed.
     """

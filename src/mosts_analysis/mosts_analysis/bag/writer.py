@@ -1,4 +1,5 @@
-"""Recorder core: writes serialized CDR messages into a rosbag2 bag (rosbags Writer).
+"""
+Recorder core: writes serialized CDR messages into a rosbag2 bag (rosbags Writer).
 
 Pure Python, no rclpy: the recorder node (``mosts_analysis.nodes.recorder``) subscribes
 (raw) and hands (topic, receive time, bytes) to :class:`BagRecorder`; the QoS it offers
@@ -21,12 +22,13 @@ them and the recorder refuses to start (with the reason) if they changed.
 """
 from __future__ import annotations
 
-import os
-import time
 from dataclasses import dataclass
+import os
 from pathlib import Path
+import time
 
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
+                                QosTime)
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
 
@@ -68,7 +70,7 @@ def check_rosbags_internals() -> None:
 def make_qos(reliability='reliable', durability='volatile', history='keep_last', depth=10,
              deadline_ns=None, lifespan_ns=None, liveliness='automatic',
              lease_ns=None) -> Qos:
-    """A rosbags Qos from names / numbers (rmw enum values also accepted)."""
+    """Make a rosbags Qos from names / numbers (rmw enum values also accepted)."""
     def enum(E, v):
         if isinstance(v, int):
             return E(v)
@@ -86,10 +88,13 @@ def make_qos(reliability='reliable', durability='volatile', history='keep_last',
 
 
 def adapted_qos(offered) -> tuple:
-    """(reliability, durability) names a subscription takes to hear every publisher of a
-    topic, as ``ros2 bag record`` adapts them: reliable only if every publisher is
-    reliable, transient local only if every publisher is. ``offered``: one
-    (reliability, durability) pair of names per publisher."""
+    """
+    Return the (reliability, durability) names that hear every publisher of a topic.
+
+    These are the names a subscription takes, as ``ros2 bag record`` adapts them: reliable only
+    if every publisher is reliable, transient local only if every publisher is. ``offered``: one
+    (reliability, durability) pair of names per publisher.
+    """
     offered = list(offered)
     reliable = bool(offered) and all(r == 'reliable' for r, _d in offered)
     latched = bool(offered) and all(d == 'transient_local' for _r, d in offered)
@@ -98,12 +103,14 @@ def adapted_qos(offered) -> tuple:
 
 
 def select_topics(graph, own_node: str) -> list:
-    """What a recorder subscribes to of the topics discovery found.
+    """
+    Select what a recorder subscribes to of the topics discovery found.
 
     ``graph``: [(name, [types], [(publisher node, reliability, durability), ...])]. A
     topic is taken once another node than ``own_node`` publishes it: (name, msgtype,
     (reliability, durability) to subscribe with, [(reliability, durability) offered],
-    ''), or refused with a reason in the last place: (name, '', None, [], reason)."""
+    ''), or refused with a reason in the last place: (name, '', None, [], reason).
+    """
     out = []
     for name, types, pubs in graph:
         offered = [(r, d) for node, r, d in pubs if node != own_node]
@@ -190,8 +197,12 @@ class BagRecorder:
         t.count += 1
 
     def write_or_count(self, topic: _Topic, log_time_ns: int, data) -> bool:
-        """:meth:`write`, but a failure (disk full, closed bag) is counted and kept in
-        ``last_error`` instead of raised: a recorder goes on with the other messages."""
+        """
+        Write like :meth:`write`, but count a failure instead of raising it.
+
+        A failure (disk full, closed bag) is counted and kept in ``last_error`` instead of
+        raised: a recorder goes on with the other messages.
+        """
         try:
             self.write(topic, log_time_ns, data)
             return True
@@ -201,8 +212,12 @@ class BagRecorder:
             return False
 
     def status(self, now: float | None = None) -> dict:
-        """Diagnostics of the recording: ok, message, and (key, value) pairs (messages,
-        rate since the last call, flushes, then the count of each topic by name)."""
+        """
+        Return the diagnostics of the recording.
+
+        They are ok, message, and (key, value) pairs (messages, rate since the last call, flushes,
+        then the count of each topic by name).
+        """
         now = time.monotonic() if now is None else now
         n = self.message_count
         t_prev, n_prev = self._status_at

@@ -1,4 +1,5 @@
-"""recorder: record the MOSTS graph's topics into a rosbag2 bag (MCAP + zstd, or sqlite3).
+"""
+recorder: record the MOSTS graph's topics into a rosbag2 bag (MCAP + zstd, or sqlite3).
 
 One node, named ``recorder``: thin shell around
 :class:`mosts_analysis.bag.writer.BagRecorder`. It subscribes, on itself, to the topics
@@ -28,16 +29,14 @@ import importlib
 import os
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from mosts_analysis.bag.writer import BagRecorder, make_qos, RecorderError, select_topics
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
-
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-
-from mosts_analysis.bag.writer import BagRecorder, RecorderError, make_qos, select_topics
 from scvt_core import interfaces
 from scvt_ros import qos
-from scvt_ros.spin import STARTUP_ERRORS, run_node
+from scvt_ros.spin import run_node, STARTUP_ERRORS
 
 FLUSH_RANGE = (0.05, 60.0)
 
@@ -59,9 +58,10 @@ def _range(lo, hi):
 
 
 class Recorder(Node):
+
     def __init__(self):
         super().__init__('recorder')
-        ro = dict(read_only=True)
+        ro = {'read_only': True}
         self.declare_parameter('output', '', ParameterDescriptor(
             description='bag directory to create (must not exist); empty: '
                         'bags/mosts_<UTC time> in the working directory', **ro))
@@ -133,8 +133,12 @@ class Recorder(Node):
 
     # -- subscriptions
     def _subscribe(self, name: str, msgtype: str, profile, offered) -> None:
-        """Subscribe raw with ``profile``; ``offered``: the (reliability, durability[,
-        history, depth]) of each publisher, for the bag's metadata."""
+        """
+        Subscribe raw with ``profile``.
+
+        ``offered``: the (reliability, durability[, history, depth]) of each publisher, for the
+        bag's metadata.
+        """
         try:
             cls = _msg_class(msgtype)
             if not self.recorder.can_record(msgtype):

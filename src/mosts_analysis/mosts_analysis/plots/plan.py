@@ -1,4 +1,5 @@
-"""plot_plan: the planned path, wheel speeds and variator angle of a mission (PNG).
+"""
+plot_plan: the planned path, wheel speeds and variator angle of a mission (PNG).
 
 Analogues of the paper's Fig. 13(a) (designed path), Fig. 13(b) (wheel velocity
 profile), Fig. 14 (variator angle trajectory) and Fig. 15(a) (motor speed), computed off
@@ -17,10 +18,9 @@ import os
 import sys
 
 import numpy as np
-
 from scvt_core.motor import rad_s_to_rpm
-from scvt_core.params import ParameterError, load_parameters
-from scvt_core.planning import MissionError, default_missions_dir, load_mission, plan_mission
+from scvt_core.params import load_parameters, ParameterError
+from scvt_core.planning import default_missions_dir, load_mission, MissionError, plan_mission
 
 
 def plan_figures(plan, out_dir: str) -> list:
@@ -107,7 +107,7 @@ def _save(fig, out_dir, name):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='plot_plan', description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(prog='plot_plan', description=__doc__.strip().split('\n')[0])
     ap.add_argument('mission', nargs='?',
                     default=os.path.join(default_missions_dir(), 'paper.yaml'))
     ap.add_argument('--params', default=None, help='parameter file (default config/mosts.yaml)')

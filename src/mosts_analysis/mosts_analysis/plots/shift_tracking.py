@@ -1,4 +1,5 @@
-"""plot_shift_tracking: analogues of the paper's Figs. 9-10 (shift tracking test).
+"""
+plot_shift_tracking: analogues of the paper's Figs. 9-10 (shift tracking test).
 
 θ0 = 42°, θ̇0 = 0, F_i = F_o = 1 N held, reference θ_d = (π/3) sin(π t/2 + φ); the
 feedback-linearizing law with Table 1's gains, case A and case B, against the model of
@@ -106,7 +107,8 @@ def plot(res: dict, out_dir: str) -> list[str]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='plot_shift_tracking', description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(prog='plot_shift_tracking',
+                                 description=__doc__.strip().split('\n')[0])
     ap.add_argument('out_dir', help='folder for the PNG files')
     ap.add_argument('--t-end', type=float, default=10.0)
     ap.add_argument('--control-period', type=float, default=0.0,

@@ -1,4 +1,5 @@
-"""plot_spin_loss: the paper's Fig. 8 analogue, spin moments against the variator angle.
+"""
+plot_spin_loss: the paper's Fig. 8 analogue, spin moments against the variator angle.
 
 The spin moment of each kind of contact (input disc, output disc, variator; each twice
 in the S-CVT) and their total over the six contacts, at a constant input speed
@@ -62,7 +63,7 @@ def spin_loss_figure(scvt_params, path: str, input_speed_rpm: float = 3000.0,
 def main(argv=None) -> int:
     from scvt_core.params import load_parameters  # noqa: PLC0415
     from scvt_core.spin_loss import FORMS  # noqa: PLC0415
-    ap = argparse.ArgumentParser(prog='plot_spin_loss', description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(prog='plot_spin_loss', description=__doc__.strip().split('\n')[0])
     ap.add_argument('out', nargs='?', default='fig8_spin_loss.png', help='PNG file to write')
     ap.add_argument('--params', default=None, help='parameter file (default config/mosts.yaml)')
     ap.add_argument('--input-speed-rpm', type=float, default=3000.0)

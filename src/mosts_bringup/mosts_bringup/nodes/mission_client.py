@@ -1,4 +1,5 @@
-"""Send a mission to the variator planner's follow_mission action and follow it.
+"""
+Send a mission to the variator planner's follow_mission action and follow it.
 
 A small rclpy client (``make demo``, the end-to-end tests, the benchmarks): waits for
 the graph to be up (the action server, the hardware state, and the recorder when the
@@ -9,11 +10,11 @@ is ``ros2 action send_goal /follow_mission scvt_msgs/action/FollowMission
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
+import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+import rclpy
 from rclpy.action import ActionClient
 from rclpy.node import Node
 
@@ -55,6 +56,7 @@ class Outcome:
 
 
 class MissionClient(Node):
+
     def __init__(self, namespace: str = ''):
         super().__init__('mosts_mission_client', namespace=namespace)
         self.client = ActionClient(self, FollowMission, 'follow_mission')
@@ -83,7 +85,7 @@ class MissionClient(Node):
         return all(self.recorded.get(t.lstrip('/'), 0) > 0 for t in topics)
 
     def drop_streams(self) -> None:
-        """The graph is up: stop counting its streams (CPU next to the control path)."""
+        """Stop counting the streams once the graph is up (CPU next to the control path)."""
         for sub in self._streams:
             self.destroy_subscription(sub)
         self._streams = []
@@ -121,8 +123,12 @@ class Runner:
         return True
 
     def wait_graph(self, timeout: float, recorded: tuple = ()) -> str | None:
-        """None when ready, else what is missing. ``recorded``: topics the recorder must
-        have messages of first (RECORDED_BEFORE_START when the run is recorded)."""
+        """
+        Return None when ready, else what is missing.
+
+        ``recorded``: topics the recorder must have messages of first
+        (RECORDED_BEFORE_START when the run is recorded).
+        """
         n = self.node
         if self.spin_until(lambda: n.client.server_is_ready() and n.motor_count > 10
                            and n.recording(recorded), timeout):

@@ -1,5 +1,7 @@
-"""mcu_emulator: the robot's microcontroller on a pseudo-terminal, for driver tests and
-hardware-in-the-loop runs.
+"""
+mcu_emulator: the robot's microcontroller on a pseudo-terminal.
+
+For driver tests and hardware-in-the-loop runs.
 
   mcu_emulator --port /tmp/mosts_mcu [--config config/mcu_emulator.yaml]
                [--driver-config config/driver.yaml] [--control /tmp/mosts_mcu.ctl]
@@ -19,12 +21,11 @@ import os
 import signal
 import sys
 
-import yaml
-
 from mosts_driver import protocol as P
 from mosts_driver.conversion import Calibration
+import yaml
 
-from .emulator import EmulatorOptions, McuEmulator, make_plant
+from .emulator import EmulatorOptions, make_plant, McuEmulator
 from .port import EmulatorRunner
 
 __all__ = ['main', 'load_settings', 'load_calibration', 'build_arg_parser', 'DEFAULTS']
@@ -92,7 +93,7 @@ def load_settings(path: str | None, overrides: dict) -> dict:
 
 
 def load_calibration(driver_config: str) -> Calibration:
-    """The driver's calibration (config/driver.yaml): both ends share one table."""
+    """Return the driver's calibration (config/driver.yaml): both ends share one table."""
     cal = _section(driver_config, 'driver').get('calibration', {})
     if not isinstance(cal, dict):
         raise ConfigError(f'{driver_config}: driver calibration is not a mapping')
@@ -108,7 +109,7 @@ def _default_config_dir() -> str:
 
 
 def build_arg_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog='mcu_emulator', description=__doc__.split('\n')[0])
+    ap = argparse.ArgumentParser(prog='mcu_emulator', description=__doc__.strip().split('\n')[0])
     ap.add_argument('--config', help='config/mcu_emulator.yaml (mcu_emulator: ros__parameters:)')
     ap.add_argument('--driver-config', help='config/driver.yaml (calibration table)')
     ap.add_argument('--port', help='symlink path of the pty slave')
@@ -154,7 +155,7 @@ def main(args=None) -> int:
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     print(f"mcu_emulator: port {conf['port']}, telemetry {conf['telemetry_rate']:g} Hz, "
-          f"protocol v{opt.protocol_version}, boot delay {opt.boot_delay:g} s", flush=True)
+          f'protocol v{opt.protocol_version}, boot delay {opt.boot_delay:g} s', flush=True)
     try:
         runner.run_forever()
     except OSError as exc:

@@ -1,4 +1,5 @@
-"""The firmware model of the emulated MCU (pure Python, explicit clock, no I/O).
+"""
+The firmware model of the emulated MCU (pure Python, explicit clock, no I/O).
 
 Speaks the MOSTS serial protocol with the driver's own codec (mosts_driver.codec),
 drives the simulated plant (scvt_core.plant.Plant) in real time and turns its true state
@@ -14,10 +15,10 @@ OFF after 200 ms: protocol.SHIFT_COMMAND_TIMEOUT, PIVOT_COMMAND_TIMEOUT).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import random
 import time
-from dataclasses import dataclass
 
 from mosts_driver import protocol as P
 from mosts_driver.codec import FrameDecoder, FrameEncoder
@@ -31,7 +32,8 @@ __all__ = ['EmulatorOptions', 'McuEmulator', 'KinematicPlant', 'PlantAdapter', '
 # --- plant access ----------------------------------------------------------------------
 
 class KinematicPlant:
-    """Minimal stand-in with the Plant contract (constant speeds, HOLD freezes theta).
+    """
+    Minimal stand-in with the Plant contract (constant speeds, HOLD freezes theta).
 
     For tests that need exactly known encoder motion (e.g. the int32 wrap); the
     emulator normally runs scvt_core.plant.Plant.
@@ -68,16 +70,19 @@ class KinematicPlant:
         self.pivot_current = 0.6 if self.pivot_direction else 0.0
 
     def reading(self) -> dict:
-        return dict(input_angle=self.input_angle, left_angle=self.left_angle,
-                    right_angle=self.right_angle, variator_angle=self.variator_angle,
-                    voltage=self.voltage, current=self.current,
-                    pivot_current=self.pivot_current, pivot_mode=int(self.pivot_mode),
-                    end_stop=self.end_stop, pivot_motor_on=bool(self.pivot_direction))
+        return {'input_angle': self.input_angle, 'left_angle': self.left_angle,
+                'right_angle': self.right_angle, 'variator_angle': self.variator_angle,
+                'voltage': self.voltage, 'current': self.current,
+                'pivot_current': self.pivot_current, 'pivot_mode': int(self.pivot_mode),
+                'end_stop': self.end_stop, 'pivot_motor_on': bool(self.pivot_direction)}
 
 
 class PlantAdapter:
-    """What the robot's sensors measure, from a scvt_core.plant.Plant's true state
-    (the driver's calibration turns it into codes, so no second quantisation)."""
+    """
+    What the robot's sensors measure, from a scvt_core.plant.Plant's true state.
+
+    The driver's calibration turns it into codes, so no second quantisation.
+    """
 
     def __init__(self, plant):
         self.plant = plant
@@ -104,12 +109,12 @@ class PlantAdapter:
     def reading(self) -> dict:
         s = self.plant.state
         G = self.gear_ratio
-        return dict(input_angle=s.input_angle, left_angle=G * s.wheel_angle_left,
-                    right_angle=G * s.wheel_angle_right, variator_angle=s.variator_angle,
-                    voltage=s.armature_voltage, current=s.armature_current,
-                    pivot_current=s.pivot_current, pivot_mode=int(s.pivot_mode),
-                    end_stop=bool(s.end_stop),
-                    pivot_motor_on=bool(s.pivot_motor_direction))
+        return {'input_angle': s.input_angle, 'left_angle': G * s.wheel_angle_left,
+                'right_angle': G * s.wheel_angle_right, 'variator_angle': s.variator_angle,
+                'voltage': s.armature_voltage, 'current': s.armature_current,
+                'pivot_current': s.pivot_current, 'pivot_mode': int(s.pivot_mode),
+                'end_stop': bool(s.end_stop),
+                'pivot_motor_on': bool(s.pivot_motor_direction)}
 
 
 def make_plant(kind: str = 'sim'):
@@ -142,8 +147,11 @@ class EmulatorOptions:
 
 
 class McuEmulator:
-    """Protocol engine of the emulated MCU: ``receive(bytes, now)`` and
-    ``tick(now) -> bytes``."""
+    """
+    Protocol engine of the emulated MCU.
+
+    ``receive(bytes, now)`` and ``tick(now) -> bytes``.
+    """
 
     def __init__(self, plant, calibration: Calibration, options: EmulatorOptions | None = None):
         self.plant = plant

@@ -1,5 +1,8 @@
-"""Fault injection of the emulated MCU: what a bad cable, a noisy line or a hung
-firmware does to the byte stream (pure Python, explicit clock).
+"""
+Fault injection of the emulated MCU.
+
+What a bad cable, a noisy line or a hung firmware does to the byte stream (pure Python,
+explicit clock).
 
 Knobs: drop the next frames, flip one bit in each of the next frames, append garbage
 bursts longer than any frame, hold every outgoing byte back for a while (order kept),
@@ -8,8 +11,8 @@ stall (the MCU hangs: no frames, bytes it receives are lost). Each knob is count
 """
 from __future__ import annotations
 
-import random
 from collections import deque
+import random
 
 from mosts_driver import protocol as P
 
@@ -17,6 +20,7 @@ __all__ = ['FaultInjector']
 
 
 class FaultInjector:
+
     def __init__(self, rng: random.Random):
         self.rng = rng
         self.injected = {'dropped': 0, 'flipped': 0, 'garbage_bursts': 0, 'stalls': 0,
@@ -63,8 +67,12 @@ class FaultInjector:
 
     # the stream -------------------------------------------------------------------------
     def telemetry(self, frame: bytes) -> bytes:
-        """What goes on the wire for one telemetry frame: nothing (dropped), the frame
-        with a bit flipped, or the frame followed by a garbage burst."""
+        """
+        Return what goes on the wire for one telemetry frame.
+
+        Nothing (dropped), the frame with a bit flipped, or the frame followed by a garbage
+        burst.
+        """
         if self._drop > 0:
             self._drop -= 1
             self.injected['dropped'] += 1
@@ -80,8 +88,12 @@ class FaultInjector:
         return frame
 
     def through_delay(self, out: bytes, now: float) -> bytes:
-        """Every outgoing byte (telemetry, acks, hellos) passes here, so a delay keeps
-        the order of the MCU's sequence numbers."""
+        """
+        Pass outgoing bytes through the delay knob, holding them back or releasing them.
+
+        Every outgoing byte (telemetry, acks, hellos) passes here, so a delay keeps the order
+        of the MCU's sequence numbers.
+        """
         delaying = self._delay_s > 0 and now < self._delay_until
         if out and (delaying or self._delayed):
             release = now + self._delay_s if delaying else now
@@ -98,8 +110,11 @@ class FaultInjector:
         return out
 
     def _corrupt(self, data: bytes) -> bytes:
-        """One bit flipped inside the frame body (never creating or removing a
-        delimiter, so exactly one frame is lost)."""
+        """
+        Return the frame with one bit flipped inside its body.
+
+        The flip never creates or removes a delimiter, so exactly one frame is lost.
+        """
         b = bytearray(data)
         for _ in range(100):
             i = self.rng.randrange(1, len(b) - 1)

@@ -1,5 +1,8 @@
-"""The emulated MCU's serial port: a pseudo-terminal under a stable path, the loop that
-moves bytes between it and the firmware model, and the fault-control socket.
+"""
+The emulated MCU's serial port, its byte loop and its fault-control socket.
+
+A pseudo-terminal under a stable path, the loop that moves bytes between it and the firmware
+model, and the fault-control socket.
 
 No threads. :meth:`EmulatorRunner.pump` does one pass without waiting (a test calls it
 in its own loop, beside the driver's link); :meth:`EmulatorRunner.run_forever` is the
@@ -28,7 +31,8 @@ __all__ = ['PtyPort', 'EmulatorRunner', 'control_request']
 
 
 class PtyPort:
-    """A pty whose slave is reachable under a stable symlink (like /dev/ttyACM0).
+    """
+    A pty whose slave is reachable under a stable symlink (like /dev/ttyACM0).
 
     The emulator keeps its own slave descriptor open (the master never sees EIO
     while no host is connected); unplug closes both and removes the link.
@@ -44,7 +48,7 @@ class PtyPort:
     def is_open(self) -> bool:
         return self.master >= 0
 
-    def open(self) -> None:
+    def open(self) -> None:  # noqa: A003 - the port's API, like a serial port's open()
         self.close()
         master, slave = pty.openpty()
         tty.setraw(slave)
@@ -74,8 +78,12 @@ class PtyPort:
         self.master = self._slave = -1
 
     def write(self, data: bytes) -> None:
-        """Never waits: what the pty does not take is dropped and counted (a real MCU's
-        full transmit buffer drops bytes too)."""
+        """
+        Write ``data`` to the pty without ever waiting.
+
+        What the pty does not take is dropped and counted (a real MCU's full transmit buffer
+        drops bytes too).
+        """
         if not data or self.master < 0:
             return
         try:
@@ -109,7 +117,7 @@ class EmulatorRunner:
         self.stopping = False
 
     # lifecycle ------------------------------------------------------------------------
-    def open(self) -> 'EmulatorRunner':
+    def open(self) -> 'EmulatorRunner':  # noqa: A003 - the runner's API, as PtyPort.open
         """Create the pty (the MCU boots) and the control socket."""
         self.port.open()
         self.emu.boot(self.clock(), self.emu.opt.boot_delay)
@@ -134,7 +142,7 @@ class EmulatorRunner:
                 pass
 
     def unplug(self, duration: float, boot_delay: float = 0.0) -> None:
-        """The cable is pulled for ``duration`` s; the MCU reboots when it is back."""
+        """Pull the cable for ``duration`` s; the MCU reboots when it is back."""
         self.port.close()
         self.emu.injected['unplugs'] += 1
         self._replug_at = self.clock() + float(duration)
@@ -165,7 +173,7 @@ class EmulatorRunner:
         return self.emu.time_to_next(now)
 
     def run_forever(self) -> None:
-        """The emulator process: pump, wait, until ``stopping`` is set (a signal)."""
+        """Run the emulator process: pump, wait, until ``stopping`` is set (a signal)."""
         self.open()
         try:
             while not self.stopping:
@@ -226,9 +234,13 @@ class EmulatorRunner:
 
 def control_request(control_path: str, request: dict, timeout: float = 2.0,
                     reply: bool = True) -> dict | None:
-    """Client side of the control socket (tests, benchmarks, a shell): the answer, or
-    with ``reply=False`` None at once (the request goes from an unbound socket, which
-    gets no answer: a caller that must not wait, such as a spinning executor)."""
+    """
+    Send a request to the control socket and return the answer (the client side).
+
+    For tests, benchmarks, a shell. With ``reply=False`` return None at once (the request goes
+    from an unbound socket, which gets no answer: a caller that must not wait, such as a
+    spinning executor).
+    """
     if not reply:
         with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
             s.sendto(json.dumps(request).encode(), control_path)

@@ -1,4 +1,5 @@
-"""plant: the simulated MOSTS hardware interface (thin ROS shell around scvt_core.plant).
+"""
+plant: the simulated MOSTS hardware interface (thin ROS shell around scvt_core.plant).
 
 The same interface as mosts_driver's driver (docs/interfaces.md, the HW rows): a
 steady-clock timer every ``tick_period`` integrates the simulated time that is due
@@ -23,8 +24,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_srvs.srv import SetBool, Trigger
-
 from scvt_core import interfaces as graph
 from scvt_core import params as mosts_params
 from scvt_core import spin_loss, vehicle
@@ -33,9 +32,10 @@ from scvt_core.plant import FORCE_MODELS, Plant, PlantOptions
 from scvt_msgs.msg import PivotSwitchCommand, ShiftCommand
 from scvt_msgs.srv import SetPlantState
 from scvt_ros.hardware import HardwarePublisher, stamp_msg
-from scvt_ros.parameters import Param, declare, declare_physical, watch
+from scvt_ros.parameters import declare, declare_physical, Param, watch
 from scvt_ros.qos import of
 from scvt_ros.spin import run_node
+from std_srvs.srv import SetBool, Trigger
 
 from ..realtime import RealTimeStepper
 
@@ -196,8 +196,11 @@ class PlantNode(Node):
         self._stepper.command(time.monotonic(), apply)
 
     def _note_answered(self, stamp: float) -> None:
-        """The state a shift command answers (its stamp), for the wait on a late
-        controller; stamps on another clock (or none) are not counted."""
+        """
+        Note the state a shift command answers (its stamp), for the wait on a late controller.
+
+        Stamps on another clock (or none) are not counted.
+        """
         if stamp <= 0.0:
             return
         t_sim = stamp if self._clock_pub is not None else \
@@ -241,7 +244,7 @@ class PlantNode(Node):
 
     # -- simulation ---------------------------------------------------------------------------
     def _clock_of(self, t_sim: float) -> float:
-        """The stamp of simulated time t_sim: itself with publish_clock, else wall time."""
+        """Return the stamp of simulated time t_sim: itself with publish_clock, else wall time."""
         if self._clock_pub is not None:
             return t_sim
         return self._wall_epoch + self._stepper.wall_time_at(t_sim)

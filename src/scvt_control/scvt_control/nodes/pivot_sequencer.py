@@ -1,4 +1,5 @@
-"""pivot_sequencer: swings the pivot switch (paper §5.1) and turns the robot in place.
+"""
+pivot_sequencer: swings the pivot switch (paper §5.1) and turns the robot in place.
 
 Thin ROS shell around scvt_core.sequencer.PivotSequencer (the state machine). One
 single-threaded executor: the action goals are coroutines that await the machine's
@@ -22,8 +23,6 @@ from nav_msgs.msg import Odometry
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.task import Future
-from sensor_msgs.msg import JointState
-
 from scvt_core import interfaces as graph
 from scvt_core import params as mosts_params
 from scvt_core.planning import MissionError, one_pivot_mission
@@ -32,9 +31,10 @@ from scvt_core.vehicle import wrap_angle, yaw_of_quaternion
 from scvt_msgs.action import FollowMission, Pivot, SwitchMode
 from scvt_msgs.msg import PivotState, PivotSwitchCommand, PivotSwitchState
 from scvt_ros.aio import wait_until
-from scvt_ros.parameters import Param, declare, declare_physical, watch
+from scvt_ros.parameters import declare, declare_physical, Param, watch
 from scvt_ros.qos import of
 from scvt_ros.spin import run_node
+from sensor_msgs.msg import JointState
 
 NODE_PARAMETERS = {
     'stopped_speed': Param(0.5, '|output speed| below which the wheels count as stopped '
@@ -48,7 +48,7 @@ NODE_PARAMETERS = {
     'switch_timeout': Param(4.0, 'FAULT when the switch current has not crossed the limit '
                             'within this long (> pivot.switch_time) [s]', (0.01, 60.0)),
     'end_stop_blanking': Param(0.2, 'end-stop samples this early in a swing are ignored '
-                               '(inrush current, the previous end stop\'s flag) [s]',
+                               "(inrush current, the previous end stop's flag) [s]",
                                (1e-6, 10.0)),
     'confirm_timeout': Param(0.5, 'FAULT when the switch does not report the target mode '
                              'this long after the end stop [s]', (0.01, 10.0)),
@@ -308,8 +308,9 @@ class PivotSequencerNode(Node):
                 goal_handle.abort()
                 return result
             res_fut = gh.get_result_async()
+            # 1.0e9 s: no deadline (wait_until needs a finite one)
             await wait_until(self, lambda: res_fut.done() or goal_handle.is_cancel_requested
-                             or self._stopping, 1.0e9)  # no deadline: wait_until needs a finite one
+                             or self._stopping, 1.0e9)
             if not res_fut.done():       # cancelled (or shutting down): stop the mission
                 gh.cancel_goal_async()
                 if not self._stopping:

@@ -1,4 +1,5 @@
-"""shift_controller: the S-CVT shift loop (feedback linearization, paper eqs. 23-28).
+"""
+shift_controller: the S-CVT shift loop (feedback linearization, paper eqs. 23-28).
 
 Thin ROS shell around scvt_core.control.ShiftLoop. Each scvt/state that arrives is one
 step: the command answering it goes out on scvt/shift_command, stamped with that
@@ -12,22 +13,19 @@ Service     ~/hold (std_srvs/SetBool): force HOLD / release
 """
 from __future__ import annotations
 
-import math
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_srvs.srv import SetBool
-
 from scvt_core import interfaces as graph
 from scvt_core import params as mosts_params
 from scvt_core.control import (ESTIMATOR_METHODS, FORCE_SOURCES, Gains, LoopConfig, ShiftLoop,
                                SupervisorState)
 from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand,
                            ShiftControllerStatus, ShiftReference)
-from scvt_ros.parameters import Param, declare, declare_physical, watch
+from scvt_ros.parameters import declare, declare_physical, Param, watch
 from scvt_ros.qos import of
 from scvt_ros.spin import run_node
+from std_srvs.srv import SetBool
 
 NODE_PARAMETERS = {
     'rate': Param(graph.CONTROL_RATE, 'nominal rate of the hardware state the loop steps on '
@@ -45,16 +43,16 @@ NODE_PARAMETERS = {
     'force_source': Param('estimate', "F_i, F_o from 'estimate' (motor current and speed, "
                           "output speeds) or 'state' (ScvtState forces when finite)",
                           choices=FORCE_SOURCES),
-    'delay_compensation': Param(True, 'predict state and reference over the state\'s age and '
+    'delay_compensation': Param(True, "predict state and reference over the state's age and "
                                 'half a period'),
     'command_latency': Param(0.001, 'expected time from a decision to the hardware taking the '
                              'command [s], predicted over with delay_compensation', (0.0, 0.05)),
     'integral_gain': Param(LoopConfig.integral_gain, 'ki of the integral term of the demand, '
-                           'nu = ... - ki int(e) [1/s^3]; 0: the paper\'s law (eq. 26)',
+                           "nu = ... - ki int(e) [1/s^3]; 0: the paper's law (eq. 26)",
                            (0.0, 1.0e6)),
     'angle_margin': Param(0.0, 'keep the reference this far inside the variator range [rad]',
                           (0.0, 0.5)),
-    'estimator.accel_filter_tau': Param(0.005, 'time constant of the force estimate\'s speed '
+    'estimator.accel_filter_tau': Param(0.005, "time constant of the force estimate's speed "
                                         'derivatives [s]', (0.0, 1.0)),
     'estimator.motor_friction': Param(True, 'subtract motor.friction_torque in the input '
                                       'force'),
@@ -66,7 +64,7 @@ NODE_PARAMETERS = {
     'estimator.load_model': Param('paper', "vehicle load model of the output force: 'paper' "
                                   "or 'rolling'", choices=('paper', 'rolling')),
     'status_rate': Param(graph.SLOW_RATE, 'rate of ~/status [Hz] (also at each change of '
-                         'state); the diagnostics carry each period\'s peak tracking error',
+                         "state); the diagnostics carry each period's peak tracking error",
                          (1.0, 5000.0)),
     'diagnostics_period': Param(1.0, 'period of /diagnostics [s]', (0.1, 60.0),
                                 read_only=True),
@@ -103,7 +101,7 @@ class ShiftController(Node):
         # the loop's clock: steady on wall time; the simulated time under use_sim_time,
         # so a simulation slowed by a loaded machine is not a stale feed
         self._loop_clock = (self.get_clock() if self.get_parameter('use_sim_time').value
-                        else Clock(clock_type=ClockType.STEADY_TIME))
+                            else Clock(clock_type=ClockType.STEADY_TIME))
         self._table = {**declare_physical(self), **NODE_PARAMETERS}
         v = declare(self, NODE_PARAMETERS)
         v.update({n: self.get_parameter(n).value for n in self._table})
@@ -260,8 +258,11 @@ class ShiftController(Node):
 
     # -- safe stop (scvt_ros.spin) ---------------------------------------------------------
     def safe_stop(self) -> None:
-        """Ctrl-C / SIGTERM: HOLD at once and for every state after (the hardware's
-        watchdog would hold only after its timeout, with the last force applied)."""
+        """
+        On Ctrl-C / SIGTERM, HOLD at once and for every state after.
+
+        The hardware's watchdog would hold only after its timeout, with the last force applied.
+        """
         self._loop.set_hold(True)
         cmd = ShiftCommand()
         cmd.header.stamp = self.get_clock().now().to_msg()

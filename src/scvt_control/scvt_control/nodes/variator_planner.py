@@ -1,4 +1,5 @@
-"""variator_planner: plans the variator angle for a mission (paper §5.3) or cmd_vel.
+"""
+variator_planner: plans the variator angle for a mission (paper §5.3) or cmd_vel.
 
 Thin ROS shell around scvt_core.planning (plan_mission, MissionRunner, VelocityFollower).
 One timer at ``rate`` steps the runner on the node clock (use_sim_time works), or the
@@ -27,23 +28,22 @@ from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
 from rclpy.task import Future
-from sensor_msgs.msg import JointState
-
 from scvt_core import interfaces as graph
 from scvt_core import params as mosts_params
 from scvt_core.energy import EnergyMeter
-from scvt_core.planning import (FOLLOWER_PARAMETERS, Fault, FollowerConfig, FollowerState,
-                                MissionError, MissionResult, MissionRunner, Mode,
-                                MotorSpeedPredictor, Phase, RunnerConfig, SegmentType,
-                                VelocityFollower, default_missions_dir, follower_config,
-                                load_mission, plan_mission)
+from scvt_core.planning import (default_missions_dir, Fault, follower_config,
+                                FOLLOWER_PARAMETERS, FollowerConfig, FollowerState,
+                                load_mission, MissionError, MissionResult, MissionRunner, Mode,
+                                MotorSpeedPredictor, Phase, plan_mission, RunnerConfig,
+                                SegmentType, VelocityFollower)
 from scvt_core.sequencer import SeqState
 from scvt_msgs.action import FollowMission, SwitchMode
 from scvt_msgs.msg import MissionState, MotorState, PivotState, ShiftReference
 from scvt_ros.aio import wait_until
-from scvt_ros.parameters import Param, declare, declare_physical, watch
+from scvt_ros.parameters import declare, declare_physical, Param, watch
 from scvt_ros.qos import of
 from scvt_ros.spin import run_node
+from sensor_msgs.msg import JointState
 
 _RUNNER = {f.name: f.default for f in dataclasses.fields(RunnerConfig)}
 NODE_PARAMETERS = {
@@ -233,7 +233,7 @@ class VariatorPlanner(Node):
         self._ref_pub.publish(msg)
 
     def _request_switch(self, runner, req) -> None:
-        """A switch_mode goal for the runner's (or the velocity follower's) request."""
+        """Send a switch_mode goal for the runner's (or the velocity follower's) request."""
         target = (SwitchMode.Goal.MODE_PIVOT if req.target == Mode.PIVOT
                   else SwitchMode.Goal.MODE_DRIVE)
         mission = runner is self._runner
@@ -296,7 +296,7 @@ class VariatorPlanner(Node):
             fresh = lambda: not self._missing()  # noqa: E731
             await wait_until(self, fresh, 3.0)
             if self._v['require_drive_mode'] and (self._seq is None
-                                                   or self._seq[0] != SeqState.DRIVE):
+                                                  or self._seq[0] != SeqState.DRIVE):
                 result.message = ('pivot_sequencer/state is ' + (
                     'unknown (is the pivot_sequencer running?)' if self._seq is None
                     else f'{self._seq[0].name} ({self._seq[1]})') + ': a mission starts in '
@@ -340,7 +340,7 @@ class VariatorPlanner(Node):
             self._publish_state()
 
     def _missing(self) -> str:
-        """The inputs a mission needs that are not fresh ('' when all are)."""
+        """Return the inputs a mission needs that are not fresh ('' when all are)."""
         now, limit = self._now(), self._config.motor_timeout
         missing = [name for name, t in (('motor/state', self._omega and self._omega[0]),
                                         ('joint_states', self._joints_seen))
@@ -402,9 +402,12 @@ class VariatorPlanner(Node):
 
     # -- safe stop (scvt_ros.spin) -----------------------------------------------------------
     def safe_stop(self) -> None:
-        """Ctrl-C: a running mission ends now, aborted 'shutting down' (the shift
-        controller holds the variator when the reference goes stale); cmd_vel motion ends
-        at neutral (REGULATE, which never goes stale)."""
+        """
+        On Ctrl-C, end a running mission now, aborted 'shutting down'.
+
+        The shift controller holds the variator when the reference goes stale; cmd_vel motion
+        ends at neutral (REGULATE, which never goes stale).
+        """
         if self._runner is None and not self._follower.stopped:
             self._reference(False, 0.0, 0.0, 0.0)
         if self._runner is not None:

@@ -1,4 +1,5 @@
-"""Estimate the contact forces F_i, F_o of eq. 3 from what the hardware measures.
+"""
+Estimate the contact forces F_i, F_o of eq. 3 from what the hardware measures.
 
 Pure Python (no rclpy). The equilibrium angle φ = atan(F_i/F_o) (eq. 13) and the
 feedback-linearizing control law (eq. 23) need F_i and F_o; the robot has no force
@@ -94,7 +95,8 @@ METHODS = ('measured', 'kinematic', 'given')
 
 
 class ForceEstimator:
-    """F_i, F_o from motor current and speed and output-shaft speeds.
+    """
+    F_i, F_o from motor current and speed and output-shaft speeds.
 
     ``input_inertia`` defaults to motor.equivalent_inertia, ``wheel_inertia`` (both
     wheels, at the wheels) to vehicle.wheel_inertia (m r_w²). ``load_model`` is the
@@ -146,8 +148,12 @@ class ForceEstimator:
     # -- pure part -----------------------------------------------------------------
     def input_torque(self, motor_current: float, motor_speed: float,
                      motor_accel: float, theta: Optional[float] = None) -> float:
-        """K_t i - T_f - J_in a, less the model's spin loss at ``theta`` when
-        ``spin_loss`` is on (a plant with its losses on)."""
+        """
+        Return the input-side torque K_t i - T_f - J_in a.
+
+        Less the model's spin loss at ``theta`` when ``spin_loss`` is on (a plant with its losses
+        on).
+        """
         friction = self._motor.friction_torque(motor_speed, self.motor_friction)
         if self.spin_loss and theta is not None:
             friction += spin_loss_module.input_loss_torque_c(theta, motor_speed, self._spin_c)
@@ -179,7 +185,7 @@ class ForceEstimator:
 
     # -- stateful part (sampled measurements) --------------------------------------
     def update_motor(self, t: float, current: float, speed: float) -> None:
-        """A motor/state sample (raises ValueError on non-finite values; nothing kept)."""
+        """Take a motor/state sample (raises ValueError on non-finite values; nothing kept)."""
         t, current, speed = _check('time', t), _check('armature_current', current), \
             _check('motor speed', speed)
         self._d_motor.update(t, speed)
@@ -187,8 +193,12 @@ class ForceEstimator:
 
     def update_outputs(self, t: float, left_speed: float, right_speed: float,
                        pivot: Optional[bool] = None) -> None:
-        """An output-shaft speed sample. ``pivot`` None: inferred from the speeds
-        (counter-rotating clearly more than co-rotating), else the last mode kept."""
+        """
+        Take an output-shaft speed sample.
+
+        ``pivot`` None: inferred from the speeds (counter-rotating clearly more than
+        co-rotating), else the last mode kept.
+        """
         t, left_speed, right_speed = _check('time', t), _check('left_output_speed', left_speed), \
             _check('right_output_speed', right_speed)
         self._d_left.update(t, left_speed)
@@ -207,9 +217,12 @@ class ForceEstimator:
             self.pivot = bool(pivot)
 
     def update_switch(self, mode: Optional[str]) -> None:
-        """The pivot switch's reported mode: 'drive', 'pivot', 'moving' (the wheels
-        disengaged: no load reaches the sphere) or None (unknown: the mode is inferred
-        from the output-shaft speeds)."""
+        """
+        Take the pivot switch's reported mode.
+
+        'drive', 'pivot', 'moving' (the wheels disengaged: no load reaches the sphere) or None
+        (unknown: the mode is inferred from the output-shaft speeds).
+        """
         if mode not in (None, 'drive', 'pivot', 'moving'):
             raise ValueError(f'unknown pivot switch mode {mode!r}')
         self.switch_mode = mode
@@ -222,7 +235,7 @@ class ForceEstimator:
                 (self.method != 'kinematic' or self.theta is not None))
 
     def update_angle(self, theta: float) -> None:
-        """The measured variator angle (needed by the 'kinematic' method)."""
+        """Take the measured variator angle (needed by the 'kinematic' method)."""
         self.theta = _check('variator angle', theta)
 
     def estimate(self) -> ForceEstimate:

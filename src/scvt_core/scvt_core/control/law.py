@@ -1,4 +1,5 @@
-"""Shift control law of the S-CVT: input-state feedback linearization (eqs. 15-28).
+"""
+Shift control law of the S-CVT: input-state feedback linearization (eqs. 15-28).
 
 Pure Python (no rclpy). The dynamics come from :mod:`scvt_core.model` (eq. 3).
 
@@ -24,12 +25,12 @@ model (continuous-time law): 1 % of the peak after 0.76 s (A) and 1.08 s (B); 1 
 the small e0 after 0.97 s / 1.42 s. The paper's 0.7 s matches the first measure; its
 1.2 s for case B is longer than the 1.08 s it gives: for any fixed threshold the two
 cases' times scale as ω_nA/ω_nB = √2 (1.08/0.76 = 1.42), while 1.2/0.7 = 1.71. The
-paper's figures are eyeball readings of where the curves look flat (case B's slow tail);
+paper's figures are eyeball readings of where the curves look flat (case B's slow tail).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import NamedTuple, Optional
 
 import numpy as np
@@ -48,6 +49,7 @@ __all__ = ['Gains', 'CASE_A', 'CASE_B', 'CASES', 'gains_from_natural_frequency',
 @dataclass(frozen=True)
 class Gains:
     """Feedback gains of the tracker (26): ë + k2 ė + k1 e = 0."""
+
     k1: float
     k2: float
 
@@ -80,7 +82,8 @@ CASES = {'A': CASE_A, 'B': CASE_B}
 
 def validate_gains(gains: Gains, loop_period: float | None = None,
                    max_pole_period: float = 0.2) -> None:
-    """Accept a stable, sensible gain set or raise ``ValueError(reason)``.
+    """
+    Accept a stable, sensible gain set or raise ``ValueError(reason)``.
 
     Refused: non-numeric or non-finite gains; k1 ≤ 0 or k2 ≤ 0 (s² + k2 s + k1 is then
     not Hurwitz: the error diverges or oscillates forever); with ``loop_period`` given,
@@ -114,10 +117,13 @@ def validate_gains(gains: Gains, loop_period: float | None = None,
 
 def advance_reference(theta_d: float, theta_dot_d: float, theta_ddot_d: float,
                       age: float) -> tuple[float, float]:
-    """A tracking reference (θ_d, θ̇_d, θ̈_d) that was computed ``age`` [s] ago, moved
-    along its derivatives to now: (θ_d + (θ̇_d + ½ θ̈_d age) age, θ̇_d + θ̈_d age). The
-    planner runs slower than the control loop (250 Hz vs 1 kHz); the shift controller
-    and the batch mode both bridge the gap with this."""
+    """
+    Move a tracking reference computed ``age`` [s] ago along its derivatives to now.
+
+    The reference (θ_d, θ̇_d, θ̈_d) becomes (θ_d + (θ̇_d + ½ θ̈_d age) age, θ̇_d + θ̈_d age).
+    The planner runs slower than the control loop (250 Hz vs 1 kHz); the shift controller
+    and the batch mode both bridge the gap with this.
+    """
     return (theta_d + (theta_dot_d + 0.5 * theta_ddot_d * age) * age,
             theta_dot_d + theta_ddot_d * age)
 
@@ -138,7 +144,8 @@ _new_tuple = tuple.__new__
 
 
 class ShiftControlLaw:
-    """Feedback-linearizing tracker/regulator of the variator angle.
+    """
+    Feedback-linearizing tracker/regulator of the variator angle.
 
     ``gains`` overrides ``case`` ('A' default, or 'B'). Limits (from ``scvt_params``):
     reference angle clipped to [variator_angle_min, variator_angle_max] minus
@@ -176,7 +183,8 @@ class ShiftControlLaw:
         self.lookahead = float(lookahead)
         if not (math.isfinite(integral_gain) and integral_gain >= 0):
             raise ValueError(f'integral_gain must be finite and >= 0, got {integral_gain!r}')
-        if integral_gain > 0 and np.max(np.roots([1.0, gains.k2, gains.k1, integral_gain]).real) >= 0:
+        if (integral_gain > 0
+                and np.max(np.roots([1.0, gains.k2, gains.k1, integral_gain]).real) >= 0):
             raise ValueError(f'integral_gain {integral_gain:g} makes s^3 + k2 s^2 + k1 s + ki '
                              'unstable (it must stay below k1 k2)')
         if not (math.isfinite(integral_limit) and integral_limit >= 0):
@@ -191,8 +199,7 @@ class ShiftControlLaw:
         self.gains = gains
 
     def reset(self) -> None:
-        """Forget the acceleration memory of the lookahead and the integral (after a
-        HOLD)."""
+        """Forget the acceleration memory of the lookahead and the integral (after a HOLD)."""
         self._last_nu = 0.0
         self._integral = 0.0
 
@@ -205,7 +212,8 @@ class ShiftControlLaw:
     def compute(self, theta: float, theta_dot: float, input_force: float, output_force: float,
                 theta_d: float, theta_dot_d: float = 0.0,
                 theta_ddot_d: float = 0.0, dt: float = 0.0) -> ControlOutput:
-        """One control step; all inputs must be finite (the supervisor checks them).
+        """
+        Compute one control step; all inputs must be finite (the supervisor checks them).
 
         With ``integral_gain`` ki > 0 and the step's period ``dt`` the demand gains an
         integral term, ν = θ̈_d − k1 e − k2 ė − ki ∫e (error dynamics s³ + k2 s² + k1 s + ki):

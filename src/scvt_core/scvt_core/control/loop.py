@@ -1,4 +1,5 @@
-"""One step of the shift loop per measured state: supervisor, force estimate, control law.
+"""
+One step of the shift loop per measured state: supervisor, force estimate, control law.
 
 Pure Python (no rclpy). The shift_controller node hands each arriving scvt/state to
 :meth:`ShiftLoop.on_state` and publishes the command it returns, stamped with the
@@ -23,14 +24,14 @@ the paper mission, so a delay left uncompensated costs stability, not only accur
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
+from .estimator import ForceEstimator, METHODS as ESTIMATOR_METHODS
+from .law import advance_reference, Gains, ShiftControlLaw, validate_gains
+from .supervisor import sample_time, ShiftSupervisor, SupervisorState
 from ..latency import LatencyHistogram
 from ..params import MostsParams
-from .estimator import METHODS as ESTIMATOR_METHODS, ForceEstimator
-from .law import Gains, ShiftControlLaw, advance_reference, validate_gains
-from .supervisor import ShiftSupervisor, SupervisorState, sample_time
 
 __all__ = ['LoopConfig', 'StepOutput', 'LoopStats', 'ShiftLoop', 'FORCE_SOURCES',
            'REFERENCE_REGULATE', 'REFERENCE_TRACK']
@@ -76,6 +77,7 @@ class LoopConfig:
 @dataclass
 class StepOutput:
     """One decision: the command and what the status message reports."""
+
     hold: bool
     shifting_force: float                # F_s sent [N] (0 with HOLD)
     state: SupervisorState
@@ -98,6 +100,7 @@ class StepOutput:
 @dataclass
 class LoopStats:
     """Counters of one diagnostics period."""
+
     steps: int = 0
     period_sum: float = 0.0
     period_max: float = 0.0
@@ -173,9 +176,12 @@ class ShiftLoop:
         return None
 
     def on_switch(self, mode: str | None) -> None:
-        """pivot_switch/state: 'drive', 'pivot', 'moving' or None (unknown), for the
-        force estimate (the frame of the wheels' load, and none while the switch
-        swings)."""
+        """
+        Take pivot_switch/state: 'drive', 'pivot', 'moving' or None (unknown).
+
+        For the force estimate (the frame of the wheels' load, and none while the switch
+        swings).
+        """
         self._est.update_switch(mode)
 
     def on_reference(self, now: float, mode: int, theta: float, theta_dot: float,
@@ -196,14 +202,18 @@ class ShiftLoop:
     def on_state(self, now: float, age: float, stamp: float, theta: float,
                  theta_dot: float, left_output_speed: float, right_output_speed: float,
                  input_force: float = math.nan, output_force: float = math.nan) -> StepOutput:
-        """scvt/state, then the step that answers it. ``stamp`` is the state's own stamp
-        [s, node clock] (0 or less: unstamped), ``age`` its age then (node clock - stamp)."""
+        """
+        Take scvt/state, then run the step that answers it.
+
+        ``stamp`` is the state's own stamp [s, node clock] (0 or less: unstamped), ``age`` its
+        age then (node clock - stamp).
+        """
         warnings = []
         t_sample = now
         if stamp > 0.0:
             t_sample, same_clock = sample_time(now, age)
             if not same_clock:
-                warnings.append(f'scvt/state stamps {age:.3g} s away from this node\'s '
+                warnings.append(f"scvt/state stamps {age:.3g} s away from this node's "
                                 'clock (simulated time without use_sim_time?): stale by '
                                 'arrival')
             est_stamp = stamp
@@ -229,8 +239,11 @@ class ShiftLoop:
         return self._step(now, stamp, max(age, 0.0), tuple(warnings))
 
     def watchdog(self, now: float) -> StepOutput | None:
-        """A step without a state, when none came for two periods: HOLD on a stale feed
-        (None while states arrive)."""
+        """
+        Step without a state when none came for two periods: HOLD on a stale feed.
+
+        Return None while states arrive.
+        """
         last = self._last_state_arrival
         if last is not None and now - last <= 2.0 / self.config.rate:
             return None
@@ -305,6 +318,6 @@ class ShiftLoop:
         st.abs_error_max = max(st.abs_error_max, abs(c.error))
 
     def reset_stats(self) -> LoopStats:
-        """The period's counters, and a fresh set for the next period."""
+        """Return the period's counters, and start a fresh set for the next period."""
         done, self.stats = self.stats, LoopStats()
         return done

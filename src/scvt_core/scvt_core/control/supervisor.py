@@ -1,10 +1,12 @@
-"""Shift supervisor: input validation and staleness decide HOLD or FORCE each step.
+"""
+Shift supervisor: input validation and staleness decide HOLD or FORCE each step.
 
-Pure Python (no rclpy); times are seconds on any monotonic clock."""
+Pure Python (no rclpy); times are seconds on any monotonic clock.
+"""
 from __future__ import annotations
 
-import math
 from enum import IntEnum
+import math
 from typing import NamedTuple
 
 from ..params import ScvtParams
@@ -15,6 +17,7 @@ __all__ = ['SupervisorState', 'Decision', 'ShiftSupervisor', 'CLOCK_MISMATCH',
 
 class SupervisorState(IntEnum):
     """Same numbering as scvt_msgs/ShiftControllerStatus.STATE_*."""
+
     IDLE = 0
     RUNNING = 1
     STALE = 2
@@ -37,26 +40,30 @@ CLOCK_MISMATCH = 10.0
 
 def sample_time(arrival: float, age: float,
                 mismatch: float = CLOCK_MISMATCH) -> tuple[float, bool]:
-    """When a sample was taken, on the clock of ``arrival`` (the steady clock it was taken
-    from its queue at), from its age then (node clock now - header stamp); and whether the
-    stamp is on the node's clock.
+    """
+    Return when a sample was taken and whether its stamp is on the node's clock.
+
+    The time is on the clock of ``arrival`` (the steady clock the sample was taken from its
+    queue at) and follows from the sample's age then (node clock now - header stamp).
 
     The staleness of a feed is the age of its newest *sample*, not of its newest arrival:
     a feed that comes in late (a starved driver or plant sending a backlog) is as stale
-    as one that stopped. A HIL run on a slowed machine closed the loop on 100 ms old
-    states that kept arriving (the controller saw theta = -0.008 while it was 0.03-0.2)
-    and the unstable variator ran away (+10 rad of wheel past the plan). Age in
+    as one that stopped. On a slowed machine a HIL run otherwise closes the loop on 100 ms
+    old states that keep arriving (the controller sees theta = -0.008 while it is 0.03-0.2)
+    and the unstable variator runs away (+10 rad of wheel past the plan). Age in
     [0, mismatch]: ``arrival - age``. Slightly negative (the publisher's clock a little
     ahead, /clock late): ``arrival``. Beyond ``mismatch`` either way, or not finite, the
     stamp is on another clock (e.g. simulated-time stamps read without use_sim_time):
-    ``arrival``, False (the caller warns)."""
+    ``arrival``, False (the caller warns).
+    """
     if not (-mismatch <= age <= mismatch):           # also NaN
         return arrival, False
     return arrival - max(age, 0.0), True
 
 
 class ShiftSupervisor:
-    """Decides every step whether the controller may apply force or must HOLD.
+    """
+    Decides every step whether the controller may apply force or must HOLD.
 
     Pure state machine; times are seconds on any monotonic clock (ROS time works).
     HOLD while: no valid state yet or no reference yet (IDLE); state older than
@@ -153,8 +160,11 @@ class ShiftSupervisor:
         return reason
 
     def carry_over(self, other: 'ShiftSupervisor') -> None:
-        """Take the inputs and the hold request of ``other`` (a reconfiguration changes the
-        limits, not what was measured)."""
+        """
+        Take the inputs and the hold request of ``other``.
+
+        A reconfiguration changes the limits, not what was measured.
+        """
         for attr in ('state_time', 'state', 'state_fault', 'reference_time', 'reference',
                      'reference_fault', 'force_time', 'forces', 'force_fault',
                      'hold_requested', 'rejected'):

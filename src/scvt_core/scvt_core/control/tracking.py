@@ -1,6 +1,8 @@
-"""The paper's tracking test (Figs. 9-10) and a closed-loop simulator of eq. 3.
+"""
+The paper's tracking test (Figs. 9-10) and a closed-loop simulator of eq. 3.
 
-Pure Python (numpy, no rclpy)."""
+Pure Python (numpy, no rclpy).
+"""
 from __future__ import annotations
 
 import math
@@ -8,13 +10,12 @@ from typing import Callable, NamedTuple, Optional
 
 import numpy as np
 
+from .law import ShiftControlLaw
 from .. import model
 from ..params import ScvtParams
-from .law import ShiftControlLaw
 
 __all__ = ['paper_reference', 'PAPER_INITIAL_ANGLE', 'SimulationResult', 'simulate_shift',
            'settling_time']
-
 
 
 PAPER_INITIAL_ANGLE = math.radians(42.0)
@@ -45,7 +46,8 @@ def simulate_shift(p: ScvtParams, law: Optional[ShiftControlLaw], t_end: float,
                    input_force: float = 1.0, output_force: float = 1.0,
                    reference: Optional[Callable[[float], tuple]] = None,
                    dt: float = 1e-3, control_period: float | None = None) -> SimulationResult:
-    """Integrate eq. 3 with RK4 at ``dt``; the law runs every ``control_period``.
+    """
+    Integrate eq. 3 with RK4 at ``dt``; the law runs every ``control_period``.
 
     ``control_period`` > 0: zero-order hold, like the 1 kHz node (default ``dt``);
     ``control_period=0``: the law inside every RK4 stage (continuous-time law, as in
@@ -69,10 +71,6 @@ def simulate_shift(p: ScvtParams, law: Optional[ShiftControlLaw], t_end: float,
     fs, saturated = 0.0, False
     diverged = math.nan
     fi, fo = input_force, output_force
-
-    def f(x1, x2, u):
-        return model.shift_dynamics(x1, x2, u, fi, fo, p)
-
     continuous = cp == 0.0
 
     def f(tk, x1, x2):
@@ -115,9 +113,11 @@ def simulate_shift(p: ScvtParams, law: Optional[ShiftControlLaw], t_end: float,
 
 def settling_time(t: np.ndarray, e: np.ndarray, fraction: float = 0.01,
                   relative_to: str = 'initial') -> float:
-    """First time after which |e| stays ≤ fraction · |e_ref| (nan if never).
+    """
+    First time after which |e| stays ≤ fraction · |e_ref| (nan if never).
 
-    ``relative_to``: 'initial' (|e(0)|) or 'peak' (max |e|)."""
+    ``relative_to``: 'initial' (|e(0)|) or 'peak' (max |e|).
+    """
     e = np.asarray(e, dtype=float)
     ok = np.isfinite(e)
     t, e = np.asarray(t)[ok], e[ok]

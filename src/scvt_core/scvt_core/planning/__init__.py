@@ -1,4 +1,5 @@
-"""Mission planning and execution, pure Python (no rclpy).
+"""
+Mission planning and execution, pure Python (no rclpy).
 
 - :mod:`.mission`: the mission file format (YAML) and its validation;
 - :mod:`.profile`: the sine-ramp wheel-speed profile, the least-energy (spline) one and
@@ -16,18 +17,18 @@
 - :mod:`.velocity`: :class:`VelocityFollower`, the robot driven by velocity commands
   (cmd_vel): the mixing rule, the ramps and the mode changes in its module docstring.
 """
-from .mission import (SEGMENT_TYPES, EntryType, Mission, MissionError, MissionLimits,
-                      PivotSegment, StraightSegment, WaitSegment, default_missions_dir,
-                      load_mission, mission_to_yaml, one_pivot_mission, parse_mission)
-from .plan import DEFAULT_DT, Plan, PlanSample, PlanSegment, SegmentType, plan_mission
-from .predictor import (Mode, MotorSpeedPredictor, mode_wheel_inertia,
-                        traction_acceleration_limit, variator_reference, wheel_power)
+from .mission import (default_missions_dir, EntryType, load_mission, Mission, mission_to_yaml,
+                      MissionError, MissionLimits, one_pivot_mission, parse_mission, PivotSegment,
+                      SEGMENT_TYPES, StraightSegment, WaitSegment)
+from .plan import DEFAULT_DT, Plan, plan_mission, PlanSample, PlanSegment, SegmentType
+from .predictor import (Mode, mode_wheel_inertia, MotorSpeedPredictor, traction_acceleration_limit,
+                        variator_reference, wheel_power)
 from .profile import ProfileKind, SineProfile, SplineProfile, StopRamp
 from .runner import MissionRunner
 from .runner_types import (ClosedRun, Fault, MissionResult, Phase, RunnerConfig,
                            RunnerOutput, SwitchRequest)
-from .velocity import (FOLLOWER_PARAMETERS, FollowerConfig, FollowerOutput, FollowerState,
-                       VelocityFollower, follower_config)
+from .velocity import (follower_config, FOLLOWER_PARAMETERS, FollowerConfig, FollowerOutput,
+                       FollowerState, VelocityFollower)
 
 __all__ = [
     'SEGMENT_TYPES', 'EntryType', 'Mission', 'MissionError', 'MissionLimits', 'PivotSegment',

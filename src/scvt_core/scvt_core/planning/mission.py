@@ -1,4 +1,5 @@
-"""Mission files of MOSTS: straight runs and pivots with timing constraints.
+"""
+Mission files of MOSTS: straight runs and pivots with timing constraints.
 
 Pure Python (no rclpy). A mission is a YAML mapping (files live in config/missions/)::
 
@@ -56,10 +57,10 @@ The kind of an entry is an :class:`EntryType`.
 """
 from __future__ import annotations
 
-import math
-import os
 from dataclasses import dataclass, field, fields
 from enum import StrEnum
+import math
+import os
 from typing import Any, ClassVar, Mapping
 
 import yaml
@@ -73,6 +74,7 @@ __all__ = ['MissionError', 'MissionLimits', 'EntryType', 'StraightSegment', 'Piv
 
 class EntryType(StrEnum):
     """The ``type`` of a mission entry (its value is the YAML spelling)."""
+
     STRAIGHT = 'straight'
     PIVOT = 'pivot'
     WAIT = 'wait'
@@ -123,7 +125,7 @@ class StraightSegment:
     ramp_time: float | None = None    # [s]
     reverse: bool = False
     profile: ProfileKind | None = None  # None: the mission's
-    type: ClassVar[EntryType] = EntryType.STRAIGHT
+    type: ClassVar[EntryType] = EntryType.STRAIGHT  # noqa: A003 - the YAML key `type`
 
 
 @dataclass(frozen=True)
@@ -135,7 +137,7 @@ class PivotSegment:
     ramp_time: float | None = None    # [s]
     switch_time: float | None = None  # [s] each switch period; None = pivot.switch_time
     profile: ProfileKind | None = None  # None: the mission's
-    type: ClassVar[EntryType] = EntryType.PIVOT
+    type: ClassVar[EntryType] = EntryType.PIVOT  # noqa: A003 - the YAML key `type`
 
     @property
     def direction(self) -> str:
@@ -146,7 +148,7 @@ class PivotSegment:
 class WaitSegment:
     label: str
     time: float                       # [s]
-    type: ClassVar[EntryType] = EntryType.WAIT
+    type: ClassVar[EntryType] = EntryType.WAIT  # noqa: A003 - the YAML key `type`
 
 
 SEGMENT_TYPES = {EntryType.STRAIGHT: StraightSegment, EntryType.PIVOT: PivotSegment,
@@ -168,7 +170,7 @@ class Mission:
         return f"segments[{index}] ({s.type} '{s.label}')"
 
     def profile_of(self, index: int) -> ProfileKind | None:
-        """The profile of entry ``index``: its own, else the mission's (None: a wait)."""
+        """Return the profile of entry ``index``: its own, else the mission's (None: a wait)."""
         s = self.segments[index]
         if isinstance(s, WaitSegment):
             return None
@@ -303,8 +305,12 @@ def parse_mission(doc: Any, source: str = '<text>') -> Mission:
 
 
 def load_mission(path_or_text: str) -> Mission:
-    """Load a mission from a YAML file path, or from YAML text (anything with a newline or
-    a ':' that is not an existing file). Raises :class:`MissionError`."""
+    """
+    Load a mission from a YAML file path or from YAML text.
+
+    Text is anything with a newline or a ':' that is not an existing file. Raises
+    :class:`MissionError`.
+    """
     if not isinstance(path_or_text, str) or not path_or_text.strip():
         raise MissionError('empty mission: give a file path or YAML text')
     text, source = None, '<text>'
@@ -366,8 +372,11 @@ def mission_to_yaml(mission: Mission) -> str:
 
 def one_pivot_mission(angle: float, max_speed: float = 0.6, time: float | None = None,
                       name: str = 'pivot') -> str:
-    """YAML text of a mission that only turns by ``angle`` [rad] (+ = counter-clockwise):
-    what the pivot sequencer's `pivot` action sends to `follow_mission`."""
+    """
+    Return the YAML text of a mission that only turns by ``angle`` [rad] (+ = counter-clockwise).
+
+    It is what the pivot sequencer's `pivot` action sends to `follow_mission`.
+    """
     if not (_is_number(angle) and math.isfinite(angle)) or angle == 0:
         raise MissionError(f'pivot angle must be a finite non-zero number, got {angle!r}',
                            'pivot')

@@ -1,5 +1,5 @@
-"""Least-energy wheel-speed profiles of a mission's runs and turns (pure Python,
-numpy/scipy).
+"""
+Least-energy wheel-speed profiles of a mission's runs and turns (pure Python, numpy/scipy).
 
 The problem. A run or turn whose mission entry says ``profile: least_energy`` keeps the
 duration T and the rotation D of its sine move (paper §5.3) and gets the rest-to-rest
@@ -52,22 +52,22 @@ prints the report (:mod:`scvt_core.planning.optimal_report`).
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 import dataclasses
+from dataclasses import dataclass
 import math
 import time
-from collections import OrderedDict
-from dataclasses import dataclass
 
 import numpy as np
 
-from ..control import CASE_A, Gains
-from ..energy import flywheel_recharge
 from .mission import MissionError
-from .optimal_limits import (LIMIT_NAMES, N_LINEAR, RPM, MoveLimits, check_move,
-                             move_limits, point_margins)
+from .optimal_limits import (check_move, LIMIT_NAMES, move_limits, MoveLimits, N_LINEAR,
+                             point_margins, RPM)
 from .optimal_model import EnergyModel
 from .plan import Plan
-from .profile import SPLINE_DEGREE, ProfileKind, SineProfile, SplineProfile, spline_knots
+from .profile import ProfileKind, SineProfile, SPLINE_DEGREE, spline_knots, SplineProfile
+from ..control import CASE_A, Gains
+from ..energy import flywheel_recharge
 
 __all__ = ['OptimalConfig', 'MoveResult', 'OptimalResult', 'optimise_plan', 'main']
 
@@ -84,6 +84,7 @@ _LINEAR_POINTS = 401         # grid of the speed and acceleration limits of a mo
 @dataclass(frozen=True)
 class OptimalConfig:
     """How least-energy moves are computed (see the module docstring)."""
+
     losses: bool = True                  # spin loss + motor friction in the energy model
     spin_form: str = 'polar'             # scvt_core.spin_loss form
     step: float = 0.15                   # RK4 step of the optimisation [s], at most
@@ -131,7 +132,7 @@ class OptimalConfig:
 
     @property
     def max_variator_accel(self) -> float:
-        """The |theta_ddot_d| bound [rad/s^2]: omega_n^2 max_tracking_error."""
+        """Return the |theta_ddot_d| bound [rad/s^2]: omega_n^2 max_tracking_error."""
         return self.gains.omega_n ** 2 * self.max_tracking_error
 
     def model(self, params) -> EnergyModel:
@@ -144,6 +145,7 @@ class OptimalConfig:
 @dataclass(frozen=True)
 class MoveResult:
     """What the optimisation did with one run or turn."""
+
     segment_index: int
     label: str
     profile: ProfileKind         # LEAST_ENERGY, or SINE when nothing cheaper was found
@@ -156,13 +158,14 @@ class MoveResult:
 
     @property
     def binding(self) -> str:
-        """The limit with the least margin."""
+        """Return the limit with the least margin."""
         return LIMIT_NAMES[int(np.argmin(self.margins))] if self.margins else ''
 
 
 @dataclass(frozen=True)
 class OptimalResult:
     """The least-energy optimisation of a plan (Plan.optimisation)."""
+
     config: OptimalConfig
     omega0: float                # motor speed at the start [rad/s]
     moves: tuple                 # MoveResult, in time order
@@ -183,8 +186,12 @@ class OptimalResult:
 
 
 class _Move:
-    """The optimisation of one run or turn: the spline basis on its grid, the cached
-    simulations, the objective and the constraints of SLSQP."""
+    """
+    The optimisation of one run or turn.
+
+    It holds the spline basis on its grid, the cached simulations, the objective and the
+    constraints of SLSQP.
+    """
 
     def __init__(self, model: EnergyModel, seg, omega0: float, end_value: float,
                  limits: MoveLimits, config: OptimalConfig):
@@ -234,8 +241,11 @@ class _Move:
         return out
 
     def _run(self, v, a, j):
-        """(objective, margins of the limits that need the motor speed) of the wheel
-        samples (v, a, j) at the points and half steps."""
+        """
+        Return (objective, margins of the limits that need the motor speed).
+
+        They are those of the wheel samples (v, a, j) at the points and half steps.
+        """
         m = self.model
         try:
             omega = m.integrate(self.omega0, self.h, v, a, self.seg.mode)
@@ -246,7 +256,7 @@ class _Move:
         return objective, margins[N_LINEAR:].ravel()
 
     def linear_constraints(self):
-        """(A, b) of the kinematic limits A c + b >= 0: speed, acceleration (both signs)."""
+        """Return (A, b) of the kinematic limits A c + b >= 0: speed, acceleration (both signs)."""
         L = self.limits
         B0, B1 = self.B_dense
         A = np.vstack((-self.scale[0] * B0 / L.speed, -self.scale[1] * B1 / L.accel,
@@ -254,8 +264,11 @@ class _Move:
         return A, np.ones(A.shape[0])
 
     def sine_start(self, sine: SineProfile):
-        """The free coefficients of the spline nearest the sine move (NNLS), scaled to
-        cover D."""
+        """
+        Return the free coefficients of the spline nearest the sine move (NNLS).
+
+        They are scaled to cover D.
+        """
         x = np.linspace(0.0, 1.0, 2 * self.n + 1)
         _, v, _, _ = sine.evaluate(x * self.seg.duration)
         from scipy.optimize import nnls
@@ -296,7 +309,7 @@ class _Move:
 
 def _recharge(model: EnergyModel, omega0: float, omega_end: float,
               config: OptimalConfig) -> float:
-    """What E counts after the mission: the flywheel's recharge with ``count_back``."""
+    """Return what E counts after the mission: the flywheel's recharge with ``count_back``."""
     if not config.count_back:
         return 0.0
     return flywheel_recharge(model.params.motor, omega0, omega_end)
@@ -304,8 +317,12 @@ def _recharge(model: EnergyModel, omega0: float, omega_end: float,
 
 def _end_values(model: EnergyModel, segments: list, start: dict, moves: list,
                 config: OptimalConfig) -> dict:
-    """g = dE_rest / d omega_end of each move (finite difference of the rest of the plan,
-    its sine moves, and of the recharge with ``count_back``)."""
+    """
+    Return g = dE_rest / d omega_end of each move.
+
+    It is a finite difference of the rest of the plan, its sine moves, and of the recharge
+    with ``count_back``.
+    """
     out = {}
     for k in moves:
         rest = segments[k + 1:]
@@ -335,8 +352,11 @@ def _starts(model: EnergyModel, segments: list, omega0: float, step: float) -> d
 
 
 def _margins(model: EnergyModel, seg, run, limits: MoveLimits) -> np.ndarray:
-    """check_move of plan segment ``seg`` from its model run ``run`` (SegmentEnergy),
-    the speed and acceleration peaks from the profile's own (finer) grid."""
+    """
+    Return check_move of plan segment ``seg`` from its model run ``run`` (SegmentEnergy).
+
+    The speed and acceleration peaks come from the profile's own (finer) grid.
+    """
     prof = seg.profile
     _, v, a, j = prof.evaluate(run.t - seg.t_start)
     m = check_move(model, seg, run.omega, v, a, j, limits)
@@ -347,8 +367,12 @@ def _margins(model: EnergyModel, seg, run, limits: MoveLimits) -> np.ndarray:
 
 def _sine_error(plan: Plan, seg, model: EnergyModel, omega0: float, mv,
                 limits: MoveLimits) -> MissionError:
-    """The refusal of a move whose sine breaks a limit and for which SLSQP found no
-    admissible shape: the limit the sine move breaks most."""
+    """
+    Return the refusal of a move whose sine breaks a limit and has no admissible shape.
+
+    SLSQP found no admissible shape for the move; the refusal names the limit the sine move
+    breaks most.
+    """
     tau = np.linspace(0.0, seg.duration, 2 * mv.n + 1)
     _, v, a, j = seg.profile.evaluate(tau)
     omega = model.integrate(omega0, mv.h, v, a, seg.mode)
@@ -367,10 +391,13 @@ def _sine_error(plan: Plan, seg, model: EnergyModel, omega0: float, mv,
 
 def optimise_plan(plan: Plan, config: OptimalConfig | None = None,
                   omega0: float | None = None):
-    """(segments, OptimalResult): the plan's segments with the least_energy runs and
-    turns re-shaped (see the module docstring). ``omega0``: motor speed at the start
-    (default the model's idle speed). Raises :class:`MissionError` for a move with no
-    admissible profile."""
+    """
+    Return (segments, OptimalResult): the plan's segments with the least_energy moves re-shaped.
+
+    The least_energy runs and turns are re-shaped as the module docstring says. ``omega0``:
+    motor speed at the start (default the model's idle speed). Raises :class:`MissionError`
+    for a move with no admissible profile.
+    """
     config = OptimalConfig() if config is None else config
     if not isinstance(config, OptimalConfig):
         raise TypeError(f'optimal must be an OptimalConfig, got {type(config).__name__}')
@@ -453,7 +480,7 @@ def optimise_plan(plan: Plan, config: OptimalConfig | None = None,
 
 
 def main(argv=None) -> int:
-    """The report of :mod:`scvt_core.planning.optimal_report` (0, or 2 on bad input)."""
+    """Run the report of :mod:`scvt_core.planning.optimal_report` (0, or 2 on bad input)."""
     from .optimal_report import main as report_main
     return report_main(argv)
 

@@ -1,5 +1,7 @@
-"""The limits of a least-energy move (pure Python): what
-:mod:`scvt_core.planning.optimal` constrains and checks, as normalised margins
+"""
+The limits of a least-energy move (pure Python).
+
+They are what :mod:`scvt_core.planning.optimal` constrains and checks, as normalised margins
 (>= 0: met, 0: at the limit, < 0: broken by that share of the limit).
 
 Per run or turn (:class:`MoveLimits`, from the mission's limits, config/mosts.yaml and
@@ -12,8 +14,8 @@ the mission runner gives it, :meth:`~scvt_core.planning.optimal_model.EnergyMode
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -32,9 +34,13 @@ N_LINEAR = 3
 
 @dataclass(frozen=True)
 class MoveLimits:
-    """The limits of one run or turn: the reference wheel's speed [rad/s] and
-    acceleration [rad/s^2], the motor speed band [rad/s], the variator range [rad], rate
-    [rad/s] and acceleration [rad/s^2]."""
+    """
+    The limits of one run or turn.
+
+    They are the reference wheel's speed [rad/s] and acceleration [rad/s^2], the motor speed
+    band [rad/s], the variator range [rad], rate [rad/s] and acceleration [rad/s^2].
+    """
+
     speed: float
     accel: float
     omega_min: float
@@ -46,8 +52,12 @@ class MoveLimits:
 
 
 def move_limits(plan, seg, rate_fraction: float, theta_accel: float) -> MoveLimits:
-    """The :class:`MoveLimits` of plan segment ``seg`` (a run or turn) of ``plan``:
-    ``rate_fraction`` of scvt.variator_rate_max, |theta_ddot_d| <= ``theta_accel``."""
+    """
+    Return the :class:`MoveLimits` of plan segment ``seg`` (a run or turn) of ``plan``.
+
+    The rate limit is ``rate_fraction`` of scvt.variator_rate_max, and |theta_ddot_d| <=
+    ``theta_accel``.
+    """
     p, lim = plan.params, plan.mission.limits
     r_w = p.vehicle.wheel_radius
     entry = plan.mission.segments[seg.mission_index]
@@ -61,8 +71,12 @@ def move_limits(plan, seg, rate_fraction: float, theta_accel: float) -> MoveLimi
 
 
 def point_margins(model, seg, omega, v, a, j, limits: MoveLimits) -> np.ndarray:
-    """(8, N) margins of the limits (LIMIT_NAMES) at N grid points of a move: motor
-    speed ``omega`` and reference wheel (v, a, j), signed as the move."""
+    """
+    Return the (8, N) margins of the limits (LIMIT_NAMES) at N grid points of a move.
+
+    The inputs are the motor speed ``omega`` and the reference wheel (v, a, j), signed as the
+    move.
+    """
     L = limits
     v, a = np.asarray(v, dtype=float), np.asarray(a, dtype=float)
     omega = np.asarray(omega, dtype=float)
@@ -76,8 +90,12 @@ def point_margins(model, seg, omega, v, a, j, limits: MoveLimits) -> np.ndarray:
 
 
 def check_move(model, seg, omega, v, a, j, limits: MoveLimits) -> np.ndarray:
-    """The least margin of each limit (LIMIT_NAMES) over the grid points; the reversal
-    margin is 1 when the wheel never turns back (it is 0 at both ends of any move)."""
+    """
+    Return the least margin of each limit (LIMIT_NAMES) over the grid points.
+
+    The reversal margin is 1 when the wheel never turns back (it is 0 at both ends of any
+    move).
+    """
     m = point_margins(model, seg, omega, v, a, j, limits).min(axis=1)
     if m[2] >= 0.0:
         m[2] = 1.0

@@ -1,6 +1,8 @@
-"""The energy model of a plan (pure Python): what the least-energy optimisation
-(:mod:`scvt_core.planning.optimal`) minimises and its report
-(:mod:`scvt_core.planning.optimal_report`) shows.
+"""
+The energy model of a plan (pure Python).
+
+It is what the least-energy optimisation (:mod:`scvt_core.planning.optimal`) minimises and
+its report (:mod:`scvt_core.planning.optimal_report`) shows.
 
 The drive motor at the held voltage turns the wheels through the ideal S-CVT (the
 computed-torque model of :class:`~scvt_core.planning.predictor.MotorSpeedPredictor`,
@@ -26,15 +28,15 @@ time) into
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
+import math
 
 import numpy as np
 
+from .predictor import Mode, MotorSpeedPredictor, variator_reference, wheel_power
 from .. import model
 from ..energy import integrate_energy
 from ..params import MostsParams
-from .predictor import Mode, MotorSpeedPredictor, variator_reference, wheel_power
 
 __all__ = ['EnergyModel', 'SegmentEnergy', 'PlanEnergy', 'TERMS']
 
@@ -45,6 +47,7 @@ TERMS = ('energy', 'copper', 'load', 'spin', 'spin_neutral', 'friction', 'flywhe
 @dataclass
 class SegmentEnergy:
     """One plan segment in the model: samples at its grid points and its energy terms."""
+
     index: int
     t: np.ndarray                   # plan time [s]
     omega: np.ndarray               # motor speed [rad/s]
@@ -57,6 +60,7 @@ class SegmentEnergy:
 @dataclass
 class PlanEnergy:
     """A plan in the model: its segments, the terms summed, the motor speed range."""
+
     segments: list
     losses: bool
     omega_start: float
@@ -82,9 +86,12 @@ class PlanEnergy:
 
 
 class EnergyModel:
-    """Motor speed and electrical energy of wheel-speed profiles (module docstring).
+    """
+    Motor speed and electrical energy of wheel-speed profiles (module docstring).
+
     ``losses``: the spin loss (form ``spin_form`` of :mod:`scvt_core.spin_loss`) and the
-    motor friction, as the plant's ``PlantOptions(losses=True)``."""
+    motor friction, as the plant's ``PlantOptions(losses=True)``.
+    """
 
     def __init__(self, params: MostsParams, losses: bool = True, spin_form: str = 'polar',
                  voltage: float | None = None):
@@ -128,7 +135,7 @@ class EnergyModel:
         return a - self.spin_torque(th, motor_speed) / self.motor.J
 
     def idle_speed(self) -> float:
-        """The steady motor speed with the wheels at rest (the plant starts from it)."""
+        """Return the steady motor speed with the wheels at rest (the plant starts from it)."""
         from scipy.optimize import brentq      # (loaded when a plan is optimised)
         hi = self.motor.no_load_speed(self.voltage) * (1.0 + 1e-9) + 1e-6
         f = lambda w: self.accel(w, 0.0, 0.0, Mode.DRIVE)   # noqa: E731
@@ -137,9 +144,12 @@ class EnergyModel:
         return float(brentq(f, 0.2 * hi, hi, xtol=1e-9))
 
     def references(self, mode: Mode, omega, wheel_speed, wheel_accel, wheel_jerk):
-        """(theta_d, theta_dot_d, theta_ddot_d) arrays: the references the mission
-        runner gives the shift controller at the motor speeds ``omega`` (its predictor's
-        motor acceleration, :func:`~scvt_core.planning.predictor.variator_reference`)."""
+        """
+        Return the (theta_d, theta_dot_d, theta_ddot_d) arrays at the motor speeds ``omega``.
+
+        They are the references the mission runner gives the shift controller (its
+        predictor's motor acceleration, :func:`~scvt_core.planning.predictor.variator_reference`).
+        """
         pred, p = self.predictor, self.params
         out = []
         for w, v, a, j in zip(np.asarray(omega, dtype=float).tolist(),
@@ -152,8 +162,11 @@ class EnergyModel:
 
     # integration --------------------------------------------------------------------
     def integrate(self, omega0: float, h: float, wheel_speed, wheel_accel, mode: Mode):
-        """Motor speed at the n + 1 grid points of an RK4 with step ``h``; the wheel
-        sequences are sampled at the points and the half steps (2n + 1 samples)."""
+        """
+        Return the motor speed at the n + 1 grid points of an RK4 with step ``h``.
+
+        The wheel sequences are sampled at the points and the half steps (2n + 1 samples).
+        """
         ws, wa = list(map(float, wheel_speed)), list(map(float, wheel_accel))
         if len(ws) != len(wa) or len(ws) % 2 != 1:
             raise ValueError('wheel samples must be 2n + 1 (points and half steps)')
@@ -173,7 +186,7 @@ class EnergyModel:
         return np.asarray(out)
 
     def energy(self, t: np.ndarray, omega: np.ndarray) -> float:
-        """int |V i| dt over the grid (energy.integrate_energy, every interval bridged)."""
+        """Return int |V i| dt over the grid (energy.integrate_energy, every interval bridged)."""
         i = self.motor.steady_state_current(self.voltage, omega)
         span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
         return integrate_energy(t, np.full(len(t), self.voltage), i,
@@ -199,7 +212,7 @@ class EnergyModel:
 
     def account(self, index: int, t, omega, wheel_speed, wheel_accel, mode: Mode,
                 terms: bool = True) -> SegmentEnergy:
-        """The samples and (``terms``) every energy term of a segment; else the energy."""
+        """Return the samples and (``terms``) every energy term of a segment; else the energy."""
         theta = np.array([self.theta(w, v) for w, v in zip(omega, wheel_speed)])
         m = self.motor
         i = m.steady_state_current(self.voltage, omega)

@@ -1,6 +1,8 @@
-"""The report of a least-energy plan (pure Python): both profiles, the saving against the
-sine plan and where it comes from, in the energy model the plan was optimised in
-(:mod:`scvt_core.planning.optimal_model`).
+"""
+The report of a least-energy plan (pure Python).
+
+It shows both profiles, the saving against the sine plan and where it comes from, in the
+energy model the plan was optimised in (:mod:`scvt_core.planning.optimal_model`).
 
     python -m scvt_core.planning.optimal MISSION.yaml [--params FILE] [--ideal]
         [--raw] [--as-given] [--json]
@@ -32,13 +34,13 @@ import sys
 
 import numpy as np
 
-from ..energy import flywheel_recharge
-from ..params import ParameterError, load_parameters
-from .mission import MissionError, load_mission
-from .optimal import RPM, OptimalConfig
+from .mission import load_mission, MissionError
+from .optimal import OptimalConfig, RPM
 from .optimal_model import TERMS
 from .plan import Plan, plan_mission
 from .profile import ProfileKind
+from ..energy import flywheel_recharge
+from ..params import load_parameters, ParameterError
 
 __all__ = ['least_energy_mission', 'compare', 'format_report', 'main']
 
@@ -46,7 +48,7 @@ PROFILE_POINTS = 11          # tau/T = 0, 0.1, ..., 1 in the profile table
 
 
 def least_energy_mission(mission):
-    """The mission with every run and turn least_energy."""
+    """Return the mission with every run and turn least_energy."""
     segs = tuple(s if not hasattr(s, 'profile') else dataclasses.replace(s, profile=None)
                  for s in mission.segments)
     return dataclasses.replace(mission, segments=segs, profile=ProfileKind.LEAST_ENERGY)
@@ -82,8 +84,11 @@ def _plan_figures(model, plan: Plan, omega0: float, step: float) -> dict:
 
 
 def compare(plan: Plan) -> dict:
-    """The figures of a least-energy ``plan`` (Plan.optimisation set) against its sine
-    plan, in the model it was optimised in, on the check grid."""
+    """
+    Return the figures of a least-energy ``plan`` (Plan.optimisation set) against its sine plan.
+
+    They are computed in the model it was optimised in, on the check grid.
+    """
     res = plan.optimisation
     if res is None:
         raise ValueError('the plan has no least_energy move (Plan.optimisation is None)')

@@ -1,4 +1,5 @@
-"""The plan: a mission expanded into timed segments, checked and predicted (pure Python).
+"""
+The plan: a mission expanded into timed segments, checked and predicted (pure Python).
 
 :func:`plan_mission` turns each straight run and each pivot turn of a
 :class:`~scvt_core.planning.mission.Mission` into a rest-to-rest
@@ -23,18 +24,18 @@ what it found. Sine entries are planned exactly as without it.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from enum import StrEnum
+import math
 
 import numpy as np
 
-from .. import model, vehicle
-from ..params import MostsParams
-from .mission import (Mission, MissionError, PivotSegment, StraightSegment, WaitSegment,
-                      load_mission)
+from .mission import (load_mission, Mission, MissionError, PivotSegment, StraightSegment,
+                      WaitSegment)
 from .predictor import Mode, MotorSpeedPredictor, traction_acceleration_limit, variator_reference
 from .profile import ProfileKind, SineProfile, SplineProfile
+from .. import model, vehicle
+from ..params import MostsParams
 
 __all__ = ['SegmentType', 'PlanSegment', 'PlanSample', 'Plan', 'plan_mission', 'DEFAULT_DT',
            'acceleration_limits', 'speed_limit']
@@ -45,6 +46,7 @@ _DURATION_TOL = 1e-3         # mission duration constraint tolerance [s]
 
 class SegmentType(StrEnum):
     """Kind of a plan segment (its value is what mission/state and the logs show)."""
+
     STRAIGHT = 'straight'
     SWITCH_TO_PIVOT = 'switch_to_pivot'
     PIVOT = 'pivot'
@@ -53,17 +55,17 @@ class SegmentType(StrEnum):
 
     @property
     def is_switch(self) -> bool:
-        """A switch period: wheels at rest while the pivot switch swings."""
+        """Return whether this is a switch period: wheels at rest while the pivot switch swings."""
         return self in (SegmentType.SWITCH_TO_PIVOT, SegmentType.SWITCH_TO_DRIVE)
 
     @property
     def is_motion(self) -> bool:
-        """A straight run or a pivot turn: the wheels follow a profile."""
+        """Return whether this is a straight run or a pivot turn: the wheels follow a profile."""
         return self in (SegmentType.STRAIGHT, SegmentType.PIVOT)
 
     @property
     def switch_target(self) -> Mode | None:
-        """The mode a switch period switches to (None for the others)."""
+        """Return the mode a switch period switches to (None for the others)."""
         return {SegmentType.SWITCH_TO_PIVOT: Mode.PIVOT,
                 SegmentType.SWITCH_TO_DRIVE: Mode.DRIVE}.get(self)
 
@@ -71,7 +73,7 @@ class SegmentType(StrEnum):
 @dataclass(frozen=True)
 class PlanSegment:
     index: int                 # 0-based index of the expanded segment
-    type: SegmentType
+    type: SegmentType  # noqa: A003 - the segment kind, as a mission entry's `type`
     label: str
     mission_index: int         # index of the mission entry it comes from
     t_start: float
@@ -162,8 +164,12 @@ class Plan:
         return v, a, j
 
     def sample(self, t: float, prediction: bool = True) -> PlanSample:
-        """The plan at time t (clipped to [0, duration]); with ``prediction`` also the
-        offline motor speed and the variator reference it gives."""
+        """
+        Return the plan at time t (clipped to [0, duration]).
+
+        With ``prediction`` the sample also holds the offline motor speed and the variator
+        reference it gives.
+        """
         t = min(max(float(t), 0.0), self.duration)
         seg = self.segment_at(t)
         tau = t - seg.t_start
@@ -197,7 +203,7 @@ class Plan:
         return smp
 
     def pivot_mask(self, t: np.ndarray) -> np.ndarray:
-        """True where the plan is in pivot mode (the pivot turns)."""
+        """Return True where the plan is in pivot mode (the pivot turns)."""
         t = np.asarray(t, dtype=float)
         m = np.zeros(t.shape, dtype=bool)
         for seg in self.segments:
@@ -219,7 +225,7 @@ class Plan:
         return v, a, j
 
     def path(self, n: int = 2000):
-        """(t, x, y, yaw) of the planned path (for plots)."""
+        """Return (t, x, y, yaw) of the planned path, for plots."""
         ts = np.linspace(0.0, self.duration, n)
         xs, ys, yaws = [], [], []
         for t in ts:
@@ -250,8 +256,9 @@ class Plan:
             lines.append(f'  [{s.index}] {s.type:15s} {s.label!r:14s} t={s.t_start:7.3f}..'
                          f'{s.t_end:7.3f} s{extra}')
         if self.motor_speed is not None:
-            lines.append(f'  motor speed {self.motor_speed.min():.1f}..{self.motor_speed.max():.1f}'
-                         f' rad/s; theta_d {math.degrees(self.theta_d.min()):.2f}..'
+            lines.append(f'  motor speed {self.motor_speed.min():.1f}..'
+                         f'{self.motor_speed.max():.1f} rad/s; theta_d '
+                         f'{math.degrees(self.theta_d.min()):.2f}..'
                          f'{math.degrees(self.theta_d.max()):.2f} deg')
         return '\n'.join(lines)
 
@@ -306,8 +313,12 @@ def _min_time_profile(D: float, a_lim: float, v_lim: float, ramp: float | None):
 
 
 def acceleration_limits(params: MostsParams, limits) -> dict:
-    """Rim acceleration limit [m/s^2] of each :class:`Mode`: the mission's
-    max_acceleration or the traction limit of the output discs, the smaller."""
+    """
+    Return the rim acceleration limit [m/s^2] of each :class:`Mode`.
+
+    It is the mission's max_acceleration or the traction limit of the output discs, the
+    smaller.
+    """
     out = {}
     for mode in Mode:
         a_trac = traction_acceleration_limit(params, limits.traction_fraction, mode)
@@ -319,13 +330,16 @@ def acceleration_limits(params: MostsParams, limits) -> dict:
 
 
 def speed_limit(seg, limits) -> float:
-    """Rim speed limit [m/s] of a straight or pivot entry: the mission's, or the entry's
-    own max_speed when lower."""
+    """
+    Return the rim speed limit [m/s] of a straight or pivot entry.
+
+    It is the mission's, or the entry's own max_speed when lower.
+    """
     return limits.max_speed if seg.max_speed is None else min(limits.max_speed, seg.max_speed)
 
 
 def _segment_profile(seg, entry: str, rim: float, limits, a_lim: float, r_w: float):
-    """SineProfile of the reference wheel's rotation for a straight or pivot entry."""
+    """Return the SineProfile of the reference wheel's rotation for a straight or pivot entry."""
     v_lim = speed_limit(seg, limits)
     if seg.max_speed is not None and seg.max_speed > limits.max_speed:
         raise MissionError(f'max_speed {seg.max_speed} m/s exceeds the mission limit '
@@ -343,8 +357,10 @@ def _segment_profile(seg, entry: str, rim: float, limits, a_lim: float, r_w: flo
 def plan_mission(mission: Mission | str, params: MostsParams | None = None,
                  dt: float = DEFAULT_DT, predict: bool = True,
                  omega0: float | None = None, optimal=None) -> Plan:
-    """Expand a mission into timed segments, check it against the robot's limits and
-    (``predict``) integrate the motor speed and the variator angle off line.
+    """
+    Expand a mission into timed segments and check it against the robot's limits.
+
+    With ``predict`` it also integrates the motor speed and the variator angle off line.
     ``optimal`` (an :class:`~scvt_core.planning.optimal.OptimalConfig`, default its
     defaults) sets how the least_energy entries are optimised; ``omega0`` is also their
     starting motor speed.
@@ -418,7 +434,7 @@ def _predict(plan: Plan, omega0: float | None):
     ws, wa, _ = plan.wheel_arrays(th)
     pred = MotorSpeedPredictor(p)
     omega = pred.simulate(t, ws, wa, omega0, plan.pivot_mask(th))
-    v, a, _ = ws[::2], wa[::2], None
+    v = ws[::2]
     no_load = pred.motor.no_load_speed(pred.voltage)
     lim_lo = p.scvt.variator_angle_min * plan.mission.limits.max_variator_fraction
     lim_hi = p.scvt.variator_angle_max * plan.mission.limits.max_variator_fraction

@@ -1,4 +1,5 @@
-"""Load, traction and motor-speed prediction, and the variator reference (pure Python).
+"""
+Load, traction and motor-speed prediction, and the variator reference (pure Python).
 
 Motor speed (:class:`MotorSpeedPredictor`): the drive motor at a held armature voltage
 (12 V), equivalent inertia J_eq at its shaft (0.01 kg m^2, paper), and the wheel load
@@ -24,8 +25,8 @@ first two time derivatives from the wheel jerk and the predicted motor accelerat
 """
 from __future__ import annotations
 
-import math
 from enum import StrEnum
+import math
 from typing import Sequence
 
 import numpy as np
@@ -43,6 +44,7 @@ _FLOAT_TYPE = {float}
 
 class Mode(StrEnum):
     """Position of the pivot switch: the wheels driven together or against each other."""
+
     DRIVE = 'drive'
     PIVOT = 'pivot'
 
@@ -55,7 +57,8 @@ def _mode(mode) -> Mode:
 
 
 def mode_wheel_inertia(mode: Mode, vp) -> float:
-    """Inertia the wheels see, reflected to one wheel axle, total of both wheels [kg m^2].
+    """
+    Inertia the wheels see, reflected to one wheel axle, total of both wheels [kg m^2].
 
     drive: the vehicle's mass, m r_w^2 (:func:`scvt_core.vehicle.wheel_inertia`);
     pivot: its yaw inertia, I_z (2 r_w / b)^2 (the wheels turn the body about its centre:
@@ -69,9 +72,12 @@ def mode_wheel_inertia(mode: Mode, vp) -> float:
 
 def wheel_power(wheel_speed, wheel_accel, params: MostsParams, wheel_inertia=None,
                 load_model: str = 'paper'):
-    """Mechanical power the wheels draw from the S-CVT output [W] (both wheels):
-    (|T_L(omega_w)| + J_w alpha_w) omega_w; negative while braking the vehicle.
-    ``wheel_inertia`` default: the drive-mode :func:`mode_wheel_inertia`."""
+    """
+    Return the mechanical power the wheels draw from the S-CVT output [W] (both wheels).
+
+    It is (|T_L(omega_w)| + J_w alpha_w) omega_w; negative while braking the vehicle.
+    ``wheel_inertia`` default: the drive-mode :func:`mode_wheel_inertia`.
+    """
     vp = params.vehicle
     jw = vehicle.wheel_inertia(vp) if wheel_inertia is None else wheel_inertia
     tl = vehicle.load_torque(wheel_speed, vp, load_model)      # opposes motion (< 0 fwd)
@@ -80,7 +86,8 @@ def wheel_power(wheel_speed, wheel_accel, params: MostsParams, wheel_inertia=Non
 
 def traction_acceleration_limit(params: MostsParams, traction_fraction: float = 1.0,
                                 mode: Mode = Mode.DRIVE, load_model: str = 'paper') -> float:
-    """Largest rim acceleration [m/s^2] the output-disc contacts carry without slipping.
+    """
+    Largest rim acceleration [m/s^2] the output-disc contacts carry without slipping.
 
     Each of the two output discs drives one wheel through the gear G: its contact torque
     is (|T_L| + J_w alpha_w) / (2 G) (J_w: :func:`mode_wheel_inertia`); it must stay below
@@ -99,8 +106,12 @@ class MotorSpeedPredictor:
 
     def __init__(self, params: MostsParams, voltage: float | None = None,
                  load_model: str = 'paper', friction: bool = False):
-        """``friction``: include motor.friction_torque (the paper's ideal simulation has
-        none; the measured run has ~4 A of it)."""
+        """
+        Set up the prediction for ``params`` at ``voltage`` (default the rated voltage).
+
+        ``friction``: include motor.friction_torque (the paper's ideal simulation has none;
+        the measured run has ~4 A of it).
+        """
         self.params = params
         self.motor = MotorModel(params.motor)
         self.voltage = params.motor.rated_voltage if voltage is None else float(voltage)
@@ -116,8 +127,11 @@ class MotorSpeedPredictor:
 
     def motor_accel(self, motor_speed: float, wheel_speed: float, wheel_accel: float,
                     mode: Mode = Mode.DRIVE) -> float:
-        """domega_m/dt [rad/s^2] at motor speed ``motor_speed`` while the wheels follow
-        (wheel_speed, wheel_accel) in ``mode``."""
+        """
+        Return domega_m/dt [rad/s^2] at motor speed ``motor_speed``.
+
+        The wheels follow (wheel_speed, wheel_accel) in ``mode``.
+        """
         return self._accel(motor_speed, wheel_speed, wheel_accel, self._jw(mode))
 
     def _accel(self, motor_speed, wheel_speed, wheel_accel, jw):
@@ -134,9 +148,12 @@ class MotorSpeedPredictor:
 
     def predict(self, motor_speed: float, wheel: Sequence[float], mode: Mode = Mode.DRIVE,
                 h: float = 1e-4):
-        """(omega_m, omega_dot_m, omega_ddot_m) re-started from the measured
-        ``motor_speed``. ``wheel`` = (speed, accel, jerk) now; the second derivative is
-        d/dt f(omega_m, wheel(t)) = df/domega f + df/dwheel wheel' (central differences)."""
+        """
+        Return (omega_m, omega_dot_m, omega_ddot_m) re-started from the measured ``motor_speed``.
+
+        ``wheel`` = (speed, accel, jerk) now; the second derivative is
+        d/dt f(omega_m, wheel(t)) = df/domega f + df/dwheel wheel' (central differences).
+        """
         ws, wa, wj = wheel
         jw, f = self._jw(mode), self._accel       # = motor_accel(..., mode), 3 times
         f0 = f(motor_speed, ws, wa, jw)
@@ -146,9 +163,12 @@ class MotorSpeedPredictor:
 
     def simulate(self, t: np.ndarray, wheel_speed: np.ndarray, wheel_accel: np.ndarray,
                  omega0: float | None = None, pivot=None) -> np.ndarray:
-        """RK4 of the motor speed over the grid ``t``; the wheel arrays (and the optional
-        boolean ``pivot`` mode array) are sampled at t and at the half steps: shape
-        (2N - 1,) on t[0], t[0] + dt/2, t[1], ..."""
+        """
+        Return the RK4 of the motor speed over the grid ``t``.
+
+        The wheel arrays (and the optional boolean ``pivot`` mode array) are sampled at t and
+        at the half steps: shape (2N - 1,) on t[0], t[0] + dt/2, t[1], ...
+        """
         n = len(t)
         if len(wheel_speed) != 2 * n - 1 or len(wheel_accel) != 2 * n - 1:
             raise ValueError('wheel arrays must be sampled at half steps (2N-1 samples)')
@@ -177,10 +197,14 @@ class MotorSpeedPredictor:
 def variator_reference(wheel_speed: float, wheel_accel: float, motor_speed: float,
                        motor_accel: float, params: MostsParams, wheel_jerk: float = 0.0,
                        motor_jerk: float = 0.0):
-    """(theta_d, theta_dot_d, theta_ddot_d) that make the output turn the wheels at
-    ``wheel_speed`` while the motor turns at ``motor_speed`` (eq. 1 inverted, and its
-    derivatives). ``motor_jerk`` is d^2 omega_m/dt^2. Raises ValueError on a non-finite
-    input or a motor speed <= 0 (the ratio is undefined)."""
+    """
+    Return the variator references (theta_d, theta_dot_d, theta_ddot_d).
+
+    They make the output turn the wheels at ``wheel_speed`` while the motor turns at
+    ``motor_speed`` (eq. 1 inverted, and its derivatives). ``motor_jerk`` is
+    d^2 omega_m/dt^2. Raises ValueError on a non-finite input or a motor speed <= 0 (the
+    ratio is undefined).
+    """
     vals = (wheel_speed, wheel_accel, motor_speed, motor_accel, wheel_jerk, motor_jerk)
     # fast path (all plain finite floats, tested in C: this runs every step), else the full test
     if not ({*map(type, vals)} == _FLOAT_TYPE and all(map(math.isfinite, vals))):

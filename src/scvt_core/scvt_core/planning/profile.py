@@ -1,4 +1,6 @@
-"""Wheel-speed profiles: the rest-to-rest sine-ramp move and the stop ramp (pure Python).
+# noqa: A005 - scvt_core.planning.profile, the wheel-speed profiles (not the stdlib profiler)
+"""
+Wheel-speed profiles: the rest-to-rest sine-ramp move and the stop ramp (pure Python).
 
 Each straight run and each pivot turn is a rest-to-rest move with sine-shaped
 acceleration and deceleration (paper §5.3, Fig. 13b)::
@@ -23,10 +25,10 @@ so speed, acceleration and jerk are continuous. :class:`ProfileKind` names the t
 from __future__ import annotations
 
 import bisect
-import functools
-import math
 from dataclasses import dataclass
 from enum import StrEnum
+import functools
+import math
 from typing import ClassVar
 
 import numpy as np
@@ -41,14 +43,19 @@ _PEAK_SAMPLES = 2001         # grid of the peak speed and acceleration of a Spli
 
 class ProfileKind(StrEnum):
     """The wheel-speed profile of a run or turn (its value is the mission's spelling)."""
+
     SINE = 'sine'                    # the paper's sine-ramp move (:class:`SineProfile`)
     LEAST_ENERGY = 'least_energy'    # the optimised move (:class:`SplineProfile`)
 
 
 @dataclass(frozen=True)
 class SineProfile:
-    """Displacement ``displacement`` (signed) in ``duration`` with sine-shaped ramps of
-    ``ramp_time`` each; peak speed V = |D| / (T - t_r)."""
+    """
+    Displacement ``displacement`` (signed) in ``duration`` with sine-shaped ramps.
+
+    Each ramp takes ``ramp_time``; peak speed V = |D| / (T - t_r).
+    """
+
     displacement: float
     duration: float
     ramp_time: float
@@ -93,7 +100,7 @@ class SineProfile:
         return (sgn * s, sgn * v, sgn * a, sgn * j)
 
     def _evaluate_scalar(self, tau: float):
-        """The same as :meth:`evaluate` with math on one float (the on-line loop)."""
+        """Evaluate as :meth:`evaluate` does, with math on one float (the on-line loop)."""
         T, tr = self.duration, self.ramp_time
         tau = min(max(tau, 0.0), T)
         V = self.peak_speed
@@ -116,9 +123,12 @@ class SineProfile:
 
 
 def spline_knots(n_coefficients: int) -> np.ndarray:
-    """Clamped uniform knot vector on [0, 1] of a quintic B-spline with
-    ``n_coefficients`` coefficients (at least degree + 1 = 6: the four end coefficients
-    fixed at 0 then leave two free)."""
+    """
+    Return the clamped uniform knot vector on [0, 1] of a quintic B-spline.
+
+    The spline has ``n_coefficients`` coefficients (at least degree + 1 = 6: the four end
+    coefficients fixed at 0 then leave two free).
+    """
     k = SPLINE_DEGREE
     if isinstance(n_coefficients, bool) or not isinstance(n_coefficients, int) \
             or n_coefficients < k + 1:
@@ -130,13 +140,18 @@ def spline_knots(n_coefficients: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class SplineProfile:
-    """Displacement ``displacement`` (signed) in ``duration`` with the speed shape u(x) of
-    the B-spline ``coefficients`` (see the module docstring): v = (D/T) u(tau/T).
+    """
+    Displacement ``displacement`` (signed) in ``duration`` with a B-spline speed shape.
+
+    The speed shape u(x) is that of the B-spline ``coefficients`` (see the module
+    docstring): v = (D/T) u(tau/T).
 
     Refused (ValueError): non-finite values, duration <= 0, fewer than 6 coefficients,
     a negative one, the four end ones not 0 (not rest-to-rest), or int u dx not 1 (the
     move would not cover D). :meth:`from_weights` scales any non-negative weights so
-    that it is."""
+    that it is.
+    """
+
     displacement: float
     duration: float
     coefficients: tuple
@@ -167,8 +182,11 @@ class SplineProfile:
 
     @classmethod
     def from_weights(cls, displacement: float, duration: float, weights) -> 'SplineProfile':
-        """The profile whose coefficients are ``weights`` (>= 0, the four end ones 0)
-        scaled to int u dx = 1."""
+        """
+        Return the profile whose coefficients are ``weights`` scaled to int u dx = 1.
+
+        The weights are >= 0, the four end ones 0.
+        """
         w = np.asarray(weights, dtype=float)
         if w.ndim != 1 or not np.all(np.isfinite(w)):
             raise ValueError('SplineProfile.from_weights: weights must be a finite 1-D '
@@ -196,9 +214,12 @@ class SplineProfile:
 
     @functools.cached_property
     def _pieces(self):
-        """(breakpoints, per interval the polynomial coefficients of U, u, u', u'' in
-        the local variable x - x_i, highest power first): the scalar path (the runner
-        samples the plan every reference step)."""
+        """
+        Return (breakpoints, per interval the polynomial coefficients of U, u, u', u'').
+
+        The coefficients are in the local variable x - x_i, highest power first. They are the
+        scalar path (the runner samples the plan every reference step).
+        """
         from scipy.interpolate import PPoly
         big_u = PPoly.from_spline(self._splines[0])
         polys = [big_u, big_u.derivative(1), big_u.derivative(2), big_u.derivative(3)]
@@ -249,8 +270,12 @@ class SplineProfile:
 
 @dataclass(frozen=True)
 class StopRamp:
-    """Sine-shaped ramp of the wheel speed from ``speed`` to 0 in ``duration`` (cancel):
-    v = v0 (1 + cos(pi tau/T))/2, peak deceleration pi |v0| / (2T)."""
+    """
+    Sine-shaped ramp of the wheel speed from ``speed`` to 0 in ``duration`` (cancel).
+
+    The speed is v = v0 (1 + cos(pi tau/T))/2, peak deceleration pi |v0| / (2T).
+    """
+
     speed: float
     duration: float
 

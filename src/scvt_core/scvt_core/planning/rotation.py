@@ -1,4 +1,5 @@
-"""The wheel rotation a running mission has made, in the plan's two coordinates.
+"""
+The wheel rotation a running mission has made, in the plan's two coordinates.
 
 The drive coordinate is (l + r)/2, the rotation of both wheels in a straight run; the
 pivot coordinate is (r - l)/2, the right wheel's rotation in a turn (the heading turns
@@ -19,6 +20,7 @@ _MAX_SPEED_GAP = 0.1         # output-speed samples further apart are not integr
 
 
 class WheelRotation:
+
     def __init__(self, gear_ratio: float):
         if not (math.isfinite(gear_ratio) and gear_ratio > 0):
             raise ValueError(f'gear_ratio must be finite and > 0, got {gear_ratio!r}')
@@ -63,7 +65,7 @@ class WheelRotation:
         return None
 
     def measured(self, mode: Mode) -> float:
-        """The drive or pivot coordinate made since :meth:`start` [rad]."""
+        """Return the drive or pivot coordinate made since :meth:`start` [rad]."""
         k = 0 if mode == Mode.DRIVE else 1
         if self._positions is None:
             return self._integral[k]

@@ -1,4 +1,5 @@
-"""MissionRunner: runs a :class:`~scvt_core.planning.plan.Plan` on line (pure Python).
+"""
+MissionRunner: runs a :class:`~scvt_core.planning.plan.Plan` on line (pure Python).
 
 The node that follows a mission is a thin shell around it. Every time is one monotonic
 clock in seconds (the node clock, so sim time works)::
@@ -66,18 +67,18 @@ Every unsuccessful end names its :class:`Fault` and a message.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Optional
 
-from .. import vehicle
 from .plan import Plan, SegmentType
 from .predictor import MIN_MOTOR_SPEED, Mode, MotorSpeedPredictor, variator_reference
 from .profile import StopRamp
 from .rotation import WheelRotation
-from .runner_types import (DEFAULT_FAULT_MESSAGES, ClosedRun, Fault, MissionResult, Phase,
+from .runner_types import (ClosedRun, DEFAULT_FAULT_MESSAGES, Fault, MissionResult, Phase,
                            RunnerConfig, RunnerOutput)
 from .switching import SwitchHandshake, SwitchPeriod
+from .. import vehicle
 
 __all__ = ['MissionRunner', 'StopPlan']
 
@@ -87,6 +88,7 @@ _HOLD_EPS = 1e-9             # the plan clock waits this short of a switch perio
 @dataclass(frozen=True)
 class StopPlan:
     """A stop in progress: the ramp from ``start`` [s] and why."""
+
     start: float
     ramp: StopRamp
     mode: Mode
@@ -110,6 +112,7 @@ class _End:
 @dataclass
 class _Feedback:
     """The run or turn the position feedback is on."""
+
     segment_index: Optional[int] = None
     start: float = 0.0          # measured coordinate at its start [rad]
     integral: float = 0.0       # of the residual while closing [rad s]
@@ -178,7 +181,7 @@ class MissionRunner:
         return now - self._t0 - self._held
 
     def measured_rotation(self, mode: Mode) -> float:
-        """The drive or pivot coordinate made since :meth:`start` [rad]."""
+        """Return the drive or pivot coordinate made since :meth:`start` [rad]."""
         return self._rot.measured(mode)
 
     def motor_fresh(self, now: float) -> bool:
@@ -212,12 +215,12 @@ class MissionRunner:
         return self._rot.observe_positions(left, right)
 
     def observe_sequencer(self, now: float, state, detail: str = '') -> Optional[str]:
-        """The pivot sequencer's latched state (scvt_core.sequencer.SeqState)."""
+        """Take the pivot sequencer's latched state (scvt_core.sequencer.SeqState)."""
         return self._switch.observe(now, state, detail)
 
     def switch_result(self, segment_index: int, success: bool,
                       message: str = '') -> Optional[str]:
-        """The switch_mode result for the switch period ``segment_index``."""
+        """Take the switch_mode result for the switch period ``segment_index``."""
         return self._switch.result(segment_index, bool(success), message)
 
     # commands ------------------------------------------------------------------------
@@ -274,7 +277,7 @@ class MissionRunner:
         return variator_reference(ws, wa, wm, dwm, self._p, wheel_jerk=wj, motor_jerk=ddwm)
 
     def _held_switch(self, tau: float):
-        """The switch period whose end the plan clock reached unconfirmed, if any."""
+        """Return the switch period whose end the plan clock reached unconfirmed, if any."""
         for seg in self.plan.segments[self._seg_index:]:
             if seg.t_end - _HOLD_EPS > tau:
                 return None
@@ -340,10 +343,13 @@ class MissionRunner:
 
     # closing and switching -----------------------------------------------------------
     def _try_request(self, now, tau, seg, sw: SwitchPeriod):
-        """The first request of switch period ``seg`` once the wheels are settled:
-        slow and the run or turn before it within tolerance, for ``switch_settle``
-        without a break (at most half the period; one slow reading of a quantised speed
-        while the wheels still turn is not enough)."""
+        """
+        Return the first request of switch period ``seg`` once the wheels are settled.
+
+        Settled: slow and the run or turn before it within tolerance, for ``switch_settle``
+        without a break (at most half the period; one slow reading of a quantised speed while
+        the wheels still turn is not enough).
+        """
         c, fb = self.config, self._fb
         settle = min(c.switch_settle, 0.5 * seg.duration)
         # past the closing bound the residual is left to the next run or turn of the same
@@ -400,8 +406,12 @@ class MissionRunner:
         return self.config.max_correction * max(abs(seg.peak_wheel_speed), 1e-6)
 
     def _runaway(self, seg) -> bool:
-        """The wheels more than max_position_error AHEAD of the plan in the direction of
-        the run or turn followed or closed (behind it only makes the mission late)."""
+        """
+        Return whether the wheels are more than max_position_error AHEAD of the plan.
+
+        Ahead counts in the direction of the run or turn followed or closed (behind it only
+        makes the mission late).
+        """
         fb = self._fb
         if self.config.position_gain <= 0.0:
             return False
@@ -413,10 +423,13 @@ class MissionRunner:
         return ahead > self.config.max_position_error
 
     def _position_feedback(self, seg, smp, dt: float, sw: Optional[SwitchPeriod]):
-        """(wheel-speed reference, closing): the planned speed plus the correction for
-        the rotation not yet made. Outside a run or turn the residual of the one before
-        is closed (the plan speed is 0 there) until a switch is requested; from then on
-        the wheels are at neutral."""
+        """
+        Return (wheel-speed reference, closing): the planned speed plus the correction.
+
+        The correction is for the rotation not yet made. Outside a run or turn the residual of
+        the one before is closed (the plan speed is 0 there) until a switch is requested; from
+        then on the wheels are at neutral.
+        """
         c, fb, rot = self.config, self._fb, self._rot
         if not seg.type.is_motion:
             if fb.segment_index is None or c.position_gain <= 0.0 or (

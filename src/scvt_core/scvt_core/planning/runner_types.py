@@ -1,10 +1,14 @@
-"""The public types of :class:`~scvt_core.planning.runner.MissionRunner`: its phases,
-results and faults (enums), its configuration and what one step gives (dataclasses)."""
+"""
+The public types of :class:`~scvt_core.planning.runner.MissionRunner`.
+
+They are its phases, results and faults (enums), its configuration and what one step gives
+(dataclasses).
+"""
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from enum import StrEnum
+import math
 from typing import Optional
 
 from .plan import SegmentType
@@ -25,6 +29,7 @@ class Phase(StrEnum):
 
 class MissionResult(StrEnum):
     """How a mission ended (as nav2_simple_commander's TaskResult)."""
+
     SUCCEEDED = 'succeeded'
     CANCELED = 'canceled'      # Fault.CANCELED: the operator's cancel
     FAILED = 'failed'          # every other fault
@@ -32,6 +37,7 @@ class MissionResult(StrEnum):
 
 class Fault(StrEnum):
     """Why a mission did not succeed."""
+
     SWITCH_FAULT = 'switch_fault'  # the pivot sequencer failed the switch (FAULT or result)
     FEED_STALE = 'feed_stale'      # motor speed stale and not back within feed_grace
     CANCELED = 'canceled'          # the operator canceled
@@ -61,9 +67,13 @@ _RULES = {
 
 @dataclass(frozen=True)
 class RunnerConfig:
-    """Settings of a :class:`~scvt_core.planning.runner.MissionRunner` (SI units, radians
-    of wheel rotation). The defaults are the deployed values of the variator_planner node.
     """
+    Settings of a :class:`~scvt_core.planning.runner.MissionRunner`.
+
+    SI units, radians of wheel rotation. The defaults are the deployed values of the
+    variator_planner node.
+    """
+
     # motor speed: a sample older than motor_timeout is stale; the mission stops
     # (FEED_STALE) when none came for motor_timeout + feed_grace, predicting meanwhile
     motor_timeout: float = 0.2            # [s]
@@ -108,9 +118,12 @@ class RunnerConfig:
 
 @dataclass(frozen=True)
 class SwitchRequest:
-    """Ask the pivot sequencer for ``target`` (switch_mode) for switch period
-    ``segment_index``; ``attempt`` > 1: the same request again (the first was not taken
-    up)."""
+    """
+    Ask the pivot sequencer for ``target`` (switch_mode) for switch period ``segment_index``.
+
+    ``attempt`` > 1: the same request again (the first was not taken up).
+    """
+
     target: Mode
     segment_index: int
     attempt: int = 1
@@ -118,9 +131,13 @@ class SwitchRequest:
 
 @dataclass(frozen=True)
 class ClosedRun:
-    """A run or turn as it was left at the switch request after it (or at the mission's
-    end, the last one): its planned and its measured rotation and the residual
-    (planned - measured, counted from the mission start) [rad of the reference wheel]."""
+    """
+    A run or turn as left at the switch request after it (the last one: at the mission's end).
+
+    It holds its planned and its measured rotation and the residual (planned - measured,
+    counted from the mission start) [rad of the reference wheel].
+    """
+
     segment_index: int
     planned: float
     made: float
@@ -130,6 +147,7 @@ class ClosedRun:
 @dataclass(frozen=True)
 class RunnerOutput:
     """One step of the runner: the variator reference and the mission's state."""
+
     phase: Phase
     track: bool                # True: track theta_d (MODE_TRACK); False: regulate theta = 0
     theta_d: float             # [rad] (0 when not tracking)

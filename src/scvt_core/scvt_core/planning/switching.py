@@ -1,4 +1,5 @@
-"""The switch handshake of a running mission with the pivot sequencer (pure Python).
+"""
+The switch handshake of a running mission with the pivot sequencer (pure Python).
 
 Each switch period of the plan asks the sequencer for the other mode. Two signals confirm
 the switch, so that one lost message does not stall the mission: the result of the
@@ -13,13 +14,13 @@ once it has moved on (a request takes it out of FAULT: a retry).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Optional
 
-from ..sequencer import SeqState
 from .predictor import Mode
 from .runner_types import SwitchRequest
+from ..sequencer import SeqState
 
 __all__ = ['SwitchPeriod', 'SequencerView', 'SwitchHandshake']
 
@@ -29,6 +30,7 @@ _STATE_OF = {Mode.DRIVE: SeqState.DRIVE, Mode.PIVOT: SeqState.PIVOT}
 @dataclass(frozen=True)
 class SequencerView:
     """The sequencer's state as last observed, at the observer's clock."""
+
     stamp: float
     state: SeqState
     detail: str = ''
@@ -37,6 +39,7 @@ class SequencerView:
 @dataclass
 class SwitchPeriod:
     """What is known about one switch period of the plan."""
+
     segment_index: int
     target: Mode
     requested_at: Optional[float] = None    # the last request [s]
@@ -68,6 +71,7 @@ class SwitchPeriod:
 
 
 class SwitchHandshake:
+
     def __init__(self, segments, resend_after: float):
         self.periods = {s.index: SwitchPeriod(s.index, s.type.switch_target)
                         for s in segments if s.type.is_switch}
@@ -79,11 +83,11 @@ class SwitchHandshake:
         return self.periods.get(segment_index)
 
     def request(self, now: float, period: SwitchPeriod) -> SwitchRequest:
-        """The first request of ``period``."""
+        """Make the first request of ``period``."""
         return self._ask(now, period)
 
     def resend(self, now: float, period: SwitchPeriod) -> Optional[SwitchRequest]:
-        """The request again when the sequencer has not taken it up (module docstring)."""
+        """Repeat the request when the sequencer has not taken it up (module docstring)."""
         seen = self.sequencer
         if (not period.pending or seen is None or seen.stamp < period.requested_at
                 or now - period.requested_at < self.resend_after):
@@ -101,8 +105,11 @@ class SwitchHandshake:
         return SwitchRequest(period.target, period.segment_index, period.attempts)
 
     def observe(self, now: float, state, detail: str = '') -> Optional[str]:
-        """The sequencer's state (a SeqState or its number). Returns the reason when
-        refused."""
+        """
+        Take the sequencer's state (a SeqState or its number).
+
+        Returns the reason when refused.
+        """
         try:
             state = SeqState(state)
         except (ValueError, TypeError):
@@ -125,8 +132,11 @@ class SwitchHandshake:
         return None
 
     def result(self, segment_index: int, success: bool, message: str = '') -> Optional[str]:
-        """The switch_mode result for switch period ``segment_index``. Returns a note
-        when it changes nothing (not requested, or already decided)."""
+        """
+        Take the switch_mode result for switch period ``segment_index``.
+
+        Returns a note when it changes nothing (not requested, or already decided).
+        """
         if isinstance(segment_index, bool) or not isinstance(segment_index, int) \
                 or segment_index not in self.periods:
             raise ValueError(f'segment {segment_index!r} is not a switch period of the plan '

@@ -1,4 +1,5 @@
-"""VelocityFollower: MOSTS driven by velocity commands (cmd_vel), pure Python.
+"""
+VelocityFollower: MOSTS driven by velocity commands (cmd_vel), pure Python.
 
 MOSTS drives straight through the variator angle and turns on the spot only in pivot
 mode, after the pivot switch has swung (a period of about 2 s): it cannot follow an
@@ -77,18 +78,18 @@ no correction.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from enum import StrEnum
+import math
 from typing import Mapping, Optional
 
-from .. import vehicle
-from ..sequencer import SeqState
 from .predictor import (MIN_MOTOR_SPEED, Mode, MotorSpeedPredictor,
                         traction_acceleration_limit, variator_reference)
 from .rotation import WheelRotation
 from .runner_types import SwitchRequest
 from .switching import SwitchHandshake, SwitchPeriod
+from .. import vehicle
+from ..sequencer import SeqState
 
 __all__ = ['FollowerState', 'FollowerConfig', 'FollowerOutput', 'VelocityFollower',
            'FOLLOWER_PARAMETERS', 'follower_config', 'ramp_step']
@@ -109,9 +110,13 @@ class FollowerState(StrEnum):
 
 @dataclass(frozen=True)
 class FollowerConfig:
-    """Settings of a :class:`VelocityFollower` (SI units, radians of wheel rotation). The
-    defaults are the deployed values of the variator_planner node
-    (config/variator_planner.yaml says why)."""
+    """
+    Settings of a :class:`VelocityFollower` (SI units, radians of wheel rotation).
+
+    The defaults are the deployed values of the variator_planner node
+    (config/variator_planner.yaml says why).
+    """
+
     max_speed: float = 1.0           # |linear.x| limit [m/s]
     max_yaw_rate: float = 1.0        # |angular.z| limit [rad/s]
     max_acceleration: float = 1.0    # rim acceleration and deceleration [m/s^2]
@@ -180,10 +185,13 @@ _SHARED = ('switch_speed', 'switch_settle', 'resend_after', 'motor_timeout',
 
 
 def ramp_step(v: float, a: float, target: float, a_max: float, j_max: float, dt: float):
-    """One step ``dt`` of the jerk-limited ramp of ``v`` (acceleration ``a``) towards
-    ``target``: (v, a, jerk) at its end. The acceleration moves by at most ``j_max`` dt
+    """
+    Take one step ``dt`` of the jerk-limited ramp of ``v`` (acceleration ``a``) towards ``target``.
+
+    Returns (v, a, jerk) at its end. The acceleration moves by at most ``j_max`` dt
     towards the largest one (at most ``a_max``) from which braking at ``j_max`` still
-    ends on the target with zero acceleration, so the ramp lands without overshoot."""
+    ends on the target with zero acceleration, so the ramp lands without overshoot.
+    """
     if dt <= 0.0:
         return v, a, 0.0
     dv = target - v
@@ -201,8 +209,12 @@ def ramp_step(v: float, a: float, target: float, a_max: float, j_max: float, dt:
 
 
 def follower_config(values: Mapping) -> FollowerConfig:
-    """The FollowerConfig of the node's parameter values (``cmd_vel.<name>`` for the
-    follower's own, the runner's names for the shared ones)."""
+    """
+    Return the FollowerConfig of the node's parameter values.
+
+    The names are ``cmd_vel.<name>`` for the follower's own, the runner's names for the
+    shared ones.
+    """
     return FollowerConfig(**{k: float(values[f'cmd_vel.{k}']) for k in FOLLOWER_PARAMETERS},
                           **{k: float(values[k]) for k in _SHARED})
 
@@ -210,6 +222,7 @@ def follower_config(values: Mapping) -> FollowerConfig:
 @dataclass(frozen=True)
 class FollowerOutput:
     """One step of the follower: the variator reference and what it does."""
+
     state: FollowerState
     track: bool                # True: track theta_d (MODE_TRACK); False: regulate theta = 0
     theta_d: float             # [rad] (0 when not tracking)
@@ -229,6 +242,7 @@ class FollowerOutput:
 @dataclass
 class _Motion:
     """From the wheels leaving rest in ``mode`` to rest again."""
+
     mode: Mode
     reference: float            # integral of the ramped wheel speed [rad]
     rest_since: Optional[float] = None   # the ramp at 0 with nothing asked since [s]
@@ -263,7 +277,7 @@ class VelocityFollower:
 
     def reconfigure(self, params, config: FollowerConfig | None = None,
                     predictor: MotorSpeedPredictor | None = None) -> None:
-        """New parameters; only while :attr:`stopped` (RuntimeError otherwise)."""
+        """Set new parameters; only while :attr:`stopped` (RuntimeError otherwise)."""
         if self._motion is not None or (self._period is not None and self._period.pending):
             raise RuntimeError('VelocityFollower: reconfigure while moving or switching')
         config = FollowerConfig() if config is None else config
@@ -283,7 +297,7 @@ class VelocityFollower:
 
     # state ---------------------------------------------------------------------------
     def acceleration_limit(self, mode: Mode) -> float:
-        """The ramps' rim acceleration in ``mode`` [m/s^2]."""
+        """Return the ramps' rim acceleration in ``mode`` [m/s^2]."""
         return self._alpha[Mode(mode)] * self.params.vehicle.wheel_radius
 
     def command_fresh(self, now: float) -> bool:
@@ -303,8 +317,11 @@ class VelocityFollower:
                 and (last is None or last.state in (FollowerState.IDLE, FollowerState.HOLD)))
 
     def clear(self) -> None:
-        """Forget the command and the motion: a mission takes the wheels over (the
-        planner steps the follower again once it has ended, from rest)."""
+        """
+        Forget the command and the motion: a mission takes the wheels over.
+
+        The planner steps the follower again once the mission has ended, from rest.
+        """
         self._cmd = self._cmd_time = self._motion = self._pref = self._lead_since = None
         self._still_since = self._closed_since = self._last_now = None
         self._ws = self._wa = 0.0
@@ -312,9 +329,12 @@ class VelocityFollower:
     # inputs --------------------------------------------------------------------------
     def command(self, now: float, linear_x: float, angular_z: float,
                 extra=()) -> Optional[str]:
-        """A velocity command: linear.x [m/s], angular.z [rad/s]; ``extra``: the other
-        components (linear.y, linear.z, angular.x, angular.y), which MOSTS cannot follow
-        but which must be finite too. Returns the reason when refused."""
+        """
+        Take a velocity command: linear.x [m/s], angular.z [rad/s].
+
+        ``extra``: the other components (linear.y, linear.z, angular.x, angular.y), which
+        MOSTS cannot follow but which must be finite too. Returns the reason when refused.
+        """
         vals = (linear_x, angular_z, *extra)
         if not all(isinstance(x, (int, float)) and not isinstance(x, bool)
                    and math.isfinite(x) for x in vals):
@@ -360,7 +380,7 @@ class VelocityFollower:
         return reason
 
     def observe_sequencer(self, now: float, state, detail: str = '') -> Optional[str]:
-        """The pivot sequencer's latched state (SeqState or its number)."""
+        """Take the pivot sequencer's latched state (SeqState or its number)."""
         reason = self._switch.observe(now, state, detail)
         if reason is None:
             self._seq = (SeqState(state), str(detail))
@@ -371,7 +391,7 @@ class VelocityFollower:
 
     def switch_result(self, request_index: int, success: bool,
                       message: str = '') -> Optional[str]:
-        """The switch_mode result of the follower's switch request ``request_index``."""
+        """Take the switch_mode result of the follower's switch request ``request_index``."""
         p = self._period
         if p is None or p.segment_index != request_index:
             return f'switch result for request {request_index} ignored: not the current one'
@@ -464,8 +484,11 @@ class VelocityFollower:
         return abs(v) / c.max_speed < c.deadband and abs(w) / c.max_yaw_rate < c.deadband
 
     def _engaged(self) -> Optional[Mode]:
-        """The mode the sequencer has engaged (a confirmed switch's target while its
-        state still says switching), else None."""
+        """
+        Return the mode the sequencer has engaged, else None.
+
+        While its state still says switching, that is a confirmed switch's target.
+        """
         if self._seq is None:
             return None
         state, p = self._seq[0], self._period
@@ -493,10 +516,13 @@ class VelocityFollower:
             self._lead_since = None
 
     def _try_request(self, now: float) -> Optional[SwitchRequest]:
-        """The switch request once the motion has ended and the output shafts have
-        turned slower than switch_speed for switch_settle, or at the latest closing_time
-        after the motion ended (the sequencer waits for wheels that still creep, up to
-        its stop_timeout)."""
+        """
+        Return the switch request once the motion has ended and the wheels are slow.
+
+        The request comes once the output shafts have turned slower than switch_speed for
+        switch_settle, or at the latest closing_time after the motion ended (the sequencer
+        waits for wheels that still creep, up to its stop_timeout).
+        """
         c = self.config
         if self._motion is not None:
             self._still_since = self._closed_since = None
@@ -573,7 +599,7 @@ class VelocityFollower:
 
     def _correction(self, now: float, dt: float, motion: _Motion, old: float, ws: float,
                     close: bool) -> float:
-        """The rotation feedback's wheel-speed correction (the module docstring)."""
+        """Return the rotation feedback's wheel-speed correction (the module docstring)."""
         c = self.config
         motion.reference += 0.5 * (old + ws) * dt
         measured = self._rot.measured(motion.mode)

@@ -1,4 +1,5 @@
-"""Simulated MOSTS plant: pure-Python core (no rclpy), fixed-step RK4 (paper's integrator).
+"""
+Simulated MOSTS plant: pure-Python core (no rclpy), fixed-step RK4 (paper's integrator).
 
 What it models (SI units, radians):
 

@@ -1,4 +1,5 @@
-"""The drivetrain's dynamics: the RK4 right-hand side and the contacts' stick and slip.
+"""
+The drivetrain's dynamics: the RK4 right-hand side and the contacts' stick and slip.
 
 :func:`stage_function` builds the right-hand side (motor electrics, input and wheel
 sides, eq. 3 of the variator, stage powers of the energy accounts) for one plant's
@@ -27,11 +28,13 @@ _wheel_speeds_to_twist = vehicle.wheel_speeds_to_twist
 
 
 def stage_function(pl):
-    """The right-hand side of the RK4 for the parameters and options of plant ``pl``,
-    with its constants bound as closure variables (the hot path: 4 calls per step; a
-    closure reads them cheaper than the instance). The mode that is fixed during a step
-    (engaged, frame, slip kind, HOLD, F_s, voltage) is read from the plant passed in
-    (so a copy of a plant steps its own state). Returns ``derivs``:
+    """
+    Build the right-hand side of the RK4 for the parameters and options of plant ``pl``.
+
+    Its constants are bound as closure variables (the hot path: 4 calls per step; a closure
+    reads them cheaper than the instance). The mode that is fixed during a step (engaged,
+    frame, slip kind, HOLD, F_s, voltage) is read from the plant passed in (so a copy of a
+    plant steps its own state). Returns ``derivs``:
 
         derivs(pl, i, w, th, thd, ww, want_outputs=False) ->
             (di, dw, dth, dthd, dww, P_el, |P_el|, P_copper, P_load, P_other)
@@ -41,7 +44,8 @@ def stage_function(pl):
     tuple for them); with ``want_outputs`` also (T_m, T_c, T_out, F_i, F_o, cos th,
     sin th). dthd is then not evaluated (0.0): it depends on F_s, and Plant.step()
     evaluates it with the next step's command when it reuses these derivatives as its
-    first stage."""
+    first stage.
+    """
     m = pl.motor
     Kt, J, Ra, Kb, La = m.K_t, m.J, m.R_a, m.K_b, m.L_a
     k, G, TLmag, w_eps = pl._k, pl._G, pl._TLmag, pl._w_eps_load
@@ -139,13 +143,15 @@ def stage_function(pl):
 
 
 class ContactDynamics:
-    """Stick, slip and re-stick of the S-CVT contacts, for :class:`scvt_core.plant.Plant`.
+    """
+    Stick, slip and re-stick of the S-CVT contacts, for :class:`scvt_core.plant.Plant`.
 
     While the contacts stick, the wheel side follows the input through the ratio
     (n = tan(theta) (r_i/r_o) / G). A contact slips when it would carry more than its
     traction limit T_max = r mu_s N (:func:`scvt_core.model.traction_limit`; two output
     discs share T_out); it then transmits the Stribeck friction of eq. 4 and the two
-    sides move separately, until the slip velocity crosses zero and they re-stick."""
+    sides move separately, until the slip velocity crosses zero and they re-stick.
+    """
 
     def _n(self, th):
         return self._k * math.tan(th) / self._G
@@ -161,8 +167,12 @@ class ContactDynamics:
         return self._r_o * (kap * w - self._G * ww)
 
     def _start_slip(self, Tc, Tout):
-        """Slip onset of the more loaded contact; ``Tc``, ``Tout``: the magnitudes of
-        the torques the contacts would have to carry, one of them beyond its limit."""
+        """
+        Start the slip (slip onset) of the more loaded contact.
+
+        ``Tc``, ``Tout``: the magnitudes of the torques the contacts would have to carry, one of
+        them beyond its limit.
+        """
         s = self.state
         self._slip_kind = (SLIP_INPUT if Tc / self._Tmax_in > Tout / self._Tmax_out
                            else SLIP_OUTPUT)
@@ -172,8 +182,11 @@ class ContactDynamics:
                                         else s.output_torque)
 
     def _restick(self, w, th, ww, dv0):
-        """(w, ww) after a slipping step that began at slip velocity ``dv0``: merged
-        (and the contacts sticking again) when the slip velocity crossed or reached 0."""
+        """
+        Return (w, ww) after a slipping step that began at slip velocity ``dv0``.
+
+        Merged (and the contacts sticking again) when the slip velocity crossed or reached 0.
+        """
         dv1 = self._slip_velocity(w, th, ww)
         if dv1 == 0.0 or (dv0 > 0) != (dv1 > 0) or abs(dv1) < 1e-7:
             w, ww = self._merge(w, ww, th)
@@ -191,8 +204,11 @@ class ContactDynamics:
         return w1, ww1
 
     def _pivot_engage(self, old_mode):
-        """The drivetrain after the pivot switch reached the end stop of its mode (the
-        state's pivot_mode, not MOVING) from ``old_mode``."""
+        """
+        Update the drivetrain after the pivot switch reached the end stop of its mode.
+
+        The mode is the state's pivot_mode (not MOVING); the switch came from ``old_mode``.
+        """
         s = self.state
         new_frame = s.pivot_mode == PIVOT_PIVOT
         if new_frame != self._frame_pivot:
@@ -210,9 +226,12 @@ class ContactDynamics:
                                                           s.variator_angle)
 
     def _update_outputs(self, out):
-        """The state's outputs from the right-hand side's ``out`` (want_outputs) and the
-        wheel-side speed: torques, forces of eq. 3, wheel and output-shaft speeds,
-        twist, slip flag, traction margin, kinetic and magnetic energy."""
+        """
+        Set the state's outputs from the right-hand side's ``out`` (want_outputs).
+
+        From ``out`` and the wheel-side speed: torques, forces of eq. 3, wheel and output-shaft
+        speeds, twist, slip flag, traction margin, kinetic and magnetic energy.
+        """
         s = self.state
         s.armature_voltage = self._V
         s.motor_torque = out[10]

@@ -1,12 +1,13 @@
-"""Configuration of the simulated plant (:class:`PlantOptions`) and its mode constants.
+"""
+Configuration of the simulated plant (:class:`PlantOptions`) and its mode constants.
 
 The command and state constants have the numbers of scvt_msgs (ShiftCommand,
 PivotSwitchState, PivotSwitchCommand); the contact modes (``SLIP_*``) are the plant's own.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 from scvt_core import spin_loss, vehicle
 from scvt_core.interfaces import PIVOT_COMMAND_TIMEOUT, SHIFT_COMMAND_TIMEOUT
@@ -67,7 +68,8 @@ class PlantOptions:
                   'end_stop_hold'):
             pos(n)
         if self.step > 0.01:
-            raise ValueError(f'PlantOptions.step must be <= 10 ms (RK4 vs L/R = 0.85 ms), got {self.step}')
+            raise ValueError('PlantOptions.step must be <= 10 ms (RK4 vs L/R = 0.85 ms), '
+                             f'got {self.step}')
         for n in ('current_noise', 'voltage_noise', 'angle_noise', 'pivot_current_noise'):
             v = getattr(self, n)
             if not (math.isfinite(v) and v >= 0):
@@ -78,7 +80,8 @@ class PlantOptions:
             raise ValueError(f'PlantOptions.load_model must be one of {vehicle.LOAD_MODELS}')
         if self.force_model not in FORCE_MODELS:
             raise ValueError(f'PlantOptions.force_model must be one of {FORCE_MODELS}')
-        if self.voltage is not None and not (math.isfinite(self.voltage) and abs(self.voltage) <= 48):
+        if self.voltage is not None and not (math.isfinite(self.voltage)
+                                             and abs(self.voltage) <= 48):
             raise ValueError(f'PlantOptions.voltage must be finite, |V| <= 48, got {self.voltage}')
         if self.initial_pivot_mode not in (PIVOT_DRIVE, PIVOT_PIVOT):
             raise ValueError('PlantOptions.initial_pivot_mode must be PIVOT_DRIVE or PIVOT_PIVOT')

@@ -1,7 +1,8 @@
-"""The pivot switch device: an uncontrolled motor that swings the output shaft between
-the drive and the pivot end stops (paper §5.1, §5.3).
+"""
+The pivot switch device: an uncontrolled motor that swings the output shaft.
 
-The shaft takes ``pivot.switch_time`` from stop to stop at the running current. At an
+It swings the shaft between the drive and the pivot end stops (paper §5.1, §5.3). The
+shaft takes ``pivot.switch_time`` from stop to stop at the running current. At an
 end stop the current rises towards the stall current (first order, time constant
 ``pivot_current_tau``); when it crosses ``pivot.current_limit`` the device cuts its
 motor (it stays off for that direction until a command of the other direction) and
@@ -44,8 +45,11 @@ class PivotSwitch:
         self._t_end_stop = -math.inf
 
     def command(self, direction: int, s: PlantState) -> None:
-        """PivotSwitchCommand direction at time ``s.t``: +1 to pivot, -1 to drive, 0 off.
-        An unknown direction turns the motor off and raises ValueError."""
+        """
+        Take a PivotSwitchCommand direction at time ``s.t``: +1 to pivot, -1 to drive, 0 off.
+
+        An unknown direction turns the motor off and raises ValueError.
+        """
         if direction not in (DIRECTION_OFF, DIRECTION_TO_PIVOT, DIRECTION_TO_DRIVE):
             self._cmd = DIRECTION_OFF
             raise ValueError(f'pivot command: unknown direction {direction!r} (OFF applied)')
@@ -56,9 +60,12 @@ class PivotSwitch:
         self._t_cmd = s.t
 
     def step(self, s: PlantState, h: float):
-        """Advance the device by ``h`` seconds at the time ``s.t``. Returns the pivot mode
-        before the step when the motor ran (the mode is then derived anew from the
-        position), None when it was off (position, mode unchanged)."""
+        """
+        Advance the device by ``h`` seconds at the time ``s.t``.
+
+        Returns the pivot mode before the step when the motor ran (the mode is then derived anew
+        from the position), None when it was off (position, mode unchanged).
+        """
         t = s.t
         if t - self._t_cmd > self._timeout:
             self._cmd = DIRECTION_OFF

@@ -1,6 +1,9 @@
-"""The simulated robot, :class:`Plant`: a fixed-step RK4 of the drivetrain composed of
-the contact dynamics (:mod:`.dynamics`), the pivot switch (:mod:`.pivot`), the sensors
-(:mod:`.state`) and the command watchdogs. What it models: :mod:`scvt_core.plant`.
+"""
+The simulated robot, :class:`Plant`: a fixed-step RK4 of the drivetrain.
+
+It composes the contact dynamics (:mod:`.dynamics`), the pivot switch (:mod:`.pivot`),
+the sensors (:mod:`.state`) and the command watchdogs. What it models:
+:mod:`scvt_core.plant`.
 """
 from __future__ import annotations
 
@@ -15,9 +18,9 @@ from scvt_core.params import MostsParams
 
 from .dynamics import ContactDynamics, stage_function
 from .options import (MODE_FORCE, MODE_HOLD, PIVOT_DRIVE, PIVOT_MOVING, PIVOT_PIVOT,
-                      SLIP_NONE, PlantOptions)
+                      PlantOptions, SLIP_NONE)
 from .pivot import PivotSwitch
-from .state import PlantState, Sensors, measure
+from .state import measure, PlantState, Sensors
 
 __all__ = ['Plant']
 
@@ -78,7 +81,8 @@ class Plant(ContactDynamics):
 
     def set_voltage(self, voltage: float) -> None:
         """Armature voltage [V] (held by the supply)."""
-        if not (isinstance(voltage, (int, float)) and math.isfinite(voltage) and abs(voltage) <= 48):
+        if not (isinstance(voltage, (int, float)) and math.isfinite(voltage)
+                and abs(voltage) <= 48):
             raise ValueError(f'armature voltage must be finite, |V| <= 48, got {voltage!r}')
         self._V = float(voltage)
 
@@ -110,9 +114,12 @@ class Plant(ContactDynamics):
                        x, y, yaw)
 
     def running_speed(self, variator_angle: float = 0.0) -> float:
-        """The motor's steady speed at the held voltage with the wheels at rest: no load
-        but the losses that are on (bearing friction, the spin loss at this variator
-        angle). The motor always runs, so a mission starts from it."""
+        """
+        Return the motor's steady speed at the held voltage with the wheels at rest.
+
+        No load but the losses that are on (bearing friction, the spin loss at this variator
+        angle). The motor always runs, so a mission starts from it.
+        """
         w = self.motor.steady_state_speed(self._V, self._friction)
         if not self._spin:
             return w
@@ -127,10 +134,14 @@ class Plant(ContactDynamics):
 
     def set_state(self, variator_angle: float, variator_velocity: float, motor_speed: float,
                   x: float, y: float, yaw: float) -> None:
-        """Set theta, theta_dot, motor speed and pose (service plant/set_state). The wheels
-        take the speed the ratio gives (contacts sticking); the current its steady value."""
-        vals = dict(variator_angle=variator_angle, variator_velocity=variator_velocity,
-                    motor_speed=motor_speed, x=x, y=y, yaw=yaw)
+        """
+        Set theta, theta_dot, motor speed and pose (service plant/set_state).
+
+        The wheels take the speed the ratio gives (contacts sticking); the current its steady
+        value.
+        """
+        vals = {'variator_angle': variator_angle, 'variator_velocity': variator_velocity,
+                'motor_speed': motor_speed, 'x': x, 'y': y, 'yaw': yaw}
         for k, v in vals.items():
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f'set_state: {k} must be a finite number, got {v!r}')
@@ -141,7 +152,8 @@ class Plant(ContactDynamics):
         if abs(variator_velocity) > sp.variator_rate_max:
             raise ValueError(f'set_state: |variator_velocity| > {sp.variator_rate_max}')
         if abs(motor_speed) > 2.0 * self.motor.no_load_speed(max(abs(self._V), 1.0)):
-            raise ValueError(f'set_state: motor_speed {motor_speed} beyond twice the no-load speed')
+            raise ValueError(f'set_state: motor_speed {motor_speed} beyond twice the '
+                             'no-load speed')
         s = self.state
         self._cache = None
         s.variator_angle, s.variator_velocity = float(variator_angle), float(variator_velocity)
@@ -153,8 +165,9 @@ class Plant(ContactDynamics):
         # current with di/dt = 0 at this speed (no electrical transient at the start)
         s.armature_current = self.motor.steady_state_current(self._V, s.motor_speed)
         self._mode_engaged = self._engaged()
-        self._update_outputs(self._derivs(self, s.armature_current, s.motor_speed, s.variator_angle,
-                                          s.variator_velocity, self._ww, True))
+        self._update_outputs(self._derivs(self, s.armature_current, s.motor_speed,
+                                          s.variator_angle, s.variator_velocity, self._ww,
+                                          True))
         self._stored0 = s.kinetic_energy + s.magnetic_energy
         self._energy0 = (s.electrical_energy, s.copper_loss, s.friction_loss, s.spin_loss,
                          s.slip_loss, s.impact_loss, s.load_work, s.potential_energy)
@@ -162,13 +175,20 @@ class Plant(ContactDynamics):
     # ------------------------------------------------------------------ commands
     @property
     def last_shift_command_time(self) -> float:
-        """Simulated time [s] the last shift command was taken (-inf: none yet); the
-        watchdog holds once ``command_timeout`` has passed since."""
+        """
+        Return the simulated time [s] the last shift command was taken (-inf: none yet).
+
+        The watchdog holds once ``command_timeout`` has passed since.
+        """
         return self._t_shift_cmd
 
     def set_shift_command(self, mode: int, shifting_force: float = 0.0) -> None:
-        """ShiftCommand: MODE_FORCE with F_s [N] (saturated to scvt.shifting_force_max) or
-        MODE_HOLD. Bad input raises ValueError and puts the actuator in HOLD."""
+        """
+        Take a ShiftCommand: MODE_FORCE with F_s [N] or MODE_HOLD.
+
+        F_s is saturated to scvt.shifting_force_max. Bad input raises ValueError and puts the
+        actuator in HOLD.
+        """
         f = shifting_force
         if mode == MODE_FORCE and type(f) is float and -_INF < f < _INF:
             # fast path (a finite float force, the 1 kHz loop's case) of the tests below
@@ -199,8 +219,11 @@ class Plant(ContactDynamics):
         self._t_shift_cmd = self.state.t
 
     def set_pivot_command(self, direction: int) -> None:
-        """PivotSwitchCommand direction: +1 to pivot, -1 to drive, 0 off. Bad input
-        raises ValueError and turns the switch motor off."""
+        """
+        Take a PivotSwitchCommand direction: +1 to pivot, -1 to drive, 0 off.
+
+        Bad input raises ValueError and turns the switch motor off.
+        """
         self._pivot.command(direction, self.state)
 
     def _engaged(self) -> bool:
@@ -208,7 +231,7 @@ class Plant(ContactDynamics):
 
     # ------------------------------------------------------------------ integration
     def step(self, dt: float | None = None) -> PlantState:
-        """One RK4 step (default options.step). Returns the state."""
+        """Advance one RK4 step of ``dt`` (default options.step) and return the state."""
         if dt is None:
             h = self._h                  # options.step, checked by PlantOptions
         else:
@@ -228,7 +251,8 @@ class Plant(ContactDynamics):
         if pm0 is not None and s.pivot_mode != PIVOT_MOVING:
             self._pivot_engage(pm0)
         engaged = self._mode_engaged = s.pivot_mode != PIVOT_MOVING     # = self._engaged()
-        i, w, th, thd, ww = s.armature_current, s.motor_speed, s.variator_angle, s.variator_velocity, self._ww
+        i, w, th, thd, ww = (s.armature_current, s.motor_speed, s.variator_angle,
+                             s.variator_velocity, self._ww)
         w0 = w
         if hold:
             thd = 0.0
@@ -342,14 +366,17 @@ class Plant(ContactDynamics):
 
     # ------------------------------------------------------------------ sensors
     def sensors(self) -> Sensors:
-        """What the hardware measures, with the options' seeded noise."""
+        """Return what the hardware measures, with the options' seeded noise."""
         return measure(self.state, self.options, self._rng, self._G, self._angle_q)
 
     def hardware_sample(self, stamp: float) -> HardwareSample:
-        """What the simulated hardware interface publishes for the current state, stamped
-        ``stamp`` [s]: the sensor values where the hardware has sensors (armature voltage
-        and current, pivot-switch current: one :meth:`sensors` reading, with the options'
-        noise), the true state elsewhere."""
+        """
+        Return what the simulated hardware interface publishes for the current state.
+
+        Stamped ``stamp`` [s]: the sensor values where the hardware has sensors (armature
+        voltage and current, pivot-switch current: one :meth:`sensors` reading, with the
+        options' noise), the true state elsewhere.
+        """
         s, m = self.state, self.sensors()
         d = s.pivot_motor_direction
         return HardwareSample(

@@ -1,10 +1,13 @@
-"""The plant's true state (:class:`PlantState`) and what its sensors measure
-(:class:`Sensors`, :func:`measure`)."""
+"""
+The plant's true state (:class:`PlantState`) and what its sensors measure.
+
+The sensors: :class:`Sensors` and the sensor model :func:`measure`.
+"""
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import random
-from dataclasses import dataclass
 
 from .options import MODE_HOLD, PIVOT_DRIVE, PlantOptions
 
@@ -19,6 +22,7 @@ def wrap_int32(n: int) -> int:
 @dataclass
 class PlantState:
     """True state of the plant (SI). Energies are integrated by the same RK4."""
+
     t: float = 0.0
     variator_angle: float = 0.0
     variator_velocity: float = 0.0
@@ -70,6 +74,7 @@ class PlantState:
 @dataclass
 class Sensors:
     """What the hardware measures (and the MCU reports)."""
+
     t: float
     input_encoder: int                  # int32 counts, wrapping
     left_encoder: int                   # output shafts
@@ -87,10 +92,14 @@ class Sensors:
 
 def measure(s: PlantState, o: PlantOptions, rng: random.Random, gear_ratio: float,
             angle_quantum: float) -> Sensors:
-    """The sensors' reading of state ``s``: encoder counts of the input shaft and of the
-    output shafts (``gear_ratio`` times the wheel angles), the variator angle quantised
-    to ``angle_quantum``, with the options' Gaussian noise drawn from ``rng`` (angle,
-    voltage, current, pivot current, in this order; none drawn for a noise of 0)."""
+    """
+    Return the sensors' reading of state ``s``.
+
+    Encoder counts of the input shaft and of the output shafts (``gear_ratio`` times the
+    wheel angles), the variator angle quantised to ``angle_quantum``, with the options'
+    Gaussian noise drawn from ``rng`` (angle, voltage, current, pivot current, in this
+    order; none drawn for a noise of 0).
+    """
     g = rng.gauss
     G = gear_ratio
 
@@ -105,9 +114,12 @@ def measure(s: PlantState, o: PlantOptions, rng: random.Random, gear_ratio: floa
         left_encoder=counts(G * s.wheel_angle_left, o.output_encoder_cpr),
         right_encoder=counts(G * s.wheel_angle_right, o.output_encoder_cpr),
         variator_angle=ang,
-        armature_voltage=s.armature_voltage + (g(0.0, o.voltage_noise) if o.voltage_noise else 0.0),
-        armature_current=s.armature_current + (g(0.0, o.current_noise) if o.current_noise else 0.0),
-        pivot_current=s.pivot_current + (g(0.0, o.pivot_current_noise) if o.pivot_current_noise else 0.0),
+        armature_voltage=s.armature_voltage + (g(0.0, o.voltage_noise) if o.voltage_noise
+                                               else 0.0),
+        armature_current=s.armature_current + (g(0.0, o.current_noise) if o.current_noise
+                                               else 0.0),
+        pivot_current=s.pivot_current + (g(0.0, o.pivot_current_noise) if o.pivot_current_noise
+                                         else 0.0),
         end_stop=s.end_stop, pivot_mode=s.pivot_mode,
         pivot_motor_direction=s.pivot_motor_direction,
         input_encoder_cpr=o.input_encoder_cpr, output_encoder_cpr=o.output_encoder_cpr)
