@@ -1,4 +1,5 @@
-"""Telemetry -> SI conversion, encoder unwrapping, velocity filter and odometry (pure Python).
+"""
+Telemetry -> SI conversion, encoder unwrapping, velocity filter and odometry (pure Python).
 
 No rclpy. The kinematics are the core's (scvt_core.vehicle, scvt_core.model), with the
 physical parameters of config/mosts.yaml (scvt_core.params.MostsParams).
@@ -11,8 +12,8 @@ physical parameters of config/mosts.yaml (scvt_core.params.MostsParams).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
+import math
 
 from scvt_core import model, vehicle
 from scvt_core.hardware import HardwareSample
@@ -52,8 +53,11 @@ class Unwrapper:
         return self.value
 
     def reseed(self) -> None:
-        """The counter restarted (MCU reset): next raw value is a new baseline, the
-        accumulated value continues from where it was (no jump)."""
+        """
+        Take the next raw value as a new baseline: the counter restarted (MCU reset).
+
+        The accumulated value continues from where it was (no jump).
+        """
         self.last = None
 
 
@@ -71,6 +75,7 @@ def _check_finite(name, v):
 @dataclass(frozen=True)
 class Calibration:
     """Counts and ADC codes -> SI. Defaults equal config/driver.yaml (see its comments)."""
+
     input_counts_per_rev: float = 4000.0      # quadrature counts per input-shaft turn
     output_counts_per_rev: float = 4000.0     # per output-shaft turn
     input_sign: float = 1.0                   # +1/-1: encoder direction -> REP-103
@@ -159,7 +164,8 @@ class Calibration:
 
 
 class VelocityFilter:
-    """Rate of a measured position: an alpha-beta filter run on every sample.
+    """
+    Rate of a measured position: an alpha-beta filter run on every sample.
 
     Predict ``x += v dt``, then correct with the residual ``r = z - x``:
     ``x += alpha r``, ``v += (beta / dt) r``. The gains put the two poles of the error
@@ -213,7 +219,7 @@ class VelocityFilter:
         return g
 
     def update(self, t: float, z: float) -> float:
-        """The rate estimate after the position ``z`` sampled at ``t`` [s]."""
+        """Return the rate estimate after the position ``z`` sampled at ``t`` [s]."""
         if self.t is None:
             self.t, self.x, self.v, self._samples = t, z, 0.0, 1
             return self.v
@@ -238,7 +244,8 @@ class VelocityFilter:
 def kinematic_slip(theta: float, input_speed: float, left_speed: float, right_speed: float,
                    pivot_mode: int, scvt: ScvtParams, abs_tolerance: float,
                    rel_tolerance: float) -> bool:
-    """Slip seen from the shaft speeds alone (no force sensors on the robot).
+    """
+    Slip seen from the shaft speeds alone (no force sensors on the robot).
 
     Expected output speeds from eq. (1) (scvt_core.model.speed_ratio); drive mode: both
     outputs turn with ratio * omega_in; pivot mode: the left output counter-rotates (a
@@ -261,11 +268,19 @@ def kinematic_slip(theta: float, input_speed: float, left_speed: float, right_sp
 
 
 class ClockMapper:
-    """Maps the MCU clock to host time: offset = smallest (host - mcu) seen, allowed to
-    drift by ``drift`` (s/s) so a slower/faster MCU crystal is followed."""
+    """
+    Maps the MCU clock to host time.
 
-    def __init__(self, drift: float = 200e-6):
+    The offset is the smallest (host - mcu) seen, allowed to drift by ``drift`` (s/s) so
+    a slower/faster MCU crystal is followed: a reading delayed on its way (a descheduled
+    process) only raises the difference, so the smallest one is the clocks' offset. With
+    ``max_step``, a difference that exceeds the offset by more is a step of the host clock
+    (an NTP step) and is taken at once. The same mapping serves between any two clocks.
+    """
+
+    def __init__(self, drift: float = 200e-6, max_step: float | None = None):
         self.drift = drift
+        self.max_step = max_step
         self._mcu = Unwrapper(32)
         self.offset: float | None = None
         self._last_mcu: float | None = None
@@ -278,9 +293,10 @@ class ClockMapper:
     def mcu_seconds(self, mcu_time_us: int) -> float:
         return self._mcu.update(mcu_time_us) * 1e-6
 
-    def map(self, mcu_s: float, host_s: float) -> float:
+    def map(self, mcu_s: float, host_s: float) -> float:  # noqa: A003 - public API name
         d = host_s - mcu_s
-        if self.offset is None:
+        if self.offset is None or (self.max_step is not None
+                                   and d - self.offset > self.max_step):
             self.offset = d
         else:
             dt = max(0.0, mcu_s - (self._last_mcu if self._last_mcu is not None else mcu_s))
@@ -292,6 +308,7 @@ class ClockMapper:
 @dataclass
 class Sample:
     """One telemetry frame in SI units."""
+
     stamp: float                 # host (monotonic) time of the sample [s], mapped MCU clock
     mcu_time: float              # unwrapped MCU time [s]
     input_angle: float           # unwrapped [rad]
@@ -325,8 +342,12 @@ class Sample:
     telemetry: P.Telemetry | None = None   # the frame it came from
 
     def to_hardware(self, stamp: float) -> HardwareSample:
-        """The sample the hardware-interface publisher takes, stamped ``stamp`` (the
-        publishing node's clock); forces and traction margin are not measured (NaN)."""
+        """
+        Return the sample the hardware-interface publisher takes, stamped ``stamp``.
+
+        ``stamp`` is on the publishing node's clock; forces and traction margin are not
+        measured (NaN).
+        """
         return HardwareSample(
             stamp=stamp, variator_angle=self.variator_angle,
             variator_velocity=self.variator_velocity, input_speed=self.input_speed,
@@ -361,7 +382,7 @@ class TelemetryConverter:
         self._last_wheels: tuple | None = None
 
     def mcu_reset(self) -> None:
-        """The MCU rebooted: its counters restart. Positions and pose continue."""
+        """Handle an MCU reboot: its counters restart; positions and pose continue."""
         for u in self._enc.values():
             u.reseed()
         for v in self._vel.values():

@@ -1,13 +1,12 @@
 """Pure conversion core: modular deltas, calibration, odometry, slip."""
 import math
 
-import pytest
 from hypothesis import given, settings, strategies as st
-
 from mosts_driver import protocol as P
 from mosts_driver.conversion import (Calibration, CalibrationError, ClockMapper,
-                                     TelemetryConverter, Unwrapper, kinematic_slip,
+                                     kinematic_slip, TelemetryConverter, Unwrapper,
                                      wrap_delta)
+import pytest
 from scvt_core import model
 from scvt_core.hardware import Decimator, PivotStateLatch
 from scvt_core.params import load_parameters
@@ -17,7 +16,7 @@ PARAMS = load_parameters()            # config/mosts.yaml
 
 
 def _params(**vehicle):
-    """The physical parameters with some vehicle values changed."""
+    """Return the physical parameters with some vehicle values changed."""
     return PARAMS.replace(vehicle=vehicle) if vehicle else PARAMS
 
 
@@ -90,8 +89,12 @@ def test_odometry_straight_and_pivot():
 
 
 def test_odometry_arc_is_exact():
-    """Constant turn (wheels 5 and 15 rad/s for 1 s): the pose of 1000 frames equals the
-    exact arc of the whole increment (scvt_core.vehicle.integrate_pose, one step)."""
+    """
+    Constant turn (wheels 5 and 15 rad/s for 1 s): the pose equals the exact arc.
+
+    The pose of 1000 frames equals the exact arc of the whole increment
+    (scvt_core.vehicle.integrate_pose, one step).
+    """
     s = _run(20, 60)
     r, b = 0.1, 0.4
     ds, dyaw = r * (5.0 + 15.0) / 2, r * (15.0 - 5.0) / b
@@ -151,8 +154,12 @@ def test_converter_no_discontinuity_at_encoder_and_clock_wrap():
 
 
 def test_converter_hardware_sample_and_mcu_reset():
-    """to_hardware carries the SI values with the given stamp and NaN forces; after an
-    MCU reset (counters from 0 again) positions and pose continue without a jump."""
+    """
+    Check to_hardware's values and stamp, and the continuity after an MCU reset.
+
+    to_hardware carries the SI values with the given stamp and NaN forces; after an MCU
+    reset (counters from 0 again) positions and pose continue without a jump.
+    """
     conv = TelemetryConverter(Calibration(), PARAMS)
     c = [40 * i for i in range(100)]
     for f in _frames(c, c):
@@ -178,9 +185,13 @@ def test_decimator_steady_cadence_and_resync():
 
 
 def test_pivot_state_latch_publishes_every_edge_once():
-    """The slow topics are decimated (scvt_core.hardware, which the driver feeds with
-    every frame); the switch's discrete changes and the end stop must still reach the
-    sequencer, even when they last one frame."""
+    """
+    Check that every pivot-state edge reaches the sequencer once, through the decimation.
+
+    The slow topics are decimated (scvt_core.hardware, which the driver feeds with every
+    frame); the switch's discrete changes and the end stop must still reach the
+    sequencer, even when they last one frame.
+    """
     d, latch = Decimator(0.01), PivotStateLatch()
     published = []
     # 1 kHz frames: swing (mode MOVING, motor on +1), one frame at the stop with the end
@@ -210,3 +221,13 @@ def test_pivot_state_latch_keeps_an_end_stop_seen_between_publications():
     assert latch.due and latch.take() is True  # still published, once
     assert latch.due and latch.take() is False  # then its falling edge (the last frame)
     assert not latch.due
+
+
+def test_clock_mapper_takes_the_smallest_offset_and_a_host_step():
+    """A delayed reading raises host - mcu and is ignored; a step beyond max_step is taken."""
+    m = ClockMapper(drift=1e-3, max_step=0.1)
+    assert m.map(10.0, 110.0) == 110.0
+    assert m.map(10.004, 110.010) == pytest.approx(110.004)    # read 6 ms late
+    assert m.map(10.008, 110.008) == pytest.approx(110.008)
+    assert m.map(10.012, 111.012) == pytest.approx(111.012)    # the host clock stepped 1 s
+    assert m.map(10.016, 110.016) == pytest.approx(110.016)    # and back

@@ -1,4 +1,5 @@
-"""driver: the MOSTS hardware interface on the robot's microcontroller (managed node).
+"""
+driver: the MOSTS hardware interface on the robot's microcontroller (managed node).
 
 The same interface as mosts_sim's plant (docs/interfaces.md, the HW rows), published by
 the one shared publisher (scvt_ros.hardware.HardwarePublisher); subscribes
@@ -28,12 +29,13 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from scvt_core import interfaces as graph
 from scvt_msgs.msg import PivotSwitchCommand, ShiftCommand
 from scvt_ros.hardware import HardwarePublisher
-from scvt_ros.parameters import Param, declare, declare_physical, watch
+from scvt_ros.parameters import declare, declare_physical, Param, watch
 from scvt_ros.qos import of
 from scvt_ros.spin import run_node
 
 from .. import settings
-from ..engine import LinkEngine, link_status
+from ..conversion import ClockMapper
+from ..engine import link_status, LinkEngine
 from ..link import Backoff, LinkState
 from ..pump import LinkPump
 from ..transport import SerialTransport
@@ -46,6 +48,7 @@ CALIBRATION_PARAMETERS = {k: Param(*v) for k, v in settings.CALIBRATION_PARAMETE
 
 
 class MostsDriver(LifecycleNode):
+
     def __init__(self, **kwargs):
         super().__init__('driver', **kwargs)
         table = {**declare_physical(self), **NODE_PARAMETERS, **CALIBRATION_PARAMETERS}
@@ -57,6 +60,9 @@ class MostsDriver(LifecycleNode):
             raise ValueError(f'invalid parameters: {reason}')
         watch(self, table, self._apply)
         self._pump: LinkPump | None = None
+        # the samples' host monotonic stamps to the node clock: the smallest offset seen,
+        # so a descheduled callback does not make the stamps jump back and forth
+        self._ros_clock = ClockMapper(drift=1e-3, max_step=0.1)
         self._hw: HardwarePublisher | None = None
         self._subs: list = []
         self._active = False
@@ -185,7 +191,7 @@ class MostsDriver(LifecycleNode):
         return super().destroy_node()
 
     def link_snapshot(self) -> dict | None:
-        """The link's counters and state; None while unconfigured."""
+        """Return the link's counters and state; None while unconfigured."""
         return self._pump.snapshot(time.monotonic()) if self._pump else None
 
     # ---- autostart --------------------------------------------------------------------
@@ -208,7 +214,7 @@ class MostsDriver(LifecycleNode):
             self._autostart()
 
     def _give_up(self, reason: str) -> None:
-        """The link cannot work (protocol version mismatch): back to unconfigured."""
+        """Go back to unconfigured: the link cannot work (protocol version mismatch)."""
         if self._active:
             self.trigger_deactivate()
         self.trigger_cleanup()
@@ -227,7 +233,9 @@ class MostsDriver(LifecycleNode):
         for ev in step.events:
             self._log(ev.level, ev.text)
         if step.samples and self._active:
-            offset = self.get_clock().now().nanoseconds * 1e-9 - now
+            mono = time.monotonic()                 # first: a delay only raises ros - mono
+            self._ros_clock.map(mono, self.get_clock().now().nanoseconds * 1e-9)
+            offset = self._ros_clock.offset
             hw = self._hw
             for s in step.samples[:-1]:
                 hw.observe(s.to_hardware(s.stamp + offset))
