@@ -15,6 +15,8 @@
   <exec_depend>mosts_bringup</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>unique_identifier_msgs</exec_depend>
+  <exec_depend>ament_flake8</exec_depend>
+  <exec_depend>ament_pep257</exec_depend>
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
