@@ -122,13 +122,16 @@ def _declared(pkg: str) -> set[str]:
 
 def _run_time(pkg: str) -> set[str]:
     """What a package needs without importing it: the recorder loads the message type of
-    every recorded topic by name; the bringup runs the graph's executables."""
+    every recorded topic by name; the bringup runs the graph's executables; the test package
+    runs the linters."""
     if pkg == 'mosts_analysis':
         from scvt_core import interfaces
         return {t.type.split('/')[0] for t in interfaces.TOPICS if t.recorded}
     if pkg == 'mosts_bringup':
         from mosts_bringup import graph
         return {spec.package for spec in graph.NODES}
+    if pkg == 'mosts_testing':          # mosts_testing.style runs the linters by module name
+        return {'ament_flake8', 'ament_pep257'}
     return set()
 
 
