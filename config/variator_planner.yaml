@@ -49,6 +49,9 @@
     load_model: paper             # paper (2.5215 Nm) | rolling
     predictor_friction: false
     require_drive_mode: true
+    # a mission starts only once the shift controller reports RUNNING (10 s at most):
+    # its reference subscription may be matched later than the planner's feeds
+    require_controller: true
     missions_dir: ""              # relative mission_file names (default: scvt_core's missions)
     energy_max_gap: 0.05          # [s]
     # cmd_vel (scvt_core.planning.velocity.VelocityFollower): while no mission runs the

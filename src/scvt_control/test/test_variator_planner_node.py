@@ -44,6 +44,7 @@ MOTOR_SPEED, VOLTAGE, CURRENT = 720.0, 12.0, 5.0      # the fake robot's motor (
 # The fake robot is kinematic, not a plant: the planner follows its plan feed-forward
 # (the rotation feedback is tested in scvt_core's runner tests and here with the plant)
 FAKE_ROBOT_PARAMS = ('position_gain:=0.0', 'switch_speed:=100.0', 'motor_timeout:=1.0',
+                     'require_controller:=false',
                      'energy_max_gap:=1.0')
 
 SHORT = """

@@ -184,7 +184,7 @@ SHIFT_REFERENCE = Topic('scvt/shift_reference', 'scvt_msgs/msg/ShiftReference', 
                         contents='theta_d and its two derivatives, regulate or track')
 CONTROLLER_STATUS = Topic('status', 'scvt_msgs/msg/ShiftControllerStatus', SENSOR,
                           f'{_SLOW} and at each change of state', 'shift_controller',
-                          ('recorder',), owner='shift_controller',
+                          ('variator_planner', 'recorder'), owner='shift_controller',
                           contents='state, tracking error, effort, saturation, phi')
 MISSION_STATE = Topic('mission/state', 'scvt_msgs/msg/MissionState', LATCHED,
                       '10 Hz and at each change', 'variator_planner', ('recorder', 'user'),

@@ -38,7 +38,8 @@ from scvt_core.planning import (default_missions_dir, Fault, follower_config,
                                 SegmentType, VelocityFollower)
 from scvt_core.sequencer import SeqState
 from scvt_msgs.action import FollowMission, SwitchMode
-from scvt_msgs.msg import MissionState, MotorState, PivotState, ShiftReference
+from scvt_msgs.msg import (MissionState, MotorState, PivotState, ShiftControllerStatus,
+                           ShiftReference)
 from scvt_ros.aio import wait_until
 from scvt_ros.parameters import declare, declare_physical, Param, watch
 from scvt_ros.qos import of
@@ -53,6 +54,8 @@ NODE_PARAMETERS = {
                         choices=('paper', 'rolling')),
     'predictor_friction': Param(False, 'motor.friction_torque in the motor-speed prediction'),
     'require_drive_mode': Param(True, 'start a mission only when the sequencer says DRIVE'),
+    'require_controller': Param(True, 'start a mission only when the shift controller '
+                                "reports RUNNING on its ~/status (it follows the reference)"),
     'missions_dir': Param('', 'directory of relative mission_file names (default: the '
                           'missions installed with scvt_core)'),
     'energy_max_gap': Param(0.05, 'motor/state gaps longer than this are not bridged [s]',
@@ -103,6 +106,9 @@ class VariatorPlanner(Node):
                                  of(graph.JOINT_STATES))
         self.create_subscription(PivotState, graph.SEQUENCER_STATE.name, self._on_sequencer,
                                  of(graph.SEQUENCER_STATE))
+        self._controller_seen = None          # node time of the last RUNNING status
+        self.create_subscription(ShiftControllerStatus, graph.CONTROLLER_STATUS.name,
+                                 self._on_controller, of(graph.CONTROLLER_STATUS))
         self._stamped = bool(self._v['cmd_vel_stamped'])
         # keep last 1: a starved node takes the newest command, not a backlog of old ones
         self.create_subscription(TwistStamped if self._stamped else Twist, graph.CMD_VEL.name,
@@ -177,6 +183,10 @@ class VariatorPlanner(Node):
         self._follower.observe_sequencer(self._now(), *self._seq)
         if self._runner is not None:
             self._runner.observe_sequencer(self._now(), *self._seq)
+
+    def _on_controller(self, msg: ShiftControllerStatus) -> None:
+        if msg.state == ShiftControllerStatus.STATE_RUNNING:
+            self._controller_seen = self._now()
 
     def _on_cmd_vel(self, msg) -> None:
         t = msg.twist if self._stamped else msg
@@ -294,7 +304,7 @@ class VariatorPlanner(Node):
             # a just-started graph: the motor speed, the wheels and the sequencer's state
             # come soon (each pair of endpoints is discovered on its own)
             fresh = lambda: not self._missing()  # noqa: E731
-            await wait_until(self, fresh, 3.0)
+            await wait_until(self, fresh, 10.0)
             if self._v['require_drive_mode'] and (self._seq is None
                                                   or self._seq[0] != SeqState.DRIVE):
                 result.message = ('pivot_sequencer/state is ' + (
@@ -347,6 +357,11 @@ class VariatorPlanner(Node):
                    if t is None or now - t > limit]
         if self._seq is None and self._v['require_drive_mode']:
             missing.append('pivot_sequencer/state')
+        # a controller whose reference subscription is not yet matched would meet the
+        # first run's reference far along its ramp
+        if self._v['require_controller'] and (self._controller_seen is None
+                                              or now - self._controller_seen > 1.0):
+            missing.append(f'{graph.CONTROLLER_STATUS.name} RUNNING')
         return ', '.join(missing)
 
     def _feedback(self, out) -> None:
