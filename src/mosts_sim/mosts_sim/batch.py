@@ -44,13 +44,11 @@ from scvt_core.params import load_parameters, MostsParams, ParameterError
 from scvt_core.planning import (default_missions_dir, Fault, MissionError, MissionResult,
                                 MissionRunner, MotorSpeedPredictor, plan_mission, RunnerConfig,
                                 RunnerOutput)
-from scvt_core.plant import (FORCE_MODELS, MODE_FORCE, MODE_HOLD, PIVOT_DRIVE, PIVOT_MOVING,
-                             PIVOT_PIVOT, Plant, PlantOptions)
+from scvt_core.plant import FORCE_MODELS, MODE_FORCE, MODE_HOLD, Plant, PlantOptions
 from scvt_core.sequencer import PivotSequencer, SequencerConfig, SwitchFeedback
 
 __all__ = ['BatchResult', 'run_mission', 'main', 'PAPER_FIGURES']
 
-_SWITCH_MODES = {PIVOT_DRIVE: 'drive', PIVOT_PIVOT: 'pivot', PIVOT_MOVING: 'moving'}
 # the force estimate that reads F_i, F_o as the plant's force model does
 # (config/shift_controller.yaml, estimator.method)
 _ESTIMATOR = {'paper': 'given', 'contact': 'kinematic'}
@@ -214,6 +212,7 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
                                         command_latency=command_delay))
     estimate = force_source == 'estimate'
     on_motor, on_switch = loop.on_motor, loop.on_switch
+    nan = math.nan
     s = plant.state
     # traces as lists (a list append costs less than a numpy item store), arrays at the end.
     # Time and voltage are not recorded per step: the plant's clock advances by exactly
@@ -276,14 +275,12 @@ def run_mission(mission=None, params: MostsParams | None = None, losses: bool = 
             track = out.track
         th = s.variator_angle
         if k % ctl_every == 0:
-            if estimate:
-                on_switch(_SWITCH_MODES[s.pivot_mode])
+            if estimate:                 # as on hardware: no force sensor
+                on_switch(s.pivot_mode)
                 on_motor(t, t, s.armature_current, s.motor_speed)
-                step_out = on_state(t, 0.0, t, th, s.variator_velocity, s.output_speed_left,
-                                    s.output_speed_right)
-            else:
-                step_out = on_state(t, 0.0, t, th, s.variator_velocity, s.output_speed_left,
-                                    s.output_speed_right, s.input_force, s.output_force)
+            step_out = on_state(t, 0.0, t, th, s.variator_velocity, s.output_speed_left,
+                                s.output_speed_right, nan if estimate else s.input_force,
+                                nan if estimate else s.output_force)
             if track and not step_out.hold:
                 err = abs(step_out.tracking_error)
                 if err > max_err:

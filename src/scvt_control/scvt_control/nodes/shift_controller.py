@@ -86,10 +86,6 @@ def _config(v: dict) -> LoopConfig:
         estimator_method=v['estimator.method'], load_model=v['estimator.load_model'])
 
 
-_SWITCH_MODES = {PivotSwitchState.MODE_DRIVE: 'drive', PivotSwitchState.MODE_PIVOT: 'pivot',
-                 PivotSwitchState.MODE_MOVING: 'moving'}
-
-
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
@@ -177,7 +173,7 @@ class ShiftController(Node):
             self._warn(reason)
 
     def _on_switch(self, msg: PivotSwitchState) -> None:
-        self._loop.on_switch(_SWITCH_MODES.get(msg.mode))
+        self._loop.on_switch(msg.mode)
 
     def _on_reference(self, msg: ShiftReference) -> None:
         reason = self._loop.on_reference(self._now(), msg.mode, msg.variator_angle,

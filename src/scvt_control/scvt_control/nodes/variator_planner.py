@@ -55,7 +55,7 @@ NODE_PARAMETERS = {
     'predictor_friction': Param(False, 'motor.friction_torque in the motor-speed prediction'),
     'require_drive_mode': Param(True, 'start a mission only when the sequencer says DRIVE'),
     'require_controller': Param(True, 'start a mission only when the shift controller '
-                                "reports RUNNING on its ~/status (it follows the reference)"),
+                                'reports RUNNING on its ~/status (it follows the reference)'),
     'missions_dir': Param('', 'directory of relative mission_file names (default: the '
                           'missions installed with scvt_core)'),
     'energy_max_gap': Param(0.05, 'motor/state gaps longer than this are not bridged [s]',

@@ -32,11 +32,14 @@ from .law import advance_reference, Gains, ShiftControlLaw, validate_gains
 from .supervisor import sample_time, ShiftSupervisor, SupervisorState
 from ..latency import LatencyHistogram
 from ..params import MostsParams
+from ..sequencer import SWITCH_MODE_DRIVE, SWITCH_MODE_MOVING, SWITCH_MODE_PIVOT
 
 __all__ = ['LoopConfig', 'StepOutput', 'LoopStats', 'ShiftLoop', 'FORCE_SOURCES',
            'REFERENCE_REGULATE', 'REFERENCE_TRACK']
 
 FORCE_SOURCES = ('estimate', 'state')
+_SWITCH_MODES = {SWITCH_MODE_DRIVE: 'drive', SWITCH_MODE_PIVOT: 'pivot',
+                 SWITCH_MODE_MOVING: 'moving'}
 # scvt_msgs/ShiftReference.MODE_*
 REFERENCE_REGULATE, REFERENCE_TRACK = 0, 1
 
@@ -175,14 +178,14 @@ class ShiftLoop:
                     self.force_source_used = 'estimate'
         return None
 
-    def on_switch(self, mode: str | None) -> None:
+    def on_switch(self, mode: int) -> None:
         """
-        Take pivot_switch/state: 'drive', 'pivot', 'moving' or None (unknown).
+        Take pivot_switch/state's mode (PivotSwitchState.MODE_*, the plant's PIVOT_*).
 
         For the force estimate (the frame of the wheels' load, and none while the switch
-        swings).
+        swings); an unknown mode leaves the frame to the output speeds.
         """
-        self._est.update_switch(mode)
+        self._est.update_switch(_SWITCH_MODES.get(mode))
 
     def on_reference(self, now: float, mode: int, theta: float, theta_dot: float,
                      theta_ddot: float) -> str | None:
