@@ -89,7 +89,7 @@ def test_the_nodes_are_the_graphs_with_their_parameter_files(launch_file, given)
     actions = _setup(launch_file, given)
     nodes = {a.kwargs['name']: a for a in actions if type(a).__name__ in ('Node', 'LifecycleNode')}
     args = graph.resolve(given)
-    files = graph.Files(share=share, physical=args['params_file'])
+    files = graph.Files.for_args(share, args)
     want = graph.nodes_for(args)
     assert set(nodes) - {'robot_state_publisher'} == {s.name for s, _ in want}
     for spec, overrides in want:
@@ -99,6 +99,12 @@ def test_the_nodes_are_the_graphs_with_their_parameter_files(launch_file, given)
         assert n.kwargs['namespace'] == args['namespace']
         # the files in the order launcher gives them, the overrides (a dict) last
         assert n.kwargs['parameters'] == [*files.of(spec), overrides], spec.name
+        hardware_file = [f for f in files.of(spec) if f.endswith('.hardware.yaml')]
+        assert hardware_file == ([os.path.join(share('mosts_bringup'), 'config',
+                                               'shift_controller.hardware.yaml')]
+                                 if spec.name == 'shift_controller' and
+                                 given.get('hardware') == 'true' else []), spec.name
+        assert all(os.path.isfile(f) for f in files.of(spec)), files.of(spec)
     if 'robot_state_publisher' in nodes:
         desc = nodes['robot_state_publisher'].kwargs['parameters'][0]['robot_description']
         assert '<robot' in desc and 'left_wheel_joint' in desc

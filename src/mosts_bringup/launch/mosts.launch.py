@@ -33,7 +33,7 @@ def _share(package):
 def _setup(context):
     args = graph.resolve({k: v for k, v in context.launch_configurations.items()
                           if not k.startswith('_')})
-    files = graph.Files(share=_share, physical=args['params_file'])
+    files = graph.Files.for_args(_share, args)
     actions = []
     for spec, overrides in graph.nodes_for(args):
         kind = LifecycleNode if spec.lifecycle else Node

@@ -91,6 +91,7 @@ class NodeSpec:
     package: str
     executable: str
     config: str = ''
+    hardware_config: str = ''            # taken after ``config`` with hardware:=true
     physical: bool = True
     lifecycle: bool = False
     when: Callable[[Mapping[str, str]], bool] = lambda a: True
@@ -117,8 +118,8 @@ NODES: tuple = (
              overrides=lambda a: {'port': a['port'], 'autostart': True,
                                   'publish_tf': _flag(a, 'publish_tf')}),
     NodeSpec('shift_controller', 'scvt_control', 'shift_controller', 'shift_controller.yaml',
-             order=3, overrides=lambda a: {**_sim_time(a),
-                                           'rate': _float(a, 'rate', 10.0, 5000.0)}),
+             hardware_config='shift_controller.hardware.yaml', order=3,
+             overrides=lambda a: {**_sim_time(a), 'rate': _float(a, 'rate', 10.0, 5000.0)}),
     NodeSpec('pivot_sequencer', 'scvt_control', 'pivot_sequencer', 'pivot_sequencer.yaml',
              order=2, overrides=_sim_time),
     NodeSpec('variator_planner', 'scvt_control', 'variator_planner', 'variator_planner.yaml',
@@ -216,6 +217,12 @@ class Files:
     share: Callable[[str], str]
     physical: str = ''                   # params_file, if given
     configs: dict = field(default_factory=dict)
+    hardware: bool = False               # hardware:=true: the nodes' hardware files too
+
+    @classmethod
+    def for_args(cls, share: Callable[[str], str], args: Mapping[str, str]) -> 'Files':
+        """Return the files of a graph with resolved launch arguments ``args``."""
+        return cls(share=share, physical=args['params_file'], hardware=_flag(args, 'hardware'))
 
     def physical_file(self) -> str:
         """Return the physical parameters: ``params_file``, else config/mosts.yaml of scvt_core."""
@@ -225,6 +232,7 @@ class Files:
     def of(self, spec: NodeSpec) -> list:
         """Return the parameter files of a node, in the order it takes them."""
         out = [self.physical_file()] if spec.physical else []
-        if spec.config:
-            out.append(os.path.join(self.share('mosts_bringup'), 'config', spec.config))
+        for name in (spec.config, spec.hardware_config if self.hardware else ''):
+            if name:
+                out.append(os.path.join(self.share('mosts_bringup'), 'config', name))
         return out

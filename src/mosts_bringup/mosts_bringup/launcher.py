@@ -78,7 +78,7 @@ class Graph:
         args = self.arguments()
         if self.opts.hardware == 'hil':
             self._start_emulator(args['port'])
-        files = graph.Files(share=share, physical=args['params_file'])
+        files = graph.Files.for_args(share, args)
         for spec, overrides in graph.nodes_for(args):
             overrides = {**overrides, **self.opts.extra_params.get(spec.name, {})}
             path = os.path.join(self.log_dir, f'{spec.name}.overrides.yaml')
