@@ -15,3 +15,8 @@
   ros__parameters:
     k1: 400.0                     # [1/s^2]
     k2: 40.0                      # [1/s]
+    # HOLD (the actuator's lock, stable) on a state older than 15 ms instead of 50: the
+    # delay compensation covers two periods (8 ms) and the saddle's time constant is
+    # 18 ms, so an older state cannot be acted on safely. Beside a busy loop the host
+    # delays states by 15-50 ms. chosen
+    state_timeout: 0.015          # [s]
