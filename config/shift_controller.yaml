@@ -39,6 +39,16 @@
     # stability: docs/architecture.md).
     delay_compensation: true
     command_latency: 0.001        # [s] decision -> hardware, measured 0.5-1 ms here
+    # Lock the actuator (MODE_HOLD: theta_dot = 0) once the variator is within this of a
+    # REGULATE reference at neutral, where the wheels stop; locked while the reference
+    # stays there and the angle within twice this. At neutral the wheel speed is the
+    # input speed times the angle (~700 rad/s per rad at 7000 rpm), and the loop cancels
+    # the saddle (3150 rad/s^2 per rad) with a quantized angle: on the hardware path it
+    # holds neutral only to +-4 counts of the 14-bit sensor (+-1.5 mrad), and the wheels
+    # creep at 1-5 rad/s while the pivot switch waits for < 1 rad/s (the wheels then
+    # "speed up while stopping"). 0.5 mrad is just over one count (0.38 mrad): locked at
+    # most 0.7 mrad off, the wheels turn < 0.5 rad/s. 0: never lock. chosen
+    neutral_lock: 0.0005          # [rad]
     angle_margin: 0.0             # keep the reference inside the variator range [rad]
     estimator:
       # The estimate must read F_i, F_o as the plant's eq. 3 does:

@@ -18,8 +18,8 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from scvt_core import interfaces as graph
 from scvt_core import params as mosts_params
-from scvt_core.control import (ESTIMATOR_METHODS, FORCE_SOURCES, Gains, LoopConfig, ShiftLoop,
-                               SupervisorState)
+from scvt_core.control import (ESTIMATOR_METHODS, FORCE_SOURCES, Gains, LoopConfig,
+                               NEUTRAL_LOCKED, ShiftLoop, SupervisorState)
 from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand,
                            ShiftControllerStatus, ShiftReference)
 from scvt_ros.parameters import declare, declare_physical, Param, watch
@@ -50,6 +50,9 @@ NODE_PARAMETERS = {
     'integral_gain': Param(LoopConfig.integral_gain, 'ki of the integral term of the demand, '
                            "nu = ... - ki int(e) [1/s^3]; 0: the paper's law (eq. 26)",
                            (0.0, 1.0e6)),
+    'neutral_lock': Param(LoopConfig.neutral_lock, 'lock the actuator (HOLD) once the variator '
+                          'is this close to a REGULATE reference at neutral [rad]; 0: never',
+                          (0.0, 0.05)),
     'angle_margin': Param(0.0, 'keep the reference this far inside the variator range [rad]',
                           (0.0, 0.5)),
     'estimator.accel_filter_tau': Param(0.005, "time constant of the force estimate's speed "
@@ -79,7 +82,7 @@ def _config(v: dict) -> LoopConfig:
         force_timeout=float(v['force_timeout']), force_source=v['force_source'],
         delay_compensation=bool(v['delay_compensation']),
         command_latency=float(v['command_latency']), angle_margin=float(v['angle_margin']),
-        integral_gain=float(v['integral_gain']),
+        integral_gain=float(v['integral_gain']), neutral_lock=float(v['neutral_lock']),
         accel_filter_tau=float(v['estimator.accel_filter_tau']),
         motor_friction=bool(v['estimator.motor_friction']),
         spin_loss=bool(v['estimator.spin_loss']),
@@ -226,6 +229,8 @@ class ShiftController(Node):
             level, msg = DiagnosticStatus.ERROR, f'HOLD: {loop.last_reason}'
         elif loop.last_state != SupervisorState.RUNNING:
             msg = f'HOLD: {loop.last_reason}'
+        elif loop.last_reason == NEUTRAL_LOCKED:
+            msg = NEUTRAL_LOCKED
         elif st.saturated:
             level = DiagnosticStatus.WARN
             msg = f'saturated in {st.saturated} steps ({", ".join(sorted(st.limits))})'
@@ -240,7 +245,7 @@ class ShiftController(Node):
               ('saturated_steps', str(st.saturated)),
               ('limits', ','.join(f'{k}:{n}' for k, n in sorted(st.limits.items()))),
               ('rejected_inputs', str(st.rejected)), ('holds', str(st.holds)),
-              ('stale_holds', str(st.stale_holds)),
+              ('stale_holds', str(st.stale_holds)), ('neutral_locks', str(st.neutral_locks)),
               ('max_abs_tracking_error', f'{st.abs_error_max:.6f}'),
               ('force_source', f'{loop.config.force_source} (using {loop.force_source_used})'),
               ('k1', f'{loop.config.gains.k1:g}'), ('k2', f'{loop.config.gains.k2:g}'),

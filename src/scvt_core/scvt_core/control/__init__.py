@@ -9,7 +9,7 @@ from .estimator import (FilteredDerivative, ForceEstimate, ForceEstimator,
                         METHODS as ESTIMATOR_METHODS)
 from .law import (advance_reference, CASE_A, CASE_B, CASES, ControlOutput, Gains,
                   gains_from_natural_frequency, ShiftControlLaw, validate_gains)
-from .loop import FORCE_SOURCES, LoopConfig, LoopStats, ShiftLoop, StepOutput
+from .loop import FORCE_SOURCES, LoopConfig, LoopStats, NEUTRAL_LOCKED, ShiftLoop, StepOutput
 from .supervisor import CLOCK_MISMATCH, Decision, sample_time, ShiftSupervisor, SupervisorState
 from .tracking import (PAPER_INITIAL_ANGLE, paper_reference, settling_time, simulate_shift,
                        SimulationResult)
@@ -17,7 +17,7 @@ from .tracking import (PAPER_INITIAL_ANGLE, paper_reference, settling_time, simu
 __all__ = ['ESTIMATOR_METHODS', 'FilteredDerivative', 'ForceEstimate', 'ForceEstimator',
            'CASE_A', 'CASE_B', 'CASES', 'ControlOutput', 'Gains', 'ShiftControlLaw',
            'advance_reference', 'gains_from_natural_frequency', 'validate_gains',
-           'FORCE_SOURCES', 'LoopConfig', 'LoopStats', 'ShiftLoop', 'StepOutput',
+           'FORCE_SOURCES', 'LoopConfig', 'LoopStats', 'NEUTRAL_LOCKED', 'ShiftLoop', 'StepOutput',
            'CLOCK_MISMATCH', 'Decision', 'ShiftSupervisor', 'SupervisorState', 'sample_time',
            'PAPER_INITIAL_ANGLE', 'SimulationResult', 'paper_reference', 'settling_time',
            'simulate_shift']

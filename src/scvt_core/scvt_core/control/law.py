@@ -198,10 +198,16 @@ class ShiftControlLaw:
         validate_gains(gains, loop_period)
         self.gains = gains
 
-    def reset(self) -> None:
-        """Forget the acceleration memory of the lookahead and the integral (after a HOLD)."""
+    def reset(self, integral: bool = True) -> None:
+        """
+        Forget the acceleration memory of the lookahead (after a HOLD), and the integral.
+
+        ``integral=False`` keeps the integral: it holds the bias of the force inputs,
+        which a short HOLD does not change.
+        """
         self._last_nu = 0.0
-        self._integral = 0.0
+        if integral:
+            self._integral = 0.0
 
     def feedforward(self, theta: float, input_force: float, output_force: float,
                     nu: float) -> float:

@@ -21,6 +21,15 @@ predicts state and reference that far ahead (``ShiftControlLaw.lookahead``), at 
 two periods. The paper force model's open-loop saddle (eq. 14) reaches about 56 1/s in
 the paper mission, so a delay left uncompensated costs stability, not only accuracy
 (docs/architecture.md).
+
+Neutral lock: with a REGULATE reference at neutral (theta_d = 0, where the output stops
+whatever the input speed) the loop locks the actuator (MODE_HOLD, theta_dot = 0) once the
+variator is within ``neutral_lock`` of it, and stays locked while the reference stays there
+and the angle within twice that. At neutral the wheel speed's gain on the angle is the
+input speed (about 700 rad/s per rad at 7000 rpm), and the closed loop cancels the saddle's
+3150 rad/s^2 per rad with a quantized angle: it holds neutral only to a few sensor counts,
+and the wheels creep at 1-5 rad/s where the pivot switch needs them below 1 rad/s. The lock
+holds the angle exactly and costs no shifting force.
 """
 from __future__ import annotations
 
@@ -35,13 +44,15 @@ from ..params import MostsParams
 from ..sequencer import SWITCH_MODE_DRIVE, SWITCH_MODE_MOVING, SWITCH_MODE_PIVOT
 
 __all__ = ['LoopConfig', 'StepOutput', 'LoopStats', 'ShiftLoop', 'FORCE_SOURCES',
-           'REFERENCE_REGULATE', 'REFERENCE_TRACK']
+           'REFERENCE_REGULATE', 'REFERENCE_TRACK', 'NEUTRAL_LOCKED']
 
 FORCE_SOURCES = ('estimate', 'state')
 _SWITCH_MODES = {SWITCH_MODE_DRIVE: 'drive', SWITCH_MODE_PIVOT: 'pivot',
                  SWITCH_MODE_MOVING: 'moving'}
 # scvt_msgs/ShiftReference.MODE_*
 REFERENCE_REGULATE, REFERENCE_TRACK = 0, 1
+# StepOutput.reason while the neutral lock holds (state RUNNING, command HOLD)
+NEUTRAL_LOCKED = 'locked at neutral'
 
 
 @dataclass(frozen=True)
@@ -61,6 +72,7 @@ class LoopConfig:
     spin_loss: bool = False              # the estimate subtracts the model's spin loss
     estimator_method: str = 'given'
     load_model: str = 'paper'
+    neutral_lock: float = 0.0005         # [rad]; 0: never lock (the module docstring)
 
     def __post_init__(self):
         if not (math.isfinite(self.rate) and self.rate > 0):
@@ -74,6 +86,9 @@ class LoopConfig:
         if not (math.isfinite(self.command_latency) and self.command_latency >= 0):
             raise ValueError(f'command_latency must be finite and >= 0, got '
                              f'{self.command_latency!r}')
+        if not (math.isfinite(self.neutral_lock) and self.neutral_lock >= 0):
+            raise ValueError(f'neutral_lock must be finite and >= 0, got '
+                             f'{self.neutral_lock!r}')
         validate_gains(self.gains, loop_period=1.0 / self.rate)
 
 
@@ -112,6 +127,7 @@ class LoopStats:
     rejected: int = 0
     holds: int = 0                       # entries into HOLD from the closed loop
     stale_holds: int = 0                 # ... on a stale or rejected input
+    neutral_locks: int = 0               # entries into the neutral lock
     abs_error_max: float = 0.0
     state_age: LatencyHistogram = field(default_factory=LatencyHistogram)
 
@@ -133,6 +149,8 @@ class ShiftLoop:
         self._last_step = None           # steady time of the last step
         self._last_state_arrival = None
         self._was_hold = True
+        self._locked = False
+        self._fresh_start = True
         self._ref_mode = REFERENCE_REGULATE
         self._state_forces = None        # finite (F_i, F_o) of the last state, or None
         self.force_source_used = 'none'
@@ -274,19 +292,40 @@ class ShiftLoop:
                          ref_angle, theta, theta - ref_angle, input_force=fi, output_force=fo,
                          loop_period=period, warnings=warnings)
         if decision.hold:
+            # a stale or rejected input is a gap in a running loop; any other HOLD (no
+            # input yet, the hold service) ends in a fresh start
+            if decision.state not in (SupervisorState.STALE, SupervisorState.FAULT):
+                self._fresh_start = True
             if not self._was_hold:
                 st.holds += 1
                 if decision.state in (SupervisorState.STALE, SupervisorState.FAULT):
                     st.stale_holds += 1
                     out.warnings = warnings + (f'HOLD: {decision.reason}',)
             self._was_hold = True
+            self._locked = False
+        elif self._neutral_lock(sup):
+            if not self._locked:
+                st.neutral_locks += 1
+            out.reason = NEUTRAL_LOCKED
+            self._was_hold = self._locked = True
         else:
+            self._locked = False
             if self._was_hold:
-                self._law.reset()
+                # the integral carries over a gap and the neutral lock, not a fresh start
+                self._law.reset(integral=self._fresh_start)
+                self._fresh_start = False
             self._was_hold = False
             self._closed_loop(now, age, out)
         self.last_state, self.last_reason = out.state, out.reason
         return out
+
+    def _neutral_lock(self, sup: ShiftSupervisor) -> bool:
+        """Whether this step locks at neutral (the module docstring)."""
+        tol = self.config.neutral_lock
+        track, theta_d = sup.reference[0], sup.reference[1]
+        if tol <= 0.0 or track or theta_d != 0.0:
+            return False
+        return abs(sup.state[0]) <= (2.0 * tol if self._locked else tol)
 
     def _closed_loop(self, now: float, age: float, out: StepOutput) -> None:
         sup, law, cfg = self._sup, self._law, self.config
