@@ -352,16 +352,15 @@ class VariatorPlanner(Node):
     def _missing(self) -> str:
         """Return the inputs a mission needs that are not fresh ('' when all are)."""
         now, limit = self._now(), self._config.motor_timeout
-        missing = [name for name, t in (('motor/state', self._omega and self._omega[0]),
-                                        ('joint_states', self._joints_seen))
-                   if t is None or now - t > limit]
+        feeds = [('motor/state', self._omega and self._omega[0]),
+                 ('joint_states', self._joints_seen)]
+        if self._v['require_controller']:
+            # a controller whose reference subscription is not yet matched would meet the
+            # first run's reference far along its ramp
+            feeds.append((f'{graph.CONTROLLER_STATUS.name} RUNNING', self._controller_seen))
+        missing = [name for name, t in feeds if t is None or now - t > limit]
         if self._seq is None and self._v['require_drive_mode']:
             missing.append('pivot_sequencer/state')
-        # a controller whose reference subscription is not yet matched would meet the
-        # first run's reference far along its ramp
-        if self._v['require_controller'] and (self._controller_seen is None
-                                              or now - self._controller_seen > 1.0):
-            missing.append(f'{graph.CONTROLLER_STATUS.name} RUNNING')
         return ', '.join(missing)
 
     def _feedback(self, out) -> None:
