@@ -6,6 +6,8 @@ import pytest
 from scvt_core import model, vehicle
 from scvt_core.control import FilteredDerivative, ForceEstimator
 from scvt_core.params import load_parameters
+from scvt_core.sequencer import (SWITCH_MODE_DRIVE, SWITCH_MODE_MOVING, SWITCH_MODE_PIVOT,
+                                 SWITCH_MODE_UNKNOWN)
 
 PARAMS = load_parameters()
 SP, MP, VP = PARAMS.scvt, PARAMS.motor, PARAMS.vehicle
@@ -141,7 +143,7 @@ def test_given_forces_are_the_paper_plants_and_the_switch_mode_sets_the_frame():
         plant.step()
     s = plant.state
     est = ForceEstimator(PARAMS, method='given', motor_friction=False)
-    est.update_switch('drive')
+    est.update_switch(SWITCH_MODE_DRIVE)
     est.update_angle(s.variator_angle)
     est.update_motor(0.0, s.armature_current, s.motor_speed)
     est.update_outputs(0.0, s.output_speed_left, s.output_speed_right)
@@ -151,10 +153,13 @@ def test_given_forces_are_the_paper_plants_and_the_switch_mode_sets_the_frame():
     assert e.input_force == pytest.approx(s.input_force, rel=1e-6)
     assert e.output_force == pytest.approx(s.output_force, rel=1e-3)
     # pivot: the left wheel backwards carries the same load reaction, not its negative
-    est.update_switch('pivot')
+    est.update_switch(SWITCH_MODE_PIVOT)
     est.update_outputs(0.02, -s.output_speed_left, s.output_speed_right)
     assert est.estimate().output_force == pytest.approx(s.output_force, rel=1e-3)
-    est.update_switch('moving')
+    est.update_switch(SWITCH_MODE_MOVING)
     assert est.estimate().output_force == 0.0
-    with pytest.raises(ValueError):
-        est.update_switch('sideways')
+    # an unknown mode leaves the frame to the output speeds (here counter-rotating: pivot)
+    for unknown in (SWITCH_MODE_UNKNOWN, 99, None):
+        est.update_switch(unknown)
+        assert est.switch_mode is None
+        assert est.estimate().output_force == pytest.approx(s.output_force, rel=1e-3)

@@ -42,6 +42,7 @@ from .. import model, vehicle
 from .. import spin_loss as spin_loss_module
 from ..motor import MotorModel
 from ..params import MostsParams
+from ..sequencer import SWITCH_MODE_DRIVE, SWITCH_MODE_MOVING, SWITCH_MODE_PIVOT
 
 __all__ = ['ForceEstimate', 'ForceEstimator', 'FilteredDerivative']
 
@@ -204,8 +205,8 @@ class ForceEstimator:
         self._d_left.update(t, left_speed)
         self._d_right.update(t, right_speed)
         self.outputs = (left_speed, right_speed)
-        if pivot is None and self.switch_mode in ('drive', 'pivot'):
-            self.pivot = self.switch_mode == 'pivot'
+        if pivot is None and self.switch_mode in (SWITCH_MODE_DRIVE, SWITCH_MODE_PIVOT):
+            self.pivot = self.switch_mode == SWITCH_MODE_PIVOT
         elif pivot is None:
             s, d = abs(left_speed + right_speed), abs(right_speed - left_speed)
             if max(s, d) > 0.5:  # rad/s at the shaft: below, keep the last mode
@@ -216,18 +217,18 @@ class ForceEstimator:
         else:
             self.pivot = bool(pivot)
 
-    def update_switch(self, mode: Optional[str]) -> None:
+    def update_switch(self, mode: Optional[int]) -> None:
         """
-        Take the pivot switch's reported mode.
+        Take the pivot switch's reported mode (PivotSwitchState.MODE_*, sequencer.SWITCH_MODE_*).
 
-        'drive', 'pivot', 'moving' (the wheels disengaged: no load reaches the sphere) or None
-        (unknown: the mode is inferred from the output-shaft speeds).
+        DRIVE or PIVOT sets the load's frame, MOVING means the wheels are disengaged (no load
+        reaches the sphere); None or any other value is unknown: the frame is inferred from
+        the output-shaft speeds.
         """
-        if mode not in (None, 'drive', 'pivot', 'moving'):
-            raise ValueError(f'unknown pivot switch mode {mode!r}')
-        self.switch_mode = mode
-        if mode in ('drive', 'pivot'):
-            self.pivot = mode == 'pivot'
+        known = (SWITCH_MODE_DRIVE, SWITCH_MODE_PIVOT, SWITCH_MODE_MOVING)
+        self.switch_mode = mode if mode in known else None
+        if self.switch_mode in (SWITCH_MODE_DRIVE, SWITCH_MODE_PIVOT):
+            self.pivot = self.switch_mode == SWITCH_MODE_PIVOT
 
     @property
     def ready(self) -> bool:
@@ -251,7 +252,7 @@ class ForceEstimator:
             am = al = ar = 0.0
         t_in = self.input_torque(cur, spd, am, self.theta)
         t_out = self.output_torque(left, right, al, ar, self.pivot)
-        if self.switch_mode == 'moving':
+        if self.switch_mode == SWITCH_MODE_MOVING:
             t_out = 0.0                   # the output shaft swings free of the wheels
         fi, fo = t_in / sp.input_contact_radius, t_out / sp.output_contact_radius
         if self.method == 'kinematic':

@@ -41,14 +41,11 @@ from .law import advance_reference, Gains, ShiftControlLaw, validate_gains
 from .supervisor import sample_time, ShiftSupervisor, SupervisorState
 from ..latency import LatencyHistogram
 from ..params import MostsParams
-from ..sequencer import SWITCH_MODE_DRIVE, SWITCH_MODE_MOVING, SWITCH_MODE_PIVOT
 
 __all__ = ['LoopConfig', 'StepOutput', 'LoopStats', 'ShiftLoop', 'FORCE_SOURCES',
            'REFERENCE_REGULATE', 'REFERENCE_TRACK', 'NEUTRAL_LOCKED']
 
 FORCE_SOURCES = ('estimate', 'state')
-_SWITCH_MODES = {SWITCH_MODE_DRIVE: 'drive', SWITCH_MODE_PIVOT: 'pivot',
-                 SWITCH_MODE_MOVING: 'moving'}
 # scvt_msgs/ShiftReference.MODE_*
 REFERENCE_REGULATE, REFERENCE_TRACK = 0, 1
 # StepOutput.reason while the neutral lock holds (state RUNNING, command HOLD)
@@ -203,7 +200,7 @@ class ShiftLoop:
         For the force estimate (the frame of the wheels' load, and none while the switch
         swings); an unknown mode leaves the frame to the output speeds.
         """
-        self._est.update_switch(_SWITCH_MODES.get(mode))
+        self._est.update_switch(mode)
 
     def on_reference(self, now: float, mode: int, theta: float, theta_dot: float,
                      theta_ddot: float) -> str | None:
