@@ -16,7 +16,7 @@ namespace are both given (:func:`launch_ros_argv`).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import os
 import re
 from typing import Callable, Mapping
@@ -216,7 +216,6 @@ class Files:
 
     share: Callable[[str], str]
     physical: str = ''                   # params_file, if given
-    configs: dict = field(default_factory=dict)
     hardware: bool = False               # hardware:=true: the nodes' hardware files too
 
     @classmethod
