@@ -2,10 +2,9 @@
 
 `ros2 run <pkg> <exe>` finds the package prefix through the ament index and runs
 <prefix>/lib/<pkg>/<exe>; we resolve it the same way (ament_index_python) and check that
-every console script declared in setup.py is installed there, is executable, and that
+every console script declared in setup.cfg is installed there, is executable, and that
 its entry point imports and has a callable main.
 """
-import ast
 import configparser
 import importlib
 import os
@@ -21,13 +20,10 @@ ALL_PACKAGES = ['scvt_msgs'] + PY_PACKAGES
 
 
 def console_scripts(pkg):
-    tree = ast.parse(open(os.path.join(ROOT, 'src', pkg, 'setup.py')).read())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Dict):
-            for k, v in zip(node.keys, node.values):
-                if isinstance(k, ast.Constant) and k.value == 'console_scripts':
-                    return [tuple(p.strip() for p in e.value.split('=')) for e in v.elts]
-    return []
+    cfg = configparser.ConfigParser()
+    cfg.read(os.path.join(ROOT, 'src', pkg, 'setup.cfg'))
+    lines = cfg.get('options.entry_points', 'console_scripts', fallback='').splitlines()
+    return [tuple(p.strip() for p in line.split('=')) for line in lines if line.strip()]
 
 
 @pytest.mark.parametrize('pkg', ALL_PACKAGES)
