@@ -26,6 +26,8 @@ import time
 
 import numpy as np
 
+from . import cli
+
 __all__ = ['main', 'report', 'format_table', 'Progress']
 
 TERMS = ('load', 'copper', 'spin', 'friction', 'flywheel')
@@ -302,44 +304,32 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from .bag.storage import BagError  # noqa: PLC0415
     from .run import MissingTopicError  # noqa: PLC0415
-    try:
+
+    def account():
         _positive('--max-gap', args.max_gap)
         _positive('--startup-window', args.startup_window)
         from scvt_core import params as params_mod  # noqa: PLC0415
         params = params_mod.load_parameters(args.params)
         prog = Progress(1)
         try:
-            acc, _run, _bag = report(args.bag, params, args.max_gap, args.startup_window,
-                                     not args.no_baseline, args.generic, prog, args.figures)
+            return report(args.bag, params, args.max_gap, args.startup_window,
+                          not args.no_baseline, args.generic, prog, args.figures)[0]
         finally:
             prog.close()
-    except (BagError, MissingTopicError, ValueError, OSError) as exc:
-        print(f'energy_report: {exc}', file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
-    except Exception as exc:  # noqa: BLE001 - never a traceback for the user
-        print(f'energy_report: internal error: {type(exc).__name__}: {exc}', file=sys.stderr)
-        return 3
-    try:
+
+    code, acc = cli.guarded('energy_report', (BagError, MissingTopicError, ValueError, OSError),
+                            account)
+    if code:
+        return code
+
+    def output():
         if args.json is not None:
-            text = json.dumps(_clean_json(acc), indent=2, default=_json_default)
-            if args.json == '-':
-                print(text)
-            else:
-                with open(args.json, 'w') as fh:
-                    fh.write(text + '\n')
-                print(format_table(acc))
-        else:
+            cli.write_json(json.dumps(_clean_json(acc), indent=2, default=_json_default),
+                           args.json)
+        if args.json != '-':
             print(format_table(acc))
-        sys.stdout.flush()
-    except BrokenPipeError:            # e.g. `energy_report BAG | head`
-        import os  # noqa: PLC0415
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-    except OSError as exc:
-        print(f'energy_report: cannot write output: {exc}', file=sys.stderr)
-        return 2
-    return 0
+
+    return cli.write_output('energy_report', output)
 
 
 if __name__ == '__main__':

@@ -25,6 +25,8 @@ import sys
 
 import yaml
 
+from . import cli
+
 __all__ = ['main', 'format_fit', 'fit_as_dict', 'write_params_file', 'render_params_file']
 
 
@@ -195,7 +197,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from scvt_core.params import ParameterError, load_parameters  # noqa: PLC0415
     from .fit import FitError, fit_bag  # noqa: PLC0415
-    try:
+
+    def fit():
         if not (math.isfinite(args.smooth) and args.smooth > 0):
             raise ValueError('--smooth must be a finite number > 0')
         free = (tuple(x.strip() for x in args.only.split(',') if x.strip()) if args.only
@@ -203,35 +206,24 @@ def main(argv=None) -> int:
         params = load_parameters(args.params)
         res = fit_bag(args.bag, params, free, args.smooth, args.form)
         written = write_params_file(args.out, res, args.params, args.bag) if args.out else None
-    except (FitError, ParameterError, ValueError, OSError) as exc:
-        print(f'fit_losses: {exc}', file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
-    except Exception as exc:  # noqa: BLE001 - never a traceback for the user
-        print(f'fit_losses: internal error: {type(exc).__name__}: {exc}', file=sys.stderr)
-        return 3
-    try:
+        return res, written
+
+    code, done = cli.guarded('fit_losses', (FitError, ParameterError, ValueError, OSError), fit)
+    if code:
+        return code
+    res, written = done
+
+    def output():
         if args.json is not None:
             d = fit_as_dict(res, args.bag)
             d['written'] = written
-            text = json.dumps(d, indent=2)
-            if args.json == '-':
-                print(text)
-            else:
-                with open(args.json, 'w') as fh:
-                    fh.write(text + '\n')
+            cli.write_json(json.dumps(d, indent=2), args.json)
         if args.json != '-':
             print(format_fit(res, args.bag))
             if written:
                 print(f'\nwritten: {written}')
-        sys.stdout.flush()
-    except BrokenPipeError:
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-    except OSError as exc:
-        print(f'fit_losses: cannot write output: {exc}', file=sys.stderr)
-        return 2
-    return 0
+
+    return cli.write_output('fit_losses', output)
 
 
 if __name__ == '__main__':

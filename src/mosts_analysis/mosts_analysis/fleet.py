@@ -31,6 +31,8 @@ import math
 import os
 import sys
 
+from . import cli
+
 __all__ = ['FIELDS', 'find_bags', 'analyse_bag', 'run_fleet', 'FleetResult', 'summarise',
            'write_csv', 'write_markdown', 'write_figure', 'main']
 
@@ -396,8 +398,9 @@ def main(argv=None) -> int:
     ap.add_argument('--no-baseline', action='store_true')
     ap.add_argument('--no-figure', action='store_true')
     args = ap.parse_args(argv)
-    try:
-        from scvt_core.params import ParameterError, load_parameters  # noqa: PLC0415
+    from scvt_core.params import ParameterError, load_parameters  # noqa: PLC0415
+
+    def fleet():
         if args.jobs < 0:
             raise ValueError('--jobs must be >= 0')
         if not (math.isfinite(args.max_gap) and args.max_gap > 0):
@@ -418,14 +421,12 @@ def main(argv=None) -> int:
                                   os.path.dirname(root) if len(res.bags) == 1 else root)]
         if not args.no_figure:
             written.append(write_figure(res, args.out + '.png'))
-    except (ParameterError, ValueError, OSError) as exc:
-        print(f'energy_fleet: {exc}', file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        return 130
-    except Exception as exc:  # noqa: BLE001 - never a traceback for the user
-        print(f'energy_fleet: internal error: {type(exc).__name__}: {exc}', file=sys.stderr)
-        return 3
+        return res, written
+
+    code, done = cli.guarded('energy_fleet', (ParameterError, ValueError, OSError), fleet)
+    if code:
+        return code
+    res, written = done
     s = res.summary
     e = s['energy']
     print(f"{s['bags']} bags, {s['missions']} missions, {s['errors']} errors; MOSTS raw "

@@ -73,7 +73,7 @@ def free_domain_id(low: int = 100, high: int = 200) -> int:
 # loopback interface only, no shared memory. With shared memory (Fast DDS 2.14, Jazzy) a
 # process killed while another writes to it leaves its port's interprocess mutex locked,
 # and each synchronous publish() to it waits ~1 s: the shift controller stalled 1-3 s in
-# publish() after the plant was SIGKILLed (4 runs of 31 here, twice in CI), where it must
+# publish() after the plant was SIGKILLed, where it must
 # command HOLD within 100 ms. The profile needs ROS_AUTOMATIC_DISCOVERY_RANGE=
 # SYSTEM_DEFAULT: with LOCALHOST rmw_fastrtps installs its own shared memory + UDP pair.
 DDS_PROFILE_NAME = 'fastdds_localhost_udp.xml'

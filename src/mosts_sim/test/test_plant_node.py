@@ -127,11 +127,8 @@ class PlantProbe(Probe):
 
 @pytest.fixture(scope='module')
 def probe():
-    rclpy.init()
-    p = PlantProbe()
-    yield p
-    p.close()
-    rclpy.try_shutdown()
+    with PlantProbe.running() as p:
+        yield p
 
 
 @pytest.fixture

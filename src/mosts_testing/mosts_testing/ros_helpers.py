@@ -12,6 +12,7 @@ its response; with one thread that cannot happen.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -27,7 +28,7 @@ from rclpy.executors import SingleThreadedExecutor
 from . import call_service
 
 __all__ = ['Probe', 'ModuleProcess', 'log_of', 'stamp_of', 'current', 'parameter_value',
-           'stop_cleanly', 'PROCESS_STARTUP', 'SIM_TIME_LIMIT']
+           'stop_cleanly', 'fatal_lines', 'PROCESS_STARTUP', 'SIM_TIME_LIMIT']
 
 # how long a node process may take to start on a loaded machine (imports, discovery) [s]
 PROCESS_STARTUP = 40.0
@@ -54,6 +55,22 @@ def stop_cleanly(*procs) -> None:
         out = p.output()
         assert rc == 0, f'{p.name} exited {rc}:\n{out}'
         assert 'Traceback' not in out, f'{p.name}:\n{out}'
+
+
+def fatal_lines(proc) -> list:
+    """
+    Wait for a node process refused at start-up; return its FATAL log lines.
+
+    The process must exit by itself with code 1 and no traceback.
+    """
+    try:
+        proc.proc.wait(PROCESS_STARTUP)
+    finally:
+        rc = proc.stop()
+    out = proc.output()
+    assert rc == 1, out
+    assert 'Traceback' not in out, out
+    return [line for line in out.splitlines() if 'FATAL' in line]
 
 
 def stamp_of(msg) -> float:
@@ -97,6 +114,18 @@ class Probe:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self._param_clients = {}
+
+    @classmethod
+    @contextlib.contextmanager
+    def running(cls, *args, **kwargs):
+        """Initialise rclpy and yield one probe of this class; close both after."""
+        rclpy.init()
+        probe = cls(*args, **kwargs)
+        try:
+            yield probe
+        finally:
+            probe.close()
+            rclpy.try_shutdown()
 
     def spin_for(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds

@@ -26,7 +26,8 @@ DOMAIN = testing.free_domain_id()
 rclpy = pytest.importorskip('rclpy')
 # the imports after the guard are a sorted block of their own (I100 compares across the guard)
 from action_msgs.msg import GoalStatus  # noqa: E402, I100
-from mosts_testing.ros_helpers import current, Probe, PROCESS_STARTUP, stop_cleanly  # noqa: E402
+from mosts_testing.ros_helpers import (current, fatal_lines, Probe,  # noqa: E402
+                                       PROCESS_STARTUP, stop_cleanly)
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse  # noqa: E402
 from rclpy.task import Future  # noqa: E402
@@ -186,11 +187,8 @@ class FakeHardware(Probe):
 
 @pytest.fixture(scope='module')
 def probe():
-    rclpy.init()
-    p = FakeHardware()
-    yield p
-    p.close()
-    rclpy.try_shutdown()
+    with FakeHardware.running() as p:
+        yield p
 
 
 @pytest.fixture
@@ -378,11 +376,5 @@ def test_one_node_in_the_graph_sigterm_and_bad_parameters(hw):
         stop_cleanly(seq)
     # switch_timeout must exceed pivot.switch_time (2 s)
     bad = sequencer('switch_timeout:=0.5', name='seq_bad')
-    try:
-        bad.proc.wait(PROCESS_STARTUP)
-    finally:
-        rc = bad.stop()
-    out = bad.output()
-    assert rc == 1 and 'Traceback' not in out, out
-    fatal = [line for line in out.splitlines() if 'FATAL' in line]
-    assert len(fatal) == 1 and 'switch_timeout' in fatal[0], out
+    fatal = fatal_lines(bad)
+    assert len(fatal) == 1 and 'switch_timeout' in fatal[0], bad.output()

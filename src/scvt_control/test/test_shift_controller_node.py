@@ -25,7 +25,7 @@ DOMAIN = testing.free_domain_id()
 rclpy = pytest.importorskip('rclpy')
 # the imports after the guard are a sorted block of their own (I100 compares across the guard)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402, I100
-from mosts_testing.ros_helpers import (current, ModuleProcess, Probe,  # noqa: E402
+from mosts_testing.ros_helpers import (current, fatal_lines, ModuleProcess, Probe,  # noqa: E402
                                        PROCESS_STARTUP, stamp_of, stop_cleanly)
 from scvt_core import interfaces as graph  # noqa: E402
 from scvt_msgs.msg import (ScvtState, ShiftCommand, ShiftControllerStatus,  # noqa: E402
@@ -150,11 +150,8 @@ class ControllerProbe(Probe):
 
 @pytest.fixture(scope='module')
 def probe():
-    rclpy.init()
-    p = ControllerProbe()
-    yield p
-    p.close()
-    rclpy.try_shutdown()
+    with ControllerProbe.running() as p:
+        yield p
 
 
 @pytest.fixture
@@ -485,12 +482,5 @@ def test_one_node_in_the_graph_and_sigterm(ros):
 
 def test_invalid_startup_parameters_refused():
     ctrl = controller('k1:=-1.0', name='ctrl_bad')
-    try:
-        ctrl.proc.wait(PROCESS_STARTUP)
-    finally:
-        rc = ctrl.stop()
-    out = ctrl.output()
-    assert rc == 1, out
-    assert 'Traceback' not in out, out
-    fatal = [line for line in out.splitlines() if 'FATAL' in line]
-    assert len(fatal) == 1 and 'k1' in fatal[0], out
+    fatal = fatal_lines(ctrl)
+    assert len(fatal) == 1 and 'k1' in fatal[0], ctrl.output()

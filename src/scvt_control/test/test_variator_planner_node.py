@@ -265,12 +265,9 @@ class PlannerProbe(Probe):
 
 @pytest.fixture(scope='module')
 def probe():
-    rclpy.init()
-    p = PlannerProbe()
-    yield p
-    p.reset()
-    p.close()
-    rclpy.try_shutdown()
+    with PlannerProbe.running() as p:
+        yield p
+        p.reset()
 
 
 @pytest.fixture

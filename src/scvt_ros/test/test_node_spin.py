@@ -18,7 +18,8 @@ DOMAIN = free_domain_id()
 rclpy = pytest.importorskip('rclpy')
 # the imports after the guard are a sorted block of their own (I100 compares across the guard)
 from action_msgs.msg import GoalStatus  # noqa: E402, I100
-from mosts_testing.ros_helpers import ModuleProcess, Probe, PROCESS_STARTUP  # noqa: E402
+from mosts_testing.ros_helpers import (fatal_lines, ModuleProcess, Probe,  # noqa: E402
+                                       PROCESS_STARTUP)
 from mosts_testing.spin_test_node import (ACTION, FATAL_MESSAGE,  # noqa: E402
                                           SHUTDOWN_MESSAGE)
 from rclpy.action import ActionClient  # noqa: E402
@@ -32,11 +33,8 @@ IDLE_CPU_BOUND = 0.5
 
 @pytest.fixture(scope='module')
 def probe():
-    rclpy.init()
-    p = Probe('spin_test_probe')
-    yield p
-    p.close()
-    rclpy.try_shutdown()
+    with Probe.running('spin_test_probe') as p:
+        yield p
 
 
 def spin_node(*args, name='spin_test'):
@@ -107,13 +105,6 @@ def test_a_goal_ended_by_safe_stop_reaches_the_client_and_waiting_is_idle(probe)
 
 def test_a_fatal_value_error_at_construction_exits_1_with_one_fatal_line():
     proc = spin_node('--fatal', name='spin_fatal')
-    try:
-        proc.proc.wait(PROCESS_STARTUP)
-    finally:
-        rc = proc.stop()
-    out = proc.output()
-    assert rc == 1, out
-    assert 'Traceback' not in out, out
-    fatal = [line for line in out.splitlines() if 'FATAL' in line]
-    assert len(fatal) == 1, out
-    assert FATAL_MESSAGE in fatal[0], out
+    fatal = fatal_lines(proc)
+    assert len(fatal) == 1, proc.output()
+    assert FATAL_MESSAGE in fatal[0], proc.output()
