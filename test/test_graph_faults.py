@@ -21,7 +21,8 @@ every message with its arrival time:
 
 The plant starts with the variator off neutral (initial_variator_angle), so the
 controller has work to do and the variator moves under FORCE (its velocity is not 0)
-until the plant's watchdog holds it.
+until the plant's watchdog holds it; the controller's neutral lock is off, so it keeps
+regulating under FORCE at neutral.
 """
 import os
 import time
@@ -40,6 +41,9 @@ HOLD_BOUND = 0.100              # the graph's target: HOLD within 100 ms of the 
 # loaded machine (a plant without a working watchdog never locks the variator) [s]
 WATCHDOG_BOUND = SHIFT_COMMAND_TIMEOUT + 0.25
 OBSERVE = 1.0                   # how long each fault is watched after the kill [s]
+# the faults are injected while the controller commands FORCE: at neutral it would lock
+# the variator (HOLD) and a kill would find the safe state already commanded
+NO_NEUTRAL_LOCK = 0.0
 
 
 def _values(status) -> dict:
@@ -61,7 +65,8 @@ class Rig:
             hardware='sim', use_sim_time=False, record=True, bag=self.bag,
             log_dir=os.path.join(folder, 'logs'),
             extra_params={'plant': {'initial_variator_angle': 0.05, 'diagnostics_period': 0.2},
-                          'shift_controller': {'diagnostics_period': 0.2}}))
+                          'shift_controller': {'diagnostics_period': 0.2,
+                                               'neutral_lock': NO_NEUTRAL_LOCK}}))
         self.retired: list = []
         self.watcher = None
 
