@@ -84,8 +84,7 @@ def check(values: dict) -> str | None:
 def build_converter(values: dict) -> TelemetryConverter:
     """Return the telemetry converter of these values; ValueError (named) if one is invalid."""
     v = values
-    params = mosts_params.from_flat({k: x for k, x in v.items()
-                                     if k.split('.')[0] in mosts_params.GROUPS})
+    params = mosts_params.from_node_values(v)
     cal = Calibration.from_flat({k: x for k, x in v.items() if k.startswith('calibration.')})
     return TelemetryConverter(cal, params, v['velocity_bandwidth'], v['velocity_damping'],
                               v['slip_speed_tolerance'], v['slip_relative_tolerance'])

@@ -48,7 +48,7 @@ from scvt_core import model, vehicle
 from scvt_core.control import paper_reference
 from scvt_core.params import load_parameters
 from scvt_msgs.msg import MotorState, ScvtState, ShiftCommand, ShiftReference
-from scvt_ros.qos import of
+from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
 
 STEP = 1e-3                 # RK4 step [s]
@@ -98,14 +98,10 @@ class TestPlant(Node):
         self.last_stamp = None           # (sec, nanosec) of the newest state published
         self.last_publish = -math.inf    # its steady time
         self.steps = 0
-        self.state_pub = self.create_publisher(ScvtState, graph.SCVT_STATE.name,
-                                               of(graph.SCVT_STATE))
-        self.motor_pub = self.create_publisher(MotorState, graph.MOTOR_STATE.name,
-                                               of(graph.MOTOR_STATE))
-        self.ref_pub = self.create_publisher(ShiftReference, graph.SHIFT_REFERENCE.name,
-                                             of(graph.SHIFT_REFERENCE))
-        self.create_subscription(ShiftCommand, graph.SHIFT_COMMAND.name, self.on_cmd,
-                                 of(graph.SHIFT_COMMAND))
+        self.state_pub = publisher(self, ScvtState, graph.SCVT_STATE)
+        self.motor_pub = publisher(self, MotorState, graph.MOTOR_STATE)
+        self.ref_pub = publisher(self, ShiftReference, graph.SHIFT_REFERENCE)
+        subscription(self, ShiftCommand, graph.SHIFT_COMMAND, self.on_cmd)
         if self.lockstep:
             self.create_timer(KEEPALIVE / 2, self.keepalive, clock=self.steady)
         else:

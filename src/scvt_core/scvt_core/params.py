@@ -24,7 +24,7 @@ import yaml
 __all__ = [
     'ScvtParams', 'MotorParams', 'VehicleParams', 'PivotParams', 'MostsParams',
     'ParameterError', 'ParameterSpec', 'default_config_path', 'load_parameters', 'flatten',
-    'from_flat', 'parameter_spec', 'GROUPS',
+    'from_flat', 'from_node_values', 'parameter_spec', 'GROUPS',
 ]
 
 _INF = math.inf
@@ -247,6 +247,11 @@ def from_flat(values: Mapping[str, Any], base: MostsParams | None = None) -> Mos
         return MostsParams(**{g: cls(**groups[g]) for g, cls in GROUPS.items()})
     base = base or load_parameters()
     return base.replace(**groups) if groups else base
+
+
+def from_node_values(values: Mapping[str, Any]) -> MostsParams:
+    """Build from a node's parameter values: the dotted physical ones, the node's own left out."""
+    return from_flat({n: v for n, v in values.items() if n.split('.')[0] in GROUPS})
 
 
 def load_parameters(path: str | None = None) -> MostsParams:

@@ -121,3 +121,21 @@ def watch(node, table: Mapping[str, Param],
             node.get_logger().warning(f'parameter change refused: {reason}')
         return SetParametersResult(successful=not reason, reason=reason or '')
     node.add_on_set_parameters_callback(on_set)
+
+
+def declare_and_watch(node, table: Mapping[str, Param], apply: Callable[[dict], str | None],
+                      first: Callable[[dict], str | None] | None = None) -> dict:
+    """
+    Declare the physical parameters and ``table``, build from them, and take later changes.
+
+    ``first`` (or ``apply``) builds from the start values and returns a reason to refuse
+    them, which raises ValueError: the node does not start. ``apply`` then takes every
+    change (:func:`watch`). Return the physical parameters' table merged with ``table``.
+    """
+    whole = {**declare_physical(node), **table}
+    declare(node, table)
+    reason = (first or apply)({name: node.get_parameter(name).value for name in whole})
+    if reason:
+        raise ValueError(f'invalid parameters: {reason}')
+    watch(node, whole, apply)
+    return whole

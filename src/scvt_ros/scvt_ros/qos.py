@@ -1,11 +1,16 @@
-"""rclpy QoS profiles of the graph contract (scvt_core.interfaces): one owner per QoS."""
+"""
+rclpy QoS profiles of the graph contract (scvt_core.interfaces): one owner per QoS.
+
+``publisher`` and ``subscription`` make a node's endpoint of a contract topic with its
+name (``~/`` for the topics the node owns) and its QoS.
+"""
 from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from scvt_core import interfaces
 
-__all__ = ['profile', 'of']
+__all__ = ['profile', 'of', 'publisher', 'subscription']
 
 _RELIABILITY = {'reliable': ReliabilityPolicy.RELIABLE,
                 'best_effort': ReliabilityPolicy.BEST_EFFORT}
@@ -23,3 +28,13 @@ def profile(q: interfaces.QoS, depth: int | None = None) -> QoSProfile:
 def of(topic: interfaces.Topic, depth: int | None = None) -> QoSProfile:
     """Return the QoSProfile of a topic of the contract."""
     return profile(topic.qos, depth)
+
+
+def publisher(node, msg_type, topic: interfaces.Topic):
+    """Create ``node``'s publisher of a contract topic (its own name, its QoS)."""
+    return node.create_publisher(msg_type, topic.own_name, of(topic))
+
+
+def subscription(node, msg_type, topic: interfaces.Topic, callback):
+    """Create ``node``'s subscription to a contract topic (its name, its QoS)."""
+    return node.create_subscription(msg_type, topic.name, callback, of(topic))

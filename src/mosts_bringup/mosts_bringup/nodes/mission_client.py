@@ -21,7 +21,7 @@ from rclpy.node import Node
 from scvt_core import interfaces as graph
 from scvt_msgs.action import FollowMission
 from scvt_msgs.msg import MissionState, MotorState
-from scvt_ros.qos import of
+from scvt_ros.qos import subscription
 from scvt_ros.spin import make_executor
 
 # What the bag must hold from the start (energy, pose, segments): the goal goes out only
@@ -64,13 +64,10 @@ class MissionClient(Node):
         self.motor_count = 0
         self.mission_states: list = []
         self.recorded: dict = {}            # the recorder's message count per topic
-        self.create_subscription(MissionState, graph.MISSION_STATE.name,
-                                 self.mission_states.append, of(graph.MISSION_STATE))
+        subscription(self, MissionState, graph.MISSION_STATE, self.mission_states.append)
         self._streams = [
-            self.create_subscription(MotorState, graph.MOTOR_STATE.name, self._on_motor,
-                                     of(graph.MOTOR_STATE)),
-            self.create_subscription(DiagnosticArray, graph.DIAGNOSTICS.name,
-                                     self._on_diagnostics, of(graph.DIAGNOSTICS))]
+            subscription(self, MotorState, graph.MOTOR_STATE, self._on_motor),
+            subscription(self, DiagnosticArray, graph.DIAGNOSTICS, self._on_diagnostics)]
 
     def _on_motor(self, _msg) -> None:
         self.motor_count += 1

@@ -30,7 +30,7 @@ from scvt_core import interfaces as graph
 from scvt_msgs.msg import PivotSwitchCommand, ShiftCommand
 from scvt_ros.hardware import HardwarePublisher
 from scvt_ros.parameters import declare, declare_physical, Param, watch
-from scvt_ros.qos import of
+from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
 
 from .. import settings
@@ -71,8 +71,7 @@ class MostsDriver(LifecycleNode):
         self._retry_at: float | None = None
         self._attempts = 0
         self._finalized = False
-        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS.name,
-                                               of(graph.DIAGNOSTICS))
+        self._diag_pub = publisher(self, DiagnosticArray, graph.DIAGNOSTICS)
         steady = Clock(clock_type=ClockType.STEADY_TIME)     # never sim time
         self._io_timer = self.create_timer(1.0 / graph.CONTROL_RATE, self._on_io,
                                            clock=steady, autostart=False)
@@ -127,10 +126,8 @@ class MostsDriver(LifecycleNode):
                                      v['publish_tf'], create=self.create_lifecycle_publisher,
                                      slow_period=1.0 / v['slow_rate'])
         self._subs = [
-            self.create_subscription(ShiftCommand, graph.SHIFT_COMMAND.name, self._on_shift,
-                                     of(graph.SHIFT_COMMAND)),
-            self.create_subscription(PivotSwitchCommand, graph.PIVOT_SWITCH_COMMAND.name,
-                                     self._on_pivot, of(graph.PIVOT_SWITCH_COMMAND))]
+            subscription(self, ShiftCommand, graph.SHIFT_COMMAND, self._on_shift),
+            subscription(self, PivotSwitchCommand, graph.PIVOT_SWITCH_COMMAND, self._on_pivot)]
         self._io_timer.reset()
         self.get_logger().info(f'configured: {v["port"]} open, waiting for the MCU hello')
         return SUCCESS

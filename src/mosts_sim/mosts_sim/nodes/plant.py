@@ -32,8 +32,8 @@ from scvt_core.plant import FORCE_MODELS, Plant, PlantOptions
 from scvt_msgs.msg import PivotSwitchCommand, ShiftCommand
 from scvt_msgs.srv import SetPlantState
 from scvt_ros.hardware import HardwarePublisher, stamp_msg
-from scvt_ros.parameters import declare, declare_physical, Param, watch
-from scvt_ros.qos import of
+from scvt_ros.parameters import declare_and_watch, Param
+from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
 from std_srvs.srv import SetBool, Trigger
 
@@ -104,13 +104,10 @@ class PlantNode(Node):
 
     def __init__(self):
         super().__init__('plant')
-        self._table = {**declare_physical(self), **NODE_PARAMETERS}
-        declare(self, NODE_PARAMETERS)
-        v = {n: self.get_parameter(n).value for n in self._table}
-        reason = self._rebuild(v, keep_state=False)
-        if reason:
-            raise ValueError(f'invalid parameters: {reason}')
-        watch(self, self._table, lambda values: self._rebuild(values, keep_state=True))
+        declare_and_watch(
+            self, NODE_PARAMETERS, lambda values: self._rebuild(values, keep_state=True),
+            first=lambda values: self._rebuild(values, keep_state=False))
+        v = self._v
         self._stepper = RealTimeStepper(self.plant.state.t, time.monotonic(),
                                         v['real_time_factor'], v['max_steps_per_tick'])
         self._wall_epoch = time.time() - time.monotonic()
@@ -122,14 +119,11 @@ class PlantNode(Node):
         self._rtf_window = (time.monotonic(), self.plant.state.t)
         self._hw = HardwarePublisher(self, v['base_frame_id'], v['odom_frame_id'],
                                      v['publish_tf'])
-        self._clock_pub = (self.create_publisher(ClockMsg, graph.CLOCK.name, of(graph.CLOCK))
+        self._clock_pub = (publisher(self, ClockMsg, graph.CLOCK)
                            if v['publish_clock'] else None)
-        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS.name,
-                                               of(graph.DIAGNOSTICS))
-        self.create_subscription(ShiftCommand, graph.SHIFT_COMMAND.name, self._on_shift,
-                                 of(graph.SHIFT_COMMAND))
-        self.create_subscription(PivotSwitchCommand, graph.PIVOT_SWITCH_COMMAND.name,
-                                 self._on_pivot, of(graph.PIVOT_SWITCH_COMMAND))
+        self._diag_pub = publisher(self, DiagnosticArray, graph.DIAGNOSTICS)
+        subscription(self, ShiftCommand, graph.SHIFT_COMMAND, self._on_shift)
+        subscription(self, PivotSwitchCommand, graph.PIVOT_SWITCH_COMMAND, self._on_pivot)
         self.create_service(Trigger, '~/reset', self._srv_reset)
         self.create_service(SetBool, '~/pause', self._srv_pause)
         self.create_service(SetPlantState, '~/set_state', self._srv_set_state)
@@ -144,8 +138,7 @@ class PlantNode(Node):
     # -- configuration ---------------------------------------------------------------------
     def _rebuild(self, v: dict, keep_state: bool) -> str | None:
         try:
-            params = mosts_params.from_flat({n: v[n] for n in self._table
-                                             if n.split('.')[0] in mosts_params.GROUPS})
+            params = mosts_params.from_node_values(v)
             opts = _options(v)
             plant = Plant(params, opts)
             sp = params.scvt

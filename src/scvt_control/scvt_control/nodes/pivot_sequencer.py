@@ -31,8 +31,8 @@ from scvt_core.vehicle import wrap_angle, yaw_of_quaternion
 from scvt_msgs.action import FollowMission, Pivot, SwitchMode
 from scvt_msgs.msg import PivotState, PivotSwitchCommand, PivotSwitchState
 from scvt_ros.aio import wait_until
-from scvt_ros.parameters import declare, declare_physical, Param, watch
-from scvt_ros.qos import of
+from scvt_ros.parameters import declare_and_watch, Param
+from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
 from sensor_msgs.msg import JointState
 
@@ -76,28 +76,18 @@ class PivotSequencerNode(Node):
 
     def __init__(self):
         super().__init__('pivot_sequencer')
-        self._table = {**declare_physical(self), **NODE_PARAMETERS}
-        declare(self, NODE_PARAMETERS)
-        reason = self._configure({n: self.get_parameter(n).value for n in self._table})
-        if reason:
-            raise ValueError(f'invalid parameters: {reason}')
-        watch(self, self._table, self._configure)
+        declare_and_watch(self, NODE_PARAMETERS, self._configure)
         self.seq = PivotSequencer(self._config)
         self._waiters: list = []          # (goal_handle, Future) of the running switch
         self._pivot_goal = None
         self._stopping = False
         self._yaw = self._yaw_raw = None  # unwrapped heading from odom
-        self._cmd_pub = self.create_publisher(PivotSwitchCommand, graph.PIVOT_SWITCH_COMMAND.name,
-                                              of(graph.PIVOT_SWITCH_COMMAND))
-        self._state_pub = self.create_publisher(PivotState, graph.SEQUENCER_STATE.own_name,
-                                                of(graph.SEQUENCER_STATE))
-        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS.name,
-                                               of(graph.DIAGNOSTICS))
-        self.create_subscription(JointState, graph.JOINT_STATES.name, self._on_joints,
-                                 of(graph.JOINT_STATES))
-        self.create_subscription(PivotSwitchState, graph.PIVOT_SWITCH_STATE.name,
-                                 self._on_switch, of(graph.PIVOT_SWITCH_STATE))
-        self.create_subscription(Odometry, graph.ODOM.name, self._on_odom, of(graph.ODOM))
+        self._cmd_pub = publisher(self, PivotSwitchCommand, graph.PIVOT_SWITCH_COMMAND)
+        self._state_pub = publisher(self, PivotState, graph.SEQUENCER_STATE)
+        self._diag_pub = publisher(self, DiagnosticArray, graph.DIAGNOSTICS)
+        subscription(self, JointState, graph.JOINT_STATES, self._on_joints)
+        subscription(self, PivotSwitchState, graph.PIVOT_SWITCH_STATE, self._on_switch)
+        subscription(self, Odometry, graph.ODOM, self._on_odom)
         ActionServer(self, SwitchMode, 'switch_mode', execute_callback=self._execute_switch,
                      goal_callback=self._goal_switch,
                      cancel_callback=lambda _: CancelResponse.ACCEPT)
@@ -117,8 +107,7 @@ class PivotSequencerNode(Node):
         if getattr(self, 'seq', None) is not None and self.seq.busy:
             return 'refused while a switch is in progress'
         try:
-            phys = mosts_params.from_flat({n: v[n] for n in self._table
-                                           if n.split('.')[0] in mosts_params.GROUPS})
+            phys = mosts_params.from_node_values(v)
             cfg = SequencerConfig(**{k: float(v[k]) for k in (
                 'stopped_speed', 'refuse_speed', 'stop_settle_time', 'stop_timeout',
                 'switch_timeout', 'confirm_timeout', 'end_stop_blanking', 'feedback_timeout')},

@@ -23,7 +23,7 @@ from scvt_core.control import (ESTIMATOR_METHODS, FORCE_SOURCES, Gains, LoopConf
 from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand,
                            ShiftControllerStatus, ShiftReference)
 from scvt_ros.parameters import declare, declare_physical, Param, watch
-from scvt_ros.qos import of
+from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
 from std_srvs.srv import SetBool
 
@@ -110,20 +110,13 @@ class ShiftController(Node):
         self._steps, self._last_status_state = 0, None
         watch(self, self._table, self._reconfigure)
 
-        self._cmd_pub = self.create_publisher(ShiftCommand, graph.SHIFT_COMMAND.name,
-                                              of(graph.SHIFT_COMMAND))
-        self._status_pub = self.create_publisher(
-            ShiftControllerStatus, graph.CONTROLLER_STATUS.own_name, of(graph.CONTROLLER_STATUS))
-        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS.name,
-                                               of(graph.DIAGNOSTICS))
-        self.create_subscription(ScvtState, graph.SCVT_STATE.name, self._on_state,
-                                 of(graph.SCVT_STATE))
-        self.create_subscription(MotorState, graph.MOTOR_STATE.name, self._on_motor,
-                                 of(graph.MOTOR_STATE))
-        self.create_subscription(ShiftReference, graph.SHIFT_REFERENCE.name, self._on_reference,
-                                 of(graph.SHIFT_REFERENCE))
-        self.create_subscription(PivotSwitchState, graph.PIVOT_SWITCH_STATE.name,
-                                 self._on_switch, of(graph.PIVOT_SWITCH_STATE))
+        self._cmd_pub = publisher(self, ShiftCommand, graph.SHIFT_COMMAND)
+        self._status_pub = publisher(self, ShiftControllerStatus, graph.CONTROLLER_STATUS)
+        self._diag_pub = publisher(self, DiagnosticArray, graph.DIAGNOSTICS)
+        subscription(self, ScvtState, graph.SCVT_STATE, self._on_state)
+        subscription(self, MotorState, graph.MOTOR_STATE, self._on_motor)
+        subscription(self, ShiftReference, graph.SHIFT_REFERENCE, self._on_reference)
+        subscription(self, PivotSwitchState, graph.PIVOT_SWITCH_STATE, self._on_switch)
         self.create_service(SetBool, '~/hold', self._on_hold)
         self._watchdog = self.create_timer(1.0 / graph.SLOW_RATE, self._on_watchdog,
                                            clock=self._loop_clock)
@@ -135,8 +128,7 @@ class ShiftController(Node):
                                f'force_source={v["force_source"]}')
 
     def _physical(self, v: dict):
-        return mosts_params.from_flat({n: v[n] for n in self._table if '.' in n
-                                       and n.split('.')[0] in mosts_params.GROUPS})
+        return mosts_params.from_node_values(v)
 
     def _reconfigure(self, v: dict) -> str | None:
         try:

@@ -41,8 +41,8 @@ from scvt_msgs.action import FollowMission, SwitchMode
 from scvt_msgs.msg import (MissionState, MotorState, PivotState, ShiftControllerStatus,
                            ShiftReference)
 from scvt_ros.aio import wait_until
-from scvt_ros.parameters import declare, declare_physical, Param, watch
-from scvt_ros.qos import of
+from scvt_ros.parameters import declare_and_watch, Param
+from scvt_ros.qos import of, publisher, subscription
 from scvt_ros.spin import run_node
 from sensor_msgs.msg import JointState
 
@@ -80,12 +80,7 @@ class VariatorPlanner(Node):
 
     def __init__(self):
         super().__init__('variator_planner')
-        self._table = {**declare_physical(self), **NODE_PARAMETERS}
-        declare(self, NODE_PARAMETERS)
-        reason = self._configure({n: self.get_parameter(n).value for n in self._table})
-        if reason:
-            raise ValueError(f'invalid parameters: {reason}')
-        watch(self, self._table, self._configure)
+        declare_and_watch(self, NODE_PARAMETERS, self._configure)
         self._runner = self._goal = self._done = self._out = self._final = None
         self._omega = self._seq = None        # (time, speed); (SeqState, detail)
         self._mission_name = ''
@@ -94,21 +89,14 @@ class VariatorPlanner(Node):
         self._ticks = 0
         self._follower = VelocityFollower(self._phys, self._fconfig, self._predictor())
         self._fout = self._follower.step(self._now())
-        self._ref_pub = self.create_publisher(ShiftReference, graph.SHIFT_REFERENCE.name,
-                                              of(graph.SHIFT_REFERENCE))
-        self._state_pub = self.create_publisher(MissionState, graph.MISSION_STATE.name,
-                                                of(graph.MISSION_STATE))
-        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS.name,
-                                               of(graph.DIAGNOSTICS))
-        self.create_subscription(MotorState, graph.MOTOR_STATE.name, self._on_motor,
-                                 of(graph.MOTOR_STATE))
-        self.create_subscription(JointState, graph.JOINT_STATES.name, self._on_joints,
-                                 of(graph.JOINT_STATES))
-        self.create_subscription(PivotState, graph.SEQUENCER_STATE.name, self._on_sequencer,
-                                 of(graph.SEQUENCER_STATE))
+        self._ref_pub = publisher(self, ShiftReference, graph.SHIFT_REFERENCE)
+        self._state_pub = publisher(self, MissionState, graph.MISSION_STATE)
+        self._diag_pub = publisher(self, DiagnosticArray, graph.DIAGNOSTICS)
+        subscription(self, MotorState, graph.MOTOR_STATE, self._on_motor)
+        subscription(self, JointState, graph.JOINT_STATES, self._on_joints)
+        subscription(self, PivotState, graph.SEQUENCER_STATE, self._on_sequencer)
         self._controller_seen = None          # node time of the last RUNNING status
-        self.create_subscription(ShiftControllerStatus, graph.CONTROLLER_STATUS.name,
-                                 self._on_controller, of(graph.CONTROLLER_STATUS))
+        subscription(self, ShiftControllerStatus, graph.CONTROLLER_STATUS, self._on_controller)
         self._stamped = bool(self._v['cmd_vel_stamped'])
         # keep last 1: a starved node takes the newest command, not a backlog of old ones
         self.create_subscription(TwistStamped if self._stamped else Twist, graph.CMD_VEL.name,
@@ -130,8 +118,7 @@ class VariatorPlanner(Node):
         if follower is not None and not follower.stopped:
             return 'refused while cmd_vel moves the robot'
         try:
-            self._phys = mosts_params.from_flat({n: v[n] for n in self._table
-                                                 if n.split('.')[0] in mosts_params.GROUPS})
+            self._phys = mosts_params.from_node_values(v)
             self._config = RunnerConfig(**{k: v[k] for k in _RUNNER if k in v})
             self._fconfig = follower_config(v)
         except ValueError as exc:
