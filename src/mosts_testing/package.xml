@@ -13,6 +13,7 @@
   <exec_depend>python3-pytest</exec_depend>
   <exec_depend>scvt_ros</exec_depend>
   <exec_depend>mosts_bringup</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>unique_identifier_msgs</exec_depend>
   <exec_depend>ament_flake8</exec_depend>

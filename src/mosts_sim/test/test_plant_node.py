@@ -19,8 +19,8 @@ DOMAIN = testing.free_domain_id()
 rclpy = pytest.importorskip('rclpy')
 # the imports that need rclpy follow the skip, so their order starts again here (I100)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402, I100
-from mosts_testing.ros_helpers import (current, Probe, PROCESS_STARTUP, stamp_of,  # noqa: E402
-                                       stop_cleanly)
+from mosts_testing.ros_helpers import (current, Probe, probe_fixture,  # noqa: E402
+                                       PROCESS_STARTUP, stamp_of, stop_cleanly)
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -125,10 +125,7 @@ class PlantProbe(Probe):
                                                                input_speed=speed))
 
 
-@pytest.fixture(scope='module')
-def probe():
-    with PlantProbe.running() as p:
-        yield p
+probe = probe_fixture(PlantProbe)
 
 
 @pytest.fixture

@@ -14,12 +14,15 @@ from __future__ import annotations
 
 import contextlib
 import os
+import signal
 import subprocess
 import sys
 import time
 import uuid
 
+from action_msgs.msg import GoalStatus
 from mosts_bringup.process import NodeProcess, ros_env
+import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import rclpy
@@ -27,8 +30,8 @@ from rclpy.executors import SingleThreadedExecutor
 
 from . import call_service
 
-__all__ = ['Probe', 'ModuleProcess', 'log_of', 'stamp_of', 'current', 'parameter_value',
-           'stop_cleanly', 'fatal_lines', 'PROCESS_STARTUP', 'SIM_TIME_LIMIT']
+__all__ = ['Probe', 'probe_fixture', 'ModuleProcess', 'log_of', 'stamp_of', 'current',
+           'parameter_value', 'stop_cleanly', 'fatal_lines', 'PROCESS_STARTUP', 'SIM_TIME_LIMIT']
 
 # how long a node process may take to start on a loaded machine (imports, discovery) [s]
 PROCESS_STARTUP = 40.0
@@ -209,9 +212,32 @@ class Probe:
         assert self.wait(fut.done, timeout), f'no result in {timeout} s'
         return fut.result()
 
+    def interrupt_goal(self, proc, goal_handle, timeout: float = 30.0) -> float:
+        """
+        Send SIGINT (Ctrl-C) to ``proc`` while ``goal_handle``'s goal runs.
+
+        The goal must end ABORTED with 'shutting down'. Return the steady time of the signal.
+        """
+        result = goal_handle.get_result_async()
+        t_sig = time.monotonic()
+        proc.signal(signal.SIGINT)
+        assert self.wait(result.done, timeout), ('no result after Ctrl-C', proc.output())
+        assert result.result().status == GoalStatus.STATUS_ABORTED, result.result()
+        assert result.result().result.message == 'shutting down', result.result().result
+        return t_sig
+
     def close(self) -> None:
         self.executor.shutdown()
         self.node.destroy_node()
+
+
+def probe_fixture(cls, *args):
+    """Return a module-scoped fixture ``probe``: one ``cls(*args)`` for the module's tests."""
+    @pytest.fixture(scope='module', name='probe')
+    def _probe():
+        with cls.running(*args) as probe:
+            yield probe
+    return _probe
 
 
 def _uuid():

@@ -27,7 +27,8 @@ rclpy = pytest.importorskip('rclpy')
 # the imports after the guard are a sorted block of their own (I100 compares across the guard)
 from action_msgs.msg import GoalStatus  # noqa: E402, I100
 from mosts_testing.ros_helpers import (current, fatal_lines, Probe,  # noqa: E402
-                                       PROCESS_STARTUP, stop_cleanly)
+                                       probe_fixture, PROCESS_STARTUP,
+                                       stop_cleanly)
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse  # noqa: E402
 from rclpy.task import Future  # noqa: E402
@@ -185,10 +186,7 @@ class FakeHardware(Probe):
         return self.result(gh, timeout)
 
 
-@pytest.fixture(scope='module')
-def probe():
-    with FakeHardware.running() as p:
-        yield p
+probe = probe_fixture(FakeHardware)
 
 
 @pytest.fixture
@@ -349,12 +347,7 @@ def test_ctrl_c_mid_swing_aborts_the_goal_and_switches_the_motor_off(hw):
         gh = hw.send_goal(hw.switch, SwitchMode.Goal(target_mode=PIVOT))
         assert gh.accepted
         assert hw.wait(lambda: hw.cmds and hw.cmds[-1][1] == 1, 20.0), (hw.cmds, seq.output())
-        result = gh.get_result_async()
-        t_sig = time.monotonic()
-        seq.signal(signal.SIGINT)
-        assert hw.wait(result.done, 30.0), ('no result after Ctrl-C', seq.output())
-        assert result.result().status == GoalStatus.STATUS_ABORTED
-        assert result.result().result.message == 'shutting down'
+        t_sig = hw.interrupt_goal(seq, gh)
         assert hw.wait(lambda: any(t > t_sig and d == 0 for t, d in hw.cmds), 10.0), hw.cmds
         seq.proc.wait(30.0)
     finally:

@@ -25,8 +25,9 @@ DOMAIN = testing.free_domain_id()
 rclpy = pytest.importorskip('rclpy')
 # the imports after the guard are a sorted block of their own (I100 compares across the guard)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402, I100
-from mosts_testing.ros_helpers import (current, fatal_lines, ModuleProcess, Probe,  # noqa: E402
-                                       PROCESS_STARTUP, stamp_of, stop_cleanly)
+from mosts_testing.ros_helpers import (current, fatal_lines, ModuleProcess,  # noqa: E402
+                                       Probe, probe_fixture, PROCESS_STARTUP,
+                                       stamp_of, stop_cleanly)
 from scvt_core import interfaces as graph  # noqa: E402
 from scvt_msgs.msg import (ScvtState, ShiftCommand, ShiftControllerStatus,  # noqa: E402
                            ShiftReference)
@@ -148,10 +149,7 @@ class ControllerProbe(Probe):
         return False
 
 
-@pytest.fixture(scope='module')
-def probe():
-    with ControllerProbe.running() as p:
-        yield p
+probe = probe_fixture(ControllerProbe)
 
 
 @pytest.fixture

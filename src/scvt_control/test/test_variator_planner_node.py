@@ -12,7 +12,6 @@ reasons, cancel ramps to neutral, Ctrl-C mid-mission ends the goal, one node.
 """
 import math
 import os
-import signal
 import time
 
 import mosts_testing as testing
@@ -437,16 +436,22 @@ def test_refusals_with_their_reasons(ros):
         stop_cleanly(proc)
 
 
-def test_cancel_ramps_to_neutral(ros):
-    proc = planner(*FAKE_ROBOT_PARAMS, name='planner_cancel')
+def _long_mission(ros, proc):
+    """LONG sent to ``proc`` on the fake robot in DRIVE: (its goal handle, its feedback)."""
     ros.robot.sequencer()
     ros.robot.drive()
+    ready(ros, proc)
+    ros.spin_for(1.0)
+    feedback = []
+    gh = ros.mission(LONG, feedback=lambda m: feedback.append(m.feedback))
+    assert gh.accepted
+    return gh, feedback
+
+
+def test_cancel_ramps_to_neutral(ros):
+    proc = planner(*FAKE_ROBOT_PARAMS, name='planner_cancel')
     try:
-        ready(ros, proc)
-        ros.spin_for(1.0)
-        feedback = []
-        gh = ros.mission(LONG, feedback=lambda m: feedback.append(m.feedback))
-        assert gh.accepted
+        gh, feedback = _long_mission(ros, proc)
         # well into the run: the variator off neutral
         assert ros.wait(lambda: feedback and feedback[-1].elapsed > 2.5, 30.0), proc.output()
         ros.refs.clear()
@@ -478,20 +483,10 @@ def test_cancel_ramps_to_neutral(ros):
 
 def test_ctrl_c_mid_mission_aborts_the_goal_and_exits_0(ros):
     proc = planner(*FAKE_ROBOT_PARAMS, name='planner_ctrl_c')
-    ros.robot.sequencer()
-    ros.robot.drive()
     try:
-        ready(ros, proc)
-        ros.spin_for(1.0)
-        feedback = []
-        gh = ros.mission(LONG, feedback=lambda m: feedback.append(m.feedback))
-        assert gh.accepted
+        gh, feedback = _long_mission(ros, proc)
         assert ros.wait(lambda: len(feedback) >= 3, 20.0), 'mission never ran'
-        result = gh.get_result_async()
-        proc.signal(signal.SIGINT)
-        assert ros.wait(result.done, 30.0), ('no result after Ctrl-C', proc.output())
-        assert result.result().status == GoalStatus.STATUS_ABORTED
-        assert result.result().result.message == 'shutting down'
+        ros.interrupt_goal(proc, gh)
         proc.proc.wait(30.0)
     finally:
         stop_cleanly(proc)

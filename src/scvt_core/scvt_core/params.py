@@ -24,7 +24,7 @@ import yaml
 __all__ = [
     'ScvtParams', 'MotorParams', 'VehicleParams', 'PivotParams', 'MostsParams',
     'ParameterError', 'ParameterSpec', 'default_config_path', 'load_parameters', 'flatten',
-    'from_flat', 'from_node_values', 'parameter_spec', 'GROUPS',
+    'from_flat', 'from_node_values', 'parameter_section', 'parameter_spec', 'GROUPS',
 ]
 
 _INF = math.inf
@@ -259,23 +259,35 @@ def load_parameters(path: str | None = None) -> MostsParams:
     return _load(os.path.realpath(path or default_config_path()))
 
 
-@functools.lru_cache(maxsize=8)
-def _load(path: str) -> MostsParams:
+def parameter_section(path: str, node: str = '/**') -> dict:
+    """
+    Return the ``ros__parameters`` of ``node`` in a ROS 2 parameter file.
+
+    ``node`` is '/**' (also spelt '**') or a node name (also spelt '/<name>'). A file that
+    cannot be read, is not YAML or has no such section raises ParameterError naming it.
+    """
     try:
         with open(path, 'r', encoding='utf-8') as fh:
             doc = yaml.safe_load(fh)
     except OSError as exc:
-        raise ParameterError(f'cannot read parameter file {path}: {exc.strerror}') from exc
+        raise ParameterError(f'cannot read parameter file {path}: {exc.strerror}') from None
     except yaml.YAMLError as exc:
-        raise ParameterError(f'parameter file {path} is not valid YAML: {exc}') from exc
+        raise ParameterError(f'parameter file {path} is not valid YAML: {exc}') from None
     if not isinstance(doc, dict):
         raise ParameterError(f'parameter file {path}: expected a mapping at the top level')
     section = None
-    for key in ('/**', '**'):
+    for key in ((node, node.lstrip('/')) if node == '/**' else (node, '/' + node)):
         if isinstance(doc.get(key), dict):
             section = doc[key].get('ros__parameters')
+            break
     if not isinstance(section, dict):
-        raise ParameterError(f"parameter file {path}: no '/**: ros__parameters:' section")
+        raise ParameterError(f"parameter file {path}: no '{node}: ros__parameters:' section")
+    return section
+
+
+@functools.lru_cache(maxsize=8)
+def _load(path: str) -> MostsParams:
+    section = parameter_section(path)
     groups = {}
     for g, cls in GROUPS.items():
         values = section.get(g)

@@ -19,7 +19,7 @@ rclpy = pytest.importorskip('rclpy')
 # the imports after the guard are a sorted block of their own (I100 compares across the guard)
 from action_msgs.msg import GoalStatus  # noqa: E402, I100
 from mosts_testing.ros_helpers import (fatal_lines, ModuleProcess, Probe,  # noqa: E402
-                                       PROCESS_STARTUP)
+                                       probe_fixture, PROCESS_STARTUP)
 from mosts_testing.spin_test_node import (ACTION, FATAL_MESSAGE,  # noqa: E402
                                           SHUTDOWN_MESSAGE)
 from rclpy.action import ActionClient  # noqa: E402
@@ -31,10 +31,7 @@ MODULE = 'mosts_testing.spin_test_node'
 IDLE_CPU_BOUND = 0.5
 
 
-@pytest.fixture(scope='module')
-def probe():
-    with Probe.running('spin_test_probe') as p:
-        yield p
+probe = probe_fixture(Probe, 'spin_test_probe')
 
 
 def spin_node(*args, name='spin_test'):

@@ -23,7 +23,7 @@ import sys
 
 from mosts_driver import protocol as P
 from mosts_driver.conversion import Calibration
-import yaml
+from scvt_core import params as mosts_params
 
 from .emulator import EmulatorOptions, make_plant, McuEmulator
 from .port import EmulatorRunner
@@ -44,19 +44,9 @@ class ConfigError(ValueError):
 def _section(path: str, node: str) -> dict:
     """``<node>: ros__parameters:`` of a ROS 2 parameter file."""
     try:
-        with open(path, 'r', encoding='utf-8') as fh:
-            doc = yaml.safe_load(fh)
-    except OSError as exc:
-        raise ConfigError(f'cannot read {path}: {exc.strerror}') from None
-    except yaml.YAMLError as exc:
-        raise ConfigError(f'{path} is not valid YAML: {exc}') from None
-    if not isinstance(doc, dict):
-        raise ConfigError(f'{path}: expected a mapping at the top level')
-    node_doc = doc.get(node, doc.get('/' + node))
-    section = node_doc.get('ros__parameters') if isinstance(node_doc, dict) else None
-    if not isinstance(section, dict):
-        raise ConfigError(f"{path}: no '{node}: ros__parameters:' section")
-    return section
+        return mosts_params.parameter_section(path, node)
+    except mosts_params.ParameterError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def load_settings(path: str | None, overrides: dict) -> dict:

@@ -36,7 +36,7 @@ from ..motor import MotorModel
 from ..params import MostsParams
 
 __all__ = ['Mode', 'mode_wheel_inertia', 'wheel_power', 'traction_acceleration_limit',
-           'MotorSpeedPredictor', 'variator_reference', 'MIN_MOTOR_SPEED']
+           'MotorSpeedPredictor', 'variator_reference', 'MIN_MOTOR_SPEED', 'smooth_motor_speed']
 
 MIN_MOTOR_SPEED = 1.0        # [rad/s] guard of the power-balance division
 _FLOAT_TYPE = {float}
@@ -99,6 +99,26 @@ def traction_acceleration_limit(params: MostsParams, traction_fraction: float = 
     tl = abs(vehicle.load_torque(1e3, vp, load_model))
     alpha = (2.0 * vp.wheel_gear_ratio * traction_fraction * t_max - tl) / jw
     return alpha * vp.wheel_radius
+
+
+def smooth_motor_speed(omega, stamp, now, speed, filter_time: float):
+    """
+    Take a measured motor speed into a first-order filter (time constant ``filter_time``).
+
+    ``omega``, ``stamp``: the filter's speed [rad/s] and the time [s] of its last sample
+    (None before the first). Return the new (omega, stamp), or the reason a sample that
+    is not finite and > 0, or has no finite time, is rejected.
+    """
+    if isinstance(speed, bool) or not isinstance(speed, (int, float)) \
+            or not math.isfinite(speed) or speed <= 0:
+        return f'motor speed {speed!r} rejected (must be finite and > 0)'
+    if not (isinstance(now, (int, float)) and math.isfinite(now)):
+        return f'motor speed at time {now!r} rejected (must be finite)'
+    if omega is None or stamp is None:
+        return float(speed), float(now)
+    dt = max(0.0, now - stamp)
+    k = dt / (filter_time + dt) if filter_time > 0 else 1.0
+    return omega + k * (float(speed) - omega), float(now)
 
 
 class MotorSpeedPredictor:

@@ -72,7 +72,8 @@ import math
 from typing import Optional
 
 from .plan import Plan, SegmentType
-from .predictor import MIN_MOTOR_SPEED, Mode, MotorSpeedPredictor, variator_reference
+from .predictor import (MIN_MOTOR_SPEED, Mode, MotorSpeedPredictor, smooth_motor_speed,
+                        variator_reference)
 from .profile import StopRamp
 from .rotation import WheelRotation
 from .runner_types import (ClosedRun, DEFAULT_FAULT_MESSAGES, Fault, MissionResult, Phase,
@@ -190,19 +191,11 @@ class MissionRunner:
 
     # inputs --------------------------------------------------------------------------
     def observe_motor_speed(self, now: float, speed: float) -> Optional[str]:
-        if isinstance(speed, bool) or not isinstance(speed, (int, float)) \
-                or not math.isfinite(speed) or speed <= 0:
-            return f'motor speed {speed!r} rejected (must be finite and > 0)'
-        if not (isinstance(now, (int, float)) and math.isfinite(now)):
-            return f'motor speed at time {now!r} rejected (must be finite)'
-        if self._omega is None or self._omega_stamp is None:
-            self._omega = float(speed)
-        else:
-            dt = max(0.0, now - self._omega_stamp)
-            tf = self.config.motor_speed_filter_time
-            k = dt / (tf + dt) if tf > 0 else 1.0
-            self._omega += k * (float(speed) - self._omega)
-        self._omega_stamp = float(now)
+        got = smooth_motor_speed(self._omega, self._omega_stamp, now, speed,
+                                 self.config.motor_speed_filter_time)
+        if isinstance(got, str):
+            return got
+        self._omega, self._omega_stamp = got
         return None
 
     def observe_wheels(self, stamp: float, left_output_speed: float,

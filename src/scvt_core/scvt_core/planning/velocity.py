@@ -83,7 +83,7 @@ from enum import StrEnum
 import math
 from typing import Mapping, Optional
 
-from .predictor import (MIN_MOTOR_SPEED, Mode, MotorSpeedPredictor,
+from .predictor import (MIN_MOTOR_SPEED, Mode, MotorSpeedPredictor, smooth_motor_speed,
                         traction_acceleration_limit, variator_reference)
 from .rotation import WheelRotation
 from .runner_types import SwitchRequest
@@ -350,18 +350,11 @@ class VelocityFollower:
         return None
 
     def observe_motor_speed(self, now: float, speed: float) -> Optional[str]:
-        if isinstance(speed, bool) or not isinstance(speed, (int, float)) \
-                or not math.isfinite(speed) or speed <= 0:
-            return f'motor speed {speed!r} rejected (must be finite and > 0)'
-        if not (isinstance(now, (int, float)) and math.isfinite(now)):
-            return f'motor speed at time {now!r} rejected (must be finite)'
-        if self._omega is None:
-            self._omega = float(speed)
-        else:
-            dt = max(0.0, now - self._omega_stamp)
-            tf = self.config.motor_speed_filter_time
-            self._omega += (dt / (tf + dt) if tf > 0 else 1.0) * (float(speed) - self._omega)
-        self._omega_stamp = float(now)
+        got = smooth_motor_speed(self._omega, self._omega_stamp, now, speed,
+                                 self.config.motor_speed_filter_time)
+        if isinstance(got, str):
+            return got
+        self._omega, self._omega_stamp = got
         return None
 
     def observe_wheels(self, stamp: float, left_output_speed: float,
