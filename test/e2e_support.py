@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from mosts_bringup import process as bringup_process
 from mosts_bringup.launcher import Graph, GraphOptions
 from mosts_bringup.process import NodeProcess, executable_path, workspace_root
+import pytest
 
 ROOT = workspace_root()
 PAPER_MISSION = os.path.join(ROOT, 'config', 'missions', 'paper.yaml')
@@ -300,6 +301,21 @@ def run_mission(hardware: str, *, use_sim_time: bool, real_time_factor: float = 
 
 
 # -- the test's own subscriber -------------------------------------------------------------------
+def mission_fixture(hardware: str, use_sim_time: bool, name: str):
+    """
+    Return a module fixture ``name``: one recorded paper mission (:func:`run_mission`).
+
+    Its folder is removed after the module, or kept when a test that used it failed.
+    """
+    @pytest.fixture(scope='module', name=name)
+    def _run(request):
+        failed = failures()
+        run = run_mission(hardware, use_sim_time=use_sim_time)
+        yield run
+        remove_unless_failed(run.folder, request, failed)
+    return _run
+
+
 class Watcher:
     """Subscribes in this process, on its own rclpy context and thread, and keeps every
     message with its arrival time (system clock, as the graph's stamps without sim

@@ -10,18 +10,10 @@ ends cleanly on SIGINT.
 """
 import math
 
-import pytest
-
-from e2e_support import (failures, remove_unless_failed, run_mission, uncovered_segments,
-                         wrap)
+from e2e_support import mission_fixture, uncovered_segments, wrap
 
 
-@pytest.fixture(scope='module')
-def hil_run(request):
-    failed = failures()
-    run = run_mission('hil', use_sim_time=False)
-    yield run
-    remove_unless_failed(run.folder, request, failed)
+hil_run = mission_fixture('hil', use_sim_time=False, name='hil_run')
 
 
 def test_hil_mission_succeeds(hil_run):

@@ -17,17 +17,11 @@ import re
 
 import pytest
 
-from e2e_support import (failures, remove_unless_failed, run_mission, uncovered_segments,
-                         wrap)
+from e2e_support import mission_fixture, uncovered_segments, wrap
 from scvt_core import interfaces
 
 
-@pytest.fixture(scope='module')
-def sim_run(request):
-    failed = failures()
-    run = run_mission('sim', use_sim_time=True)
-    yield run
-    remove_unless_failed(run.folder, request, failed)
+sim_run = mission_fixture('sim', use_sim_time=True, name='sim_run')
 
 
 def _mission(run):

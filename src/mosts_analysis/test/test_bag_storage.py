@@ -54,6 +54,19 @@ def store():
     return make_typestore()
 
 
+def _motor_states(store, run, speed=None):
+    """(stamps [ns], CDR messages) of the run's motor/state, the speed ``speed`` or 0."""
+    t = run.t
+    ns = STAMP0_NS + np.round(t * 1e9).astype(np.int64)
+    fields = {'header.stamp.sec': ns // 10**9, 'header.stamp.nanosec': ns % 10**9,
+              'armature_voltage': run.voltage(t), 'armature_current': run.current(t)}
+    if speed is not None:
+        fields['speed'] = np.full(t.size, speed)
+    M = store.types['scvt_msgs/msg/MotorState']
+    return ns, bulk_serialize(store, 'scvt_msgs/msg/MotorState',
+                              M(_stamp(store, 0), 0., 0., 0.), t.size, fields)
+
+
 def write_ros2_record_layout(bagdir, store, run):
     """
     Write a bag in the layout of a Jazzy `ros2 bag record -a`.
@@ -66,14 +79,7 @@ def write_ros2_record_layout(bagdir, store, run):
     os.makedirs(bagdir)
     fname = 'rosbag2_2026_12_13-08_00_00_0.mcap'
     t = run.t
-    ns = STAMP0_NS + np.round(t * 1e9).astype(np.int64)
-    M = store.types['scvt_msgs/msg/MotorState']
-    motor = bulk_serialize(store, 'scvt_msgs/msg/MotorState', M(_stamp(store, 0), 0., 0., 0.),
-                           t.size, {'header.stamp.sec': ns // 10**9,
-                                    'header.stamp.nanosec': ns % 10**9,
-                                    'armature_voltage': run.voltage(t),
-                                    'armature_current': run.current(t),
-                                    'speed': np.full(t.size, 690.0)})
+    ns, motor = _motor_states(store, run, speed=690.0)
     topics = [('/motor/state', 'scvt_msgs/msg/MotorState', motor, ns)]
     ev = [bytes(range(40)) for _ in range(3)]
     topics.append(('/talker/get_parameters/_service_event',
@@ -257,14 +263,7 @@ def test_old_sqlite3_layout_without_definitions(tmp_path, store):
     """
     import sqlite3
     run = SyntheticRun(duration=2.0)
-    t = run.t
-    ns = STAMP0_NS + np.round(t * 1e9).astype(np.int64)
-    M = store.types['scvt_msgs/msg/MotorState']
-    msgs = bulk_serialize(store, 'scvt_msgs/msg/MotorState', M(_stamp(store, 0), 0., 0., 0.),
-                          t.size, {'header.stamp.sec': ns // 10**9,
-                                   'header.stamp.nanosec': ns % 10**9,
-                                   'armature_voltage': run.voltage(t),
-                                   'armature_current': run.current(t)})
+    ns, msgs = _motor_states(store, run)
     (tmp_path / 'old').mkdir()
     con = sqlite3.connect(tmp_path / 'old' / 'old_0.db3')
     con.executescript("""

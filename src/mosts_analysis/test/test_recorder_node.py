@@ -24,6 +24,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 rclpy = pytest.importorskip('rclpy')
 
+from mosts_testing.ros_helpers import node_fixture  # noqa: E402, I100
 from scvt_core import interfaces  # noqa: E402
 from scvt_msgs.msg import MissionState, MotorState  # noqa: E402
 from scvt_ros import qos  # noqa: E402
@@ -33,13 +34,7 @@ RATE = 250.0                        # motor/state in the contract
 assert interfaces.MOTOR_STATE.rate == f'{RATE:g} Hz'
 
 
-@pytest.fixture(scope='module')
-def node():
-    rclpy.init()
-    n = rclpy.create_node('recorder_test_publisher')
-    yield n
-    n.destroy_node()
-    rclpy.try_shutdown()
+node = node_fixture('recorder_test_publisher')
 
 
 def _start(tmp_path, name, *params, node_name='recorder'):

@@ -22,6 +22,7 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from mosts_driver.nodes.driver import MostsDriver
 from mosts_sim.mcu import control_request
 from mosts_testing import call_service, free_domain_id, NodeProcess
+from mosts_testing.ros_helpers import node_fixture
 from nav_msgs.msg import Odometry
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
@@ -40,13 +41,14 @@ DOMAIN = free_domain_id()
 os.environ['ROS_DOMAIN_ID'] = str(DOMAIN)
 
 
-@pytest.fixture(scope='module')
-def ros():
-    rclpy.init()
-    node = rclpy.create_node('driver_test_probe')
-    yield node
-    node.destroy_node()
-    rclpy.shutdown()
+ros = node_fixture('driver_test_probe', name='ros')
+
+
+def _sigterm_exits_cleanly(drv):
+    drv.signal(signal.SIGTERM)
+    drv.proc.wait(10)
+    assert drv.proc.returncode == 0, drv.output()
+    assert 'Traceback' not in drv.output()
 
 
 class Probe:
@@ -276,10 +278,7 @@ def test_lifecycle_telemetry_faults_and_clean_shutdown(ros, tmp):
         assert probe.state() == State.PRIMARY_STATE_UNCONFIGURED
 
         # SIGTERM: clean exit, no traceback
-        drv.signal(signal.SIGTERM)
-        drv.proc.wait(10)
-        assert drv.proc.returncode == 0, drv.output()
-        assert 'Traceback' not in drv.output()
+        _sigterm_exits_cleanly(drv)
     finally:
         probe.destroy()
         drv.stop()
@@ -376,10 +375,7 @@ def test_a_silent_mcu_is_waited_for_and_sigterm_still_ends_the_driver(ros, tmp):
                           and text.startswith(f'waiting for the MCU hello on {port}')
                           and v.get('link_state') == 'waiting_hello', 15.0)
         assert probe.state() == State.PRIMARY_STATE_ACTIVE and probe.msgs['scvt'] == []
-        drv.signal(signal.SIGTERM)
-        drv.proc.wait(10)
-        assert drv.proc.returncode == 0, drv.output()
-        assert 'Traceback' not in drv.output()
+        _sigterm_exits_cleanly(drv)
     finally:
         probe.destroy()
         drv.stop()

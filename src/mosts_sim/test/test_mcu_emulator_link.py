@@ -82,6 +82,13 @@ class Rig:
                   timeout)
         return None if self.engine.state == LinkState.OK else self.engine.monitor.reason
 
+    def force(self, force=0.5):
+        """Connect, activate and command FORCE ``force``; return once the MCU applies it."""
+        assert self.connect() is None
+        self.link.activate(time.monotonic())
+        self.link.shift_command(time.monotonic(), P.ShiftMode.FORCE, force)
+        assert self.wait(lambda: self.emu.shift_mode == P.ShiftMode.FORCE)
+
     @property
     def state(self):
         return self.engine.state
@@ -191,10 +198,7 @@ def test_no_hello_is_an_error_after_the_timeout_and_the_link_keeps_asking(rig_fa
 
 def test_deactivate_sends_the_safe_command_and_reports_a_missing_ack(rig_factory):
     rig = rig_factory()
-    assert rig.connect() is None
-    rig.link.activate(time.monotonic())
-    rig.link.shift_command(time.monotonic(), P.ShiftMode.FORCE, 0.5)
-    assert rig.wait(lambda: rig.emu.shift_mode == P.ShiftMode.FORCE)
+    rig.force()
     rig.link.deactivate(time.monotonic())
     assert rig.engine.safe_pending
     assert rig.wait(lambda: not rig.engine.safe_pending, 2.0)
@@ -229,10 +233,7 @@ def test_unsafe_commands_are_hold_on_the_wire(rig_factory):
 
 def test_stall_goes_stale_safe_then_recovers(rig_factory):
     rig = rig_factory()
-    assert rig.connect() is None
-    rig.link.activate(time.monotonic())
-    rig.link.shift_command(time.monotonic(), P.ShiftMode.FORCE, 0.5)
-    assert rig.wait(lambda: rig.emu.shift_mode == P.ShiftMode.FORCE)
+    rig.force()
     rig.emu.stall(0.5)
     t0 = time.monotonic()
     assert rig.wait(lambda: rig.state == LinkState.STALE, 2.0)

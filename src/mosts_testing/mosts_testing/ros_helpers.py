@@ -30,8 +30,9 @@ from rclpy.executors import SingleThreadedExecutor
 
 from . import call_service
 
-__all__ = ['Probe', 'probe_fixture', 'ModuleProcess', 'log_of', 'stamp_of', 'current',
-           'parameter_value', 'stop_cleanly', 'fatal_lines', 'PROCESS_STARTUP', 'SIM_TIME_LIMIT']
+__all__ = ['Probe', 'probe_fixture', 'node_fixture', 'ModuleProcess', 'log_of', 'stamp_of',
+           'current', 'parameter_value', 'stop_cleanly', 'fatal_lines', 'PROCESS_STARTUP',
+           'SIM_TIME_LIMIT']
 
 # how long a node process may take to start on a loaded machine (imports, discovery) [s]
 PROCESS_STARTUP = 40.0
@@ -238,6 +239,20 @@ def probe_fixture(cls, *args):
         with cls.running(*args) as probe:
             yield probe
     return _probe
+
+
+def node_fixture(node_name: str, name: str = 'node'):
+    """Return a module-scoped fixture ``name``: rclpy initialised and one bare node."""
+    @pytest.fixture(scope='module', name=name)
+    def _node():
+        rclpy.init()
+        node = rclpy.create_node(node_name)
+        try:
+            yield node
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown()
+    return _node
 
 
 def _uuid():

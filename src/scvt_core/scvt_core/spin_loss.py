@@ -26,6 +26,7 @@ Pure Python (numpy/scipy), no rclpy.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -40,7 +41,8 @@ from .params import load_parameters, ScvtParams
 __all__ = ['HERTZ_COEFFICIENT', 'hertz_radius', 'hertz_approach', 'friction_coefficient',
            'contact_pressure', 'spin_moment', 'spin_moment_numeric', 'spin_moment_constant_mu',
            'contact_spin_rates', 'spin_moments', 'total_spin_moment', 'input_loss_torque',
-           'spin_power', 'sweep', 'FORMS', 'main', 'SpinConstants', 'spin_constants',
+           'spin_power', 'sweep', 'FORMS', 'main', 'add_sweep_arguments', 'sweep_parameters',
+           'summary_line', 'SpinConstants', 'spin_constants',
            'spin_moment_c', 'contact_spin_rates_c', 'spin_power_c', 'input_loss_torque_c']
 
 HERTZ_COEFFICIENT = 1.109
@@ -255,30 +257,47 @@ def sweep(p: ScvtParams, input_speed: float, thetas, form: str = 'polar') -> dic
             'mean_over_static_percent': 100.0 * float(tot.mean()) / t_max}
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(
-        prog='spin_loss',
-        description='Spin loss of the S-CVT (Fig. 8 analogue; its figure: mosts_analysis '
-                    'plot_spin_loss).')
+def add_sweep_arguments(ap: argparse.ArgumentParser) -> None:
+    """Add the options of a Fig. 8 sweep (parameters, speed, form, angles, mu_kinetic)."""
     ap.add_argument('--params', default=None, help='parameter file (default config/mosts.yaml)')
     ap.add_argument('--input-speed-rpm', type=float, default=3000.0)
     ap.add_argument('--form', choices=FORMS, default='polar')
     ap.add_argument('--theta-max-deg', type=float, default=60.0)
     ap.add_argument('--points', type=int, default=61)
     ap.add_argument('--mu-kinetic', type=float, default=None, help='override scvt.mu_kinetic')
+
+
+def sweep_parameters(a) -> ScvtParams:
+    """Return the S-CVT parameters of parsed sweep options; ValueError names a bad one."""
+    if a.points < 2 or not (math.isfinite(a.input_speed_rpm) and a.input_speed_rpm > 0) \
+            or not (math.isfinite(a.theta_max_deg) and 0 < a.theta_max_deg < 90):
+        raise ValueError('--points >= 2, --input-speed-rpm > 0 and 0 < --theta-max-deg < 90 '
+                         'required')
+    p = load_parameters(a.params).scvt
+    if a.mu_kinetic is not None:
+        p = dataclasses.replace(p, mu_kinetic=a.mu_kinetic)
+    return p
+
+
+def summary_line(res: dict) -> str:
+    """Return the sweep's total spin moment beside the paper's Fig. 8 figures."""
+    return (f'total max {res["total_max"]:.4f} Nm, mean {res["total_mean"]:.4f} Nm '
+            f'({res["mean_over_static_percent"]:.2f} % of {res["static_friction_torque"]:.3f} '
+            'Nm)   paper: ~0.076 max, 0.072 mean, 3.67 %')
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(
+        prog='spin_loss',
+        description='Spin loss of the S-CVT (Fig. 8 analogue; its figure: mosts_analysis '
+                    'plot_spin_loss).')
+    add_sweep_arguments(ap)
     ap.add_argument('--json', action='store_true')
     a = ap.parse_args(argv)
     try:
-        params = load_parameters(a.params)
-        p = params.scvt
-        if a.mu_kinetic is not None:
-            import dataclasses
-            p = dataclasses.replace(p, mu_kinetic=a.mu_kinetic)
+        p = sweep_parameters(a)
     except ValueError as exc:
         print(f'spin_loss: {exc}', file=sys.stderr)
-        return 2
-    if a.points < 2 or not math.isfinite(a.input_speed_rpm) or a.input_speed_rpm <= 0:
-        print('spin_loss: --points >= 2 and --input-speed-rpm > 0 required', file=sys.stderr)
         return 2
     w = a.input_speed_rpm * 2 * math.pi / 60
     thetas = np.radians(np.linspace(0.0, a.theta_max_deg, a.points))
@@ -294,10 +313,7 @@ def main(argv=None) -> int:
             print(f'{math.degrees(r["theta"]):10.1f} {r["input_disc"]:9.5f} '
                   f'{r["output_disc"]:9.5f} '
                   f'{r["variator"]:9.5f} {r["total"]:9.5f} {r["input_loss_torque"]:9.5f}')
-        print(f'total max {res["total_max"]:.4f} Nm, mean {res["total_mean"]:.4f} Nm '
-              f'({res["mean_over_static_percent"]:.2f} % of '
-              f'{res["static_friction_torque"]:.3f} Nm)'
-              '   paper: ~0.076 max, 0.072 mean, 3.67 %')
+        print(summary_line(res))
     return 0
 
 

@@ -212,24 +212,17 @@ def test_end_stop_but_wrong_mode_faults():
     assert r.seq.state == SeqState.FAULT and r.seq.direction == DIRECTION_OFF
 
 
-def test_stale_switch_feedback_during_swing_faults():
+@pytest.mark.parametrize('feed, says', [
+    ('feed_switch', 'pivot_switch/state'), ('feed_wheels', 'stale')])
+def test_a_stale_feed_during_swing_faults(feed, says):
     r = Rig()
     assert r.seq.request('pivot', r.now).accepted
     r.tick(30)
     assert r.seq.state == SeqState.SWITCHING_TO_PIVOT
-    r.feed_switch = False
+    setattr(r, feed, False)
     ev = r.run_until_event()
-    assert not ev.success and 'pivot_switch/state' in ev.message
+    assert not ev.success and says in ev.message
     assert r.seq.state == SeqState.FAULT and r.seq.direction == DIRECTION_OFF
-
-
-def test_stale_wheels_during_swing_faults():
-    r = Rig()
-    assert r.seq.request('pivot', r.now).accepted
-    r.tick(30)
-    r.feed_wheels = False
-    ev = r.run_until_event()
-    assert not ev.success and 'stale' in ev.message and r.seq.state == SeqState.FAULT
 
 
 def test_wheels_turn_during_swing_faults():

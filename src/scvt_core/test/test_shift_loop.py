@@ -49,10 +49,11 @@ def test_bad_state_holds_and_says_why(bad):
     assert any('rejected' in w for w in out.warnings)
 
 
-def test_late_states_are_stale_even_while_they_keep_arriving():
+@pytest.mark.parametrize('start', ['track', 'regulate at neutral'])
+def test_late_states_are_stale_even_while_they_keep_arriving(start):
     loop = _loop(state_timeout=0.05)
-    _run(loop, 2)
-    # the sample is 200 ms old when it arrives: stale by its stamp
+    (_run if start == 'track' else _regulate)(loop, 2)
+    # the sample is 200 ms old when it arrives: stale by its stamp, at neutral as well
     out = loop.on_state(1.0, 0.2, 100.8, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
     assert out.hold and out.state == SupervisorState.STALE
 
@@ -137,13 +138,6 @@ def test_the_lock_holds_within_twice_its_tolerance_and_ends_with_the_reference()
     assert _regulate(loop, 1, t0=5 * T, theta=0.0004)[0].reason == NEUTRAL_LOCKED
     out = _run(loop, 1, t0=6 * T, theta=0.0004, ref=(0.0, 0.5, 0.0))[0]
     assert not out.hold and out.shifting_force > 0.0                  # TRACK: the law again
-
-
-def test_a_stale_state_holds_as_stale_even_at_neutral():
-    loop = _loop(state_timeout=0.05)
-    _regulate(loop, 2)
-    out = loop.on_state(1.0, 0.2, 100.8, 0.0, 0.0, 0.0, 0.0, 1.0, 1.0)
-    assert out.hold and out.state == SupervisorState.STALE
 
 
 def test_neutral_lock_zero_never_locks_and_bad_values_are_refused():

@@ -50,44 +50,33 @@ def plan_figures(plan, out_dir: str) -> list:
     ax.plot(xs[0], ys[0], 's', color='tab:green', label='start')
     ax.plot(xs[-1], ys[-1], '^', color='tab:blue', label='end')
     ax.set_aspect('equal', 'datalim')
-    ax.set_xlabel('x [m]')
-    ax.set_ylabel('y [m]')
-    ax.set_title(f'{name}: planned path ({plan.total_distance:.2f} m, {plan.duration:.2f} s)')
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    files.append(_save(fig, out_dir, f'{name}_path.png'))
+    title = f'{name}: planned path ({plan.total_distance:.2f} m, {plan.duration:.2f} s)'
+    files.append(_finish(fig, ax, out_dir, f'{name}_path.png', 'x [m]', 'y [m]', title,
+                         legend=True))
 
     # Fig. 13(b): wheel speeds
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, rad_s_to_rpm(left), label='left wheel')
     ax.plot(t, rad_s_to_rpm(right), '--', label='right wheel')
     _shade(ax, plan)
-    ax.set_xlabel('time [s]')
-    ax.set_ylabel('wheel speed [rpm]')
-    ax.set_title(f'{name}: wheel speed profile (sine ramps)')
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    files.append(_save(fig, out_dir, f'{name}_wheel_speed.png'))
+    files.append(_finish(fig, ax, out_dir, f'{name}_wheel_speed.png', 'time [s]',
+                         'wheel speed [rpm]', f'{name}: wheel speed profile (sine ramps)',
+                         legend=True))
 
     # Fig. 14: variator angle
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, np.degrees(plan.theta_d), 'k-')
     _shade(ax, plan)
-    ax.set_xlabel('time [s]')
-    ax.set_ylabel('variator angle θ_d [deg]')
-    ax.set_title(f'{name}: variator angle trajectory (computed torque, 12 V)')
-    ax.grid(True, alpha=0.3)
-    files.append(_save(fig, out_dir, f'{name}_variator_angle.png'))
+    files.append(_finish(fig, ax, out_dir, f'{name}_variator_angle.png', 'time [s]',
+                         'variator angle θ_d [deg]',
+                         f'{name}: variator angle trajectory (computed torque, 12 V)'))
 
     # Fig. 15(a): motor speed
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, rad_s_to_rpm(plan.motor_speed), 'k-')
     _shade(ax, plan)
-    ax.set_xlabel('time [s]')
-    ax.set_ylabel('motor speed [rpm]')
-    ax.set_title(f'{name}: predicted motor speed')
-    ax.grid(True, alpha=0.3)
-    files.append(_save(fig, out_dir, f'{name}_motor_speed.png'))
+    files.append(_finish(fig, ax, out_dir, f'{name}_motor_speed.png', 'time [s]',
+                         'motor speed [rpm]', f'{name}: predicted motor speed'))
     return files
 
 
@@ -95,6 +84,17 @@ def _shade(ax, plan):
     for seg in plan.segments:
         if seg.type.startswith('switch'):
             ax.axvspan(seg.t_start, seg.t_end, color='0.9', lw=0)
+
+
+def _finish(fig, ax, out_dir, name, xlabel, ylabel, title, legend=False):
+    """Label and grid ``ax``, then save ``fig`` as ``name`` in ``out_dir``; the path."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    if legend:
+        ax.legend()
+    return _save(fig, out_dir, name)
 
 
 def _save(fig, out_dir, name):

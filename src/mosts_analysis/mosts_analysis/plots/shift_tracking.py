@@ -55,6 +55,14 @@ def run(t_end: float = 10.0, control_period: float = 0.0, dt: float = 1e-3,
     return {'runs': out, 'figures': figures}
 
 
+def _save(fig, path: str) -> str:
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def plot(res: dict, out_dir: str) -> list[str]:
     import matplotlib
     matplotlib.use('Agg')
@@ -79,11 +87,7 @@ def plot(res: dict, out_dir: str) -> list[str]:
     ax[1].set_xlabel('t [s]')
     ax[1].set_ylabel('variator angle [deg]')
     ax[1].legend(loc='lower right')
-    fig.tight_layout()
-    p9 = os.path.join(out_dir, 'fig9_shift_tracking.png')
-    fig.savefig(p9, dpi=110)
-    plt.close(fig)
-    paths.append(p9)
+    paths.append(_save(fig, os.path.join(out_dir, 'fig9_shift_tracking.png')))
 
     fig, ax = plt.subplots(2, 1, figsize=(7, 6))
     m = a.t <= 1.2
@@ -98,11 +102,7 @@ def plot(res: dict, out_dir: str) -> list[str]:
     ax[1].set_xlabel('t [s]')
     ax[1].set_ylabel(r'$F_s$ [N]')
     ax[1].legend(loc='upper right')
-    fig.tight_layout()
-    p10 = os.path.join(out_dir, 'fig10_error_control.png')
-    fig.savefig(p10, dpi=110)
-    plt.close(fig)
-    paths.append(p10)
+    paths.append(_save(fig, os.path.join(out_dir, 'fig10_error_control.png')))
     return paths
 
 

@@ -12,7 +12,6 @@ band (total "almost 0.076 Nm", average 0.072 Nm)::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import math
 import os
 import sys
@@ -61,34 +60,19 @@ def spin_loss_figure(scvt_params, path: str, input_speed_rpm: float = 3000.0,
 
 
 def main(argv=None) -> int:
-    from scvt_core.params import load_parameters  # noqa: PLC0415
-    from scvt_core.spin_loss import FORMS  # noqa: PLC0415
+    from scvt_core.spin_loss import (add_sweep_arguments, summary_line,  # noqa: PLC0415
+                                     sweep_parameters)
     ap = argparse.ArgumentParser(prog='plot_spin_loss', description=__doc__.strip().split('\n')[0])
     ap.add_argument('out', nargs='?', default='fig8_spin_loss.png', help='PNG file to write')
-    ap.add_argument('--params', default=None, help='parameter file (default config/mosts.yaml)')
-    ap.add_argument('--input-speed-rpm', type=float, default=3000.0)
-    ap.add_argument('--form', choices=FORMS, default='polar')
-    ap.add_argument('--theta-max-deg', type=float, default=60.0)
-    ap.add_argument('--points', type=int, default=61)
-    ap.add_argument('--mu-kinetic', type=float, default=None, help='override scvt.mu_kinetic')
+    add_sweep_arguments(ap)
     a = ap.parse_args(argv)
-    if a.points < 2 or not (math.isfinite(a.input_speed_rpm) and a.input_speed_rpm > 0) \
-            or not (math.isfinite(a.theta_max_deg) and 0 < a.theta_max_deg < 90):
-        print('plot_spin_loss: --points >= 2, --input-speed-rpm > 0 and 0 < --theta-max-deg '
-              '< 90 required', file=sys.stderr)
-        return 2
     try:
-        p = load_parameters(a.params).scvt
-        if a.mu_kinetic is not None:
-            p = dataclasses.replace(p, mu_kinetic=a.mu_kinetic)
-        path, res = spin_loss_figure(p, a.out, a.input_speed_rpm, a.form, a.theta_max_deg,
-                                     a.points)
+        path, res = spin_loss_figure(sweep_parameters(a), a.out, a.input_speed_rpm, a.form,
+                                     a.theta_max_deg, a.points)
     except (ValueError, OSError) as exc:
         print(f'plot_spin_loss: {exc}', file=sys.stderr)
         return 2
-    print(f'total max {res["total_max"]:.4f} Nm, mean {res["total_mean"]:.4f} Nm '
-          f'({res["mean_over_static_percent"]:.2f} % of {res["static_friction_torque"]:.3f} Nm)'
-          '   paper: ~0.076 max, 0.072 mean, 3.67 %')
+    print(summary_line(res))
     print(f'wrote {path}')
     return 0
 

@@ -36,7 +36,7 @@ from ..motor import MotorModel
 from ..params import MostsParams
 
 __all__ = ['Mode', 'mode_wheel_inertia', 'wheel_power', 'traction_acceleration_limit',
-           'MotorSpeedPredictor', 'variator_reference', 'MIN_MOTOR_SPEED', 'smooth_motor_speed']
+           'MotorSpeedPredictor', 'variator_reference', 'MIN_MOTOR_SPEED', 'MotorSpeedInput']
 
 MIN_MOTOR_SPEED = 1.0        # [rad/s] guard of the power-balance division
 _FLOAT_TYPE = {float}
@@ -101,24 +101,36 @@ def traction_acceleration_limit(params: MostsParams, traction_fraction: float = 
     return alpha * vp.wheel_radius
 
 
-def smooth_motor_speed(omega, stamp, now, speed, filter_time: float):
+class MotorSpeedInput:
     """
-    Take a measured motor speed into a first-order filter (time constant ``filter_time``).
+    The measured motor speed of a mission runner or velocity follower.
 
-    ``omega``, ``stamp``: the filter's speed [rad/s] and the time [s] of its last sample
-    (None before the first). Return the new (omega, stamp), or the reason a sample that
-    is not finite and > 0, or has no finite time, is rejected.
+    A first-order filter (``config.motor_speed_filter_time``) over the samples, with the
+    time of the last one; ``config.motor_timeout`` bounds how old it may be.
     """
-    if isinstance(speed, bool) or not isinstance(speed, (int, float)) \
-            or not math.isfinite(speed) or speed <= 0:
-        return f'motor speed {speed!r} rejected (must be finite and > 0)'
-    if not (isinstance(now, (int, float)) and math.isfinite(now)):
-        return f'motor speed at time {now!r} rejected (must be finite)'
-    if omega is None or stamp is None:
-        return float(speed), float(now)
-    dt = max(0.0, now - stamp)
-    k = dt / (filter_time + dt) if filter_time > 0 else 1.0
-    return omega + k * (float(speed) - omega), float(now)
+
+    _omega = None                # filtered measured (or predicted) speed [rad/s]
+    _omega_stamp = None          # time of the last measured sample [s]
+
+    def observe_motor_speed(self, now: float, speed: float):
+        """Take a sample; return None, or the reason a bad one is rejected."""
+        if isinstance(speed, bool) or not isinstance(speed, (int, float)) \
+                or not math.isfinite(speed) or speed <= 0:
+            return f'motor speed {speed!r} rejected (must be finite and > 0)'
+        if not (isinstance(now, (int, float)) and math.isfinite(now)):
+            return f'motor speed at time {now!r} rejected (must be finite)'
+        if self._omega is None or self._omega_stamp is None:
+            self._omega = float(speed)
+        else:
+            dt = max(0.0, now - self._omega_stamp)
+            tf = self.config.motor_speed_filter_time
+            self._omega += (dt / (tf + dt) if tf > 0 else 1.0) * (float(speed) - self._omega)
+        self._omega_stamp = float(now)
+        return None
+
+    def motor_fresh(self, now: float) -> bool:
+        return (self._omega_stamp is not None
+                and now - self._omega_stamp <= self.config.motor_timeout)
 
 
 class MotorSpeedPredictor:

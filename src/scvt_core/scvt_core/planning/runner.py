@@ -72,7 +72,7 @@ import math
 from typing import Optional
 
 from .plan import Plan, SegmentType
-from .predictor import (MIN_MOTOR_SPEED, Mode, MotorSpeedPredictor, smooth_motor_speed,
+from .predictor import (MIN_MOTOR_SPEED, Mode, MotorSpeedInput, MotorSpeedPredictor,
                         variator_reference)
 from .profile import StopRamp
 from .rotation import WheelRotation
@@ -120,7 +120,7 @@ class _Feedback:
     error: float = 0.0          # phi_plan - phi_meas [rad]
 
 
-class MissionRunner:
+class MissionRunner(MotorSpeedInput):
     def __init__(self, plan: Plan, config: RunnerConfig | None = None,
                  predictor: MotorSpeedPredictor | None = None):
         if not isinstance(plan, Plan) or not plan.segments:
@@ -185,19 +185,7 @@ class MissionRunner:
         """Return the drive or pivot coordinate made since :meth:`start` [rad]."""
         return self._rot.measured(mode)
 
-    def motor_fresh(self, now: float) -> bool:
-        return (self._omega_stamp is not None
-                and now - self._omega_stamp <= self.config.motor_timeout)
-
     # inputs --------------------------------------------------------------------------
-    def observe_motor_speed(self, now: float, speed: float) -> Optional[str]:
-        got = smooth_motor_speed(self._omega, self._omega_stamp, now, speed,
-                                 self.config.motor_speed_filter_time)
-        if isinstance(got, str):
-            return got
-        self._omega, self._omega_stamp = got
-        return None
-
     def observe_wheels(self, stamp: float, left_output_speed: float,
                        right_output_speed: float) -> Optional[str]:
         """Measured output-shaft speeds [rad/s] at their own stamp [s]."""

@@ -83,7 +83,7 @@ from enum import StrEnum
 import math
 from typing import Mapping, Optional
 
-from .predictor import (MIN_MOTOR_SPEED, Mode, MotorSpeedPredictor, smooth_motor_speed,
+from .predictor import (MIN_MOTOR_SPEED, Mode, MotorSpeedInput, MotorSpeedPredictor,
                         traction_acceleration_limit, variator_reference)
 from .rotation import WheelRotation
 from .runner_types import SwitchRequest
@@ -249,7 +249,7 @@ class _Motion:
     residual: float = 0.0
 
 
-class VelocityFollower:
+class VelocityFollower(MotorSpeedInput):
     def __init__(self, params, config: FollowerConfig | None = None,
                  predictor: MotorSpeedPredictor | None = None):
         self._omega: Optional[float] = None
@@ -303,10 +303,6 @@ class VelocityFollower:
     def command_fresh(self, now: float) -> bool:
         return self._cmd_time is not None and now - self._cmd_time <= self.config.command_timeout
 
-    def motor_fresh(self, now: float) -> bool:
-        return (self._omega_stamp is not None
-                and now - self._omega_stamp <= self.config.motor_timeout)
-
     @property
     def stopped(self) -> bool:
         """At rest at neutral, no switch pending and no motion asked (at the last step)."""
@@ -347,14 +343,6 @@ class VelocityFollower:
         self._cmd = (max(-c.max_speed, min(c.max_speed, float(linear_x))),
                      max(-c.max_yaw_rate, min(c.max_yaw_rate, float(angular_z))))
         self._cmd_time = float(now)
-        return None
-
-    def observe_motor_speed(self, now: float, speed: float) -> Optional[str]:
-        got = smooth_motor_speed(self._omega, self._omega_stamp, now, speed,
-                                 self.config.motor_speed_filter_time)
-        if isinstance(got, str):
-            return got
-        self._omega, self._omega_stamp = got
         return None
 
     def observe_wheels(self, stamp: float, left_output_speed: float,
