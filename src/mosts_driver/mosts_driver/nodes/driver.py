@@ -22,12 +22,13 @@ from __future__ import annotations
 
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from scvt_core import interfaces as graph
 from scvt_msgs.msg import PivotSwitchCommand, ShiftCommand
+from scvt_ros.diagnostics import publish_status
 from scvt_ros.hardware import HardwarePublisher
 from scvt_ros.parameters import declare, declare_physical, Param, watch
 from scvt_ros.qos import publisher, subscription
@@ -41,8 +42,6 @@ from ..pump import LinkPump
 from ..transport import SerialTransport
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
-LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN,
-          'error': DiagnosticStatus.ERROR}
 NODE_PARAMETERS = {k: Param(*spec) for k, spec in settings.NODE_PARAMETERS.items()}
 CALIBRATION_PARAMETERS = {k: Param(*v) for k, v in settings.CALIBRATION_PARAMETERS.items()}
 
@@ -276,25 +275,21 @@ class MostsDriver(LifecycleNode):
     def _publish_diagnostics(self) -> None:
         now = time.monotonic()
         snap = self.link_snapshot()
-        st = DiagnosticStatus(name='mosts_driver: link', hardware_id=str(self._v['port']))
         if snap is not None:
-            level, st.message = link_status(snap, self._active)
+            level, message = link_status(snap, self._active)
             kv = snap
         else:
             kv = {'link_state': LinkState.CLOSED.value, 'configure_attempts': self._attempts}
-            level, st.message = ('error', self._failure) if self._failure else \
+            level, message = ('error', self._failure) if self._failure else \
                 ('ok', 'unconfigured (port closed)')
             if self._retry_at is not None:
                 kv['retry_in'] = f'{max(0.0, self._retry_at - now):.1f}'
-                st.message += (f'; waiting for {self._v["port"]}: next configure attempt in '
-                               f'{kv["retry_in"]} s')
+                message += (f'; waiting for {self._v["port"]}: next configure attempt in '
+                            f'{kv["retry_in"]} s')
             elif self._failure:
-                st.message += '; waiting for a configure transition'
-        st.level = LEVELS[level]
-        st.values = [KeyValue(key=str(k), value=str(x)) for k, x in kv.items()]
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(arr)
+                message += '; waiting for a configure transition'
+        publish_status(self, self._diag_pub, 'mosts_driver: link', str(self._v['port']), level,
+                       message, kv)
 
 
 def main(args=None):

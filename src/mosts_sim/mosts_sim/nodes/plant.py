@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -31,6 +31,7 @@ from scvt_core.latency import LatencyHistogram
 from scvt_core.plant import FORCE_MODELS, Plant, PlantOptions
 from scvt_msgs.msg import PivotSwitchCommand, ShiftCommand
 from scvt_msgs.srv import SetPlantState
+from scvt_ros.diagnostics import publish_status
 from scvt_ros.hardware import HardwarePublisher, stamp_msg
 from scvt_ros.parameters import declare_and_watch, Param
 from scvt_ros.qos import publisher, subscription
@@ -189,16 +190,12 @@ class PlantNode(Node):
         self._stepper.command(time.monotonic(), apply)
 
     def _note_answered(self, stamp: float) -> None:
-        """
-        Note the state a shift command answers (its stamp), for the wait on a late controller.
-
-        Stamps on another clock (or none) are not counted.
-        """
-        if stamp <= 0.0:
+        """Note the state a shift command answers, for the wait on a late controller."""
+        if stamp <= 0.0:                # no stamp
             return
         t_sim = stamp if self._clock_pub is not None else \
             self._stepper.sim_time_at(stamp - self._wall_epoch)
-        if 0.0 <= self.plant.state.t - t_sim <= 1.0:
+        if 0.0 <= self.plant.state.t - t_sim <= 1.0:   # else a stamp of another clock
             self._answered = (t_sim, time.monotonic())
 
     def _step_limit(self, wall_now: float) -> float | None:
@@ -270,16 +267,15 @@ class PlantNode(Node):
         achieved = (s.t - t0) / (now - w0) if now > w0 else math.nan
         self._rtf_window = (now, s.t)
         target = self._v['real_time_factor']
-        st = DiagnosticStatus(name='plant: simulation', hardware_id='mosts_sim')
         if self._paused:
-            st.level, st.message = DiagnosticStatus.OK, 'paused'
+            level, message = 'ok', 'paused'
         elif math.isfinite(achieved) and achieved < 0.9 * target:
-            st.level = DiagnosticStatus.WARN
-            st.message = f'behind real time: achieved factor {achieved:.2f} < target {target:g}'
+            level = 'warn'
+            message = f'behind real time: achieved factor {achieved:.2f} < target {target:g}'
         elif s.watchdog:
-            st.level, st.message = DiagnosticStatus.WARN, 'shift command watchdog: HOLD'
+            level, message = 'warn', 'shift command watchdog: HOLD'
         else:
-            st.level, st.message = DiagnosticStatus.OK, 'running'
+            level, message = 'ok', 'running'
         kv = [('sim_time', f'{s.t:.3f}'), ('real_time_factor_target', f'{target:g}'),
               ('real_time_factor_achieved', f'{achieved:.3f}'),
               ('lagged_steps', str(self._stepper.lagged_steps)),
@@ -289,10 +285,8 @@ class PlantNode(Node):
               ('pivot_mode', str(s.pivot_mode)), ('energy_abs_J', f'{s.absolute_energy:.2f}'),
               ('rejected_commands', str(self._rejected)), ('last_rejection', self._last_reject),
               ('tf', str(self._hw.tf_enabled)), *self._command_age.summary_ms('command_age')]
-        st.values = [KeyValue(key=k, value=val) for k, val in kv]
-        arr = DiagnosticArray(status=[st])
-        arr.header.stamp = stamp_msg(self._clock_of(s.t))
-        self._diag_pub.publish(arr)
+        publish_status(self, self._diag_pub, 'plant: simulation', 'mosts_sim', level, message,
+                       kv, stamp_msg(self._clock_of(s.t)))
         self._command_age.reset()
 
 

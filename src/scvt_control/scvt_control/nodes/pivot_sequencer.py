@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
@@ -31,6 +31,7 @@ from scvt_core.vehicle import wrap_angle, yaw_of_quaternion
 from scvt_msgs.action import FollowMission, Pivot, SwitchMode
 from scvt_msgs.msg import PivotState, PivotSwitchCommand, PivotSwitchState
 from scvt_ros.aio import wait_until
+from scvt_ros.diagnostics import publish_status
 from scvt_ros.parameters import declare_and_watch, Param
 from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
@@ -195,23 +196,17 @@ class PivotSequencerNode(Node):
         now = self._now()
         seq = self.seq
         wheel = seq.wheel_speed(now)
-        ds = DiagnosticStatus(name='pivot_sequencer', hardware_id='mosts')
         if seq.state == SeqState.FAULT:
-            ds.level, ds.message = DiagnosticStatus.ERROR, f'FAULT: {seq.detail}'
+            level, message = 'error', f'FAULT: {seq.detail}'
         elif wheel is None or not seq.switch_fresh(now):
-            ds.level = DiagnosticStatus.WARN
-            ds.message = 'stale input: ' + ', '.join(
+            level, message = 'warn', 'stale input: ' + ', '.join(
                 n for n, ok in ((graph.JOINT_STATES.name, wheel is not None),
                                 (graph.PIVOT_SWITCH_STATE.name, seq.switch_fresh(now))) if not ok)
         else:
-            ds.level, ds.message = DiagnosticStatus.OK, seq.state.name
-        ds.values = [KeyValue(key='state', value=seq.state.name),
-                     KeyValue(key='detail', value=seq.detail),
-                     KeyValue(key='max_output_speed',
-                              value='nan' if wheel is None else f'{wheel:.3f}')]
-        arr = DiagnosticArray(status=[ds])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(arr)
+            level, message = 'ok', seq.state.name
+        publish_status(self, self._diag_pub, 'pivot_sequencer', 'mosts', level, message, [
+            ('state', seq.state.name), ('detail', seq.detail),
+            ('max_output_speed', 'nan' if wheel is None else f'{wheel:.3f}')])
 
     # -- switch_mode -------------------------------------------------------------------
     @staticmethod

@@ -13,7 +13,7 @@ Service     ~/hold (std_srvs/SetBool): force HOLD / release
 """
 from __future__ import annotations
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from scvt_core import interfaces as graph
@@ -22,6 +22,7 @@ from scvt_core.control import (ESTIMATOR_METHODS, FORCE_SOURCES, Gains, LoopConf
                                NEUTRAL_LOCKED, ShiftLoop, SupervisorState)
 from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand,
                            ShiftControllerStatus, ShiftReference)
+from scvt_ros.diagnostics import publish_status
 from scvt_ros.parameters import declare, declare_physical, Param, watch
 from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
@@ -242,12 +243,8 @@ class ShiftController(Node):
               ('force_source', f'{loop.config.force_source} (using {loop.force_source_used})'),
               ('k1', f'{loop.config.gains.k1:g}'), ('k2', f'{loop.config.gains.k2:g}'),
               *st.state_age.summary_ms('state_age')]
-        ds = DiagnosticStatus(level=level, name='shift_controller: control loop', message=msg,
-                              hardware_id='scvt',
-                              values=[KeyValue(key=k, value=val) for k, val in kv])
-        arr = DiagnosticArray(status=[ds])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(arr)
+        publish_status(self, self._diag_pub, 'shift_controller: control loop', 'scvt', level,
+                       msg, kv)
 
     # -- safe stop (scvt_ros.spin) ---------------------------------------------------------
     def safe_stop(self) -> None:

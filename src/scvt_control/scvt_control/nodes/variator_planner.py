@@ -23,7 +23,7 @@ import dataclasses
 import math
 import os
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse
 from rclpy.node import Node
@@ -33,18 +33,21 @@ from scvt_core import params as mosts_params
 from scvt_core.energy import EnergyMeter
 from scvt_core.planning import (default_missions_dir, Fault, follower_config,
                                 FOLLOWER_PARAMETERS, FollowerConfig, FollowerState,
-                                load_mission, MissionError, MissionResult, MissionRunner, Mode,
-                                MotorSpeedPredictor, Phase, plan_mission, RunnerConfig,
-                                SegmentType, VelocityFollower)
+                                load_mission, MissionError, MissionResult, MissionRunner,
+                                MotorSpeedPredictor, plan_mission, RunnerConfig,
+                                VelocityFollower)
 from scvt_core.sequencer import SeqState
 from scvt_msgs.action import FollowMission, SwitchMode
 from scvt_msgs.msg import (MissionState, MotorState, PivotState, ShiftControllerStatus,
                            ShiftReference)
 from scvt_ros.aio import wait_until
+from scvt_ros.diagnostics import publish_status
 from scvt_ros.parameters import declare_and_watch, Param
 from scvt_ros.qos import of, publisher, subscription
 from scvt_ros.spin import run_node
 from sensor_msgs.msg import JointState
+
+from .. import planner_messages as messages
 
 _RUNNER = {f.name: f.default for f in dataclasses.fields(RunnerConfig)}
 NODE_PARAMETERS = {
@@ -68,11 +71,6 @@ NODE_PARAMETERS = {
                                 '(scvt_core.planning.velocity)', rng)
        for name, (text, rng) in FOLLOWER_PARAMETERS.items()},
 }
-_SEGMENT = {SegmentType.STRAIGHT: MissionState.SEGMENT_STRAIGHT,
-            SegmentType.WAIT: MissionState.SEGMENT_STRAIGHT,
-            SegmentType.SWITCH_TO_PIVOT: MissionState.SEGMENT_SWITCH_TO_PIVOT,
-            SegmentType.PIVOT: MissionState.SEGMENT_PIVOT,
-            SegmentType.SWITCH_TO_DRIVE: MissionState.SEGMENT_SWITCH_TO_DRIVE}
 _LEFT, _RIGHT = graph.JOINT_NAMES[1], graph.JOINT_NAMES[2]
 
 
@@ -223,16 +221,12 @@ class VariatorPlanner(Node):
         self._fout = out
 
     def _reference(self, track: bool, theta: float, theta_dot: float, theta_ddot: float):
-        msg = ShiftReference(variator_angle=float(theta), variator_velocity=float(theta_dot),
-                             variator_acceleration=float(theta_ddot))
-        msg.mode = ShiftReference.MODE_TRACK if track else ShiftReference.MODE_REGULATE
+        msg = messages.shift_reference(track, theta, theta_dot, theta_ddot)
         msg.header.stamp = self.get_clock().now().to_msg()
         self._ref_pub.publish(msg)
 
     def _request_switch(self, runner, req) -> None:
         """Send a switch_mode goal for the runner's (or the velocity follower's) request."""
-        target = (SwitchMode.Goal.MODE_PIVOT if req.target == Mode.PIVOT
-                  else SwitchMode.Goal.MODE_DRIVE)
         mission = runner is self._runner
         closed = runner.closed_run if mission else None
         self.get_logger().info(
@@ -250,8 +244,7 @@ class VariatorPlanner(Node):
             gh.get_result_async().add_done_callback(
                 lambda rf: runner.switch_result(req.segment_index, rf.result().result.success,
                                                 rf.result().result.message))
-        self._switch.send_goal_async(SwitchMode.Goal(target_mode=target)) \
-            .add_done_callback(on_goal)
+        self._switch.send_goal_async(messages.switch_goal(req.target)).add_done_callback(on_goal)
 
     # -- follow_mission --------------------------------------------------------------------
     def _accept(self, goal) -> GoalResponse:
@@ -353,32 +346,15 @@ class VariatorPlanner(Node):
     def _feedback(self, out) -> None:
         if self._goal is None or self._runner is None:
             return
-        fb = FollowMission.Feedback(
-            segment_index=out.segment_index, segment_count=len(self._runner.plan.segments),
-            segment_label=out.label, segment_progress=float(out.progress),
-            elapsed=float(out.elapsed), distance=float(out.distance),
-            energy=float(self._energy.energy))
-        self._goal.publish_feedback(fb)
+        self._goal.publish_feedback(messages.mission_feedback(
+            out, len(self._runner.plan.segments), self._energy.energy))
 
     # -- mission/state, diagnostics ----------------------------------------------------------
     def _publish_state(self) -> None:
-        msg = MissionState(segment_type=MissionState.SEGMENT_IDLE, segment_label='idle')
-        msg.header.stamp = self.get_clock().now().to_msg()
         runner, out = self._runner, self._out if self._runner is not None else self._final
-        if out is not None:
-            msg.mission_name = self._mission_name
-            msg.segment_index, msg.segment_label = out.segment_index, out.label
-            msg.segment_progress, msg.elapsed = float(out.progress), float(out.elapsed)
-            msg.distance = float(out.distance)
-            if out.finished:
-                msg.segment_type = (MissionState.SEGMENT_DONE if out.result
-                                    == MissionResult.SUCCEEDED else MissionState.SEGMENT_ABORTED)
-            elif out.phase == Phase.STOPPING:
-                msg.segment_type = MissionState.SEGMENT_STOPPING
-            else:
-                msg.segment_type = _SEGMENT[out.segment_type]
-        if runner is not None:
-            msg.segment_count = len(runner.plan.segments)
+        msg = messages.mission_state(out, self._mission_name,
+                                     len(runner.plan.segments) if runner is not None else 0)
+        msg.header.stamp = self.get_clock().now().to_msg()
         self._state_pub.publish(msg)
 
     def _publish_diagnostics(self) -> None:
@@ -386,20 +362,14 @@ class VariatorPlanner(Node):
         fresh = omega is not None and self._now() - omega[0] <= self._config.motor_timeout
         fout = self._fout
         phase = runner.phase.value if runner is not None else 'idle'
-        ds = DiagnosticStatus(name='variator_planner', hardware_id='mosts', message=(
-            phase if runner is not None or fout.state == FollowerState.IDLE
-            else f'cmd_vel {fout.state.value}: {fout.reason}'))
+        level, message = 'ok', (phase if runner is not None or fout.state == FollowerState.IDLE
+                                else f'cmd_vel {fout.state.value}: {fout.reason}')
         if not fresh:
-            moving = runner is not None or not self._follower.stopped
-            ds.level = DiagnosticStatus.ERROR if moving else DiagnosticStatus.WARN
-            ds.message = 'motor speed stale' + (' during a mission' if runner else '')
-        ds.values = [KeyValue(key='phase', value=phase),
-                     KeyValue(key='motor_speed', value='nan' if omega is None
-                              else f'{omega[1]:.2f}'),
-                     KeyValue(key='cmd_vel', value=f'{fout.state.value}: {fout.reason}')]
-        arr = DiagnosticArray(status=[ds])
-        arr.header.stamp = self.get_clock().now().to_msg()
-        self._diag_pub.publish(arr)
+            level = 'error' if runner is not None or not self._follower.stopped else 'warn'
+            message = 'motor speed stale' + (' during a mission' if runner else '')
+        publish_status(self, self._diag_pub, 'variator_planner', 'mosts', level, message, [
+            ('phase', phase), ('motor_speed', 'nan' if omega is None else f'{omega[1]:.2f}'),
+            ('cmd_vel', f'{fout.state.value}: {fout.reason}')])
 
     # -- safe stop (scvt_ros.spin) -----------------------------------------------------------
     def safe_stop(self) -> None:
