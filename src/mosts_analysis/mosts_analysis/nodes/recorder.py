@@ -29,13 +29,14 @@ import importlib
 import os
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray
 from mosts_analysis.bag.writer import BagRecorder, make_qos, RecorderError, select_topics
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 from scvt_core import interfaces
 from scvt_ros import qos
+from scvt_ros.diagnostics import publish_status
 from scvt_ros.spin import run_node, STARTUP_ERRORS
 
 FLUSH_RANGE = (0.05, 60.0)
@@ -190,13 +191,8 @@ class Recorder(Node):
 
     def _diagnostics(self):
         st = self.recorder.status()
-        arr = DiagnosticArray()
-        arr.header.stamp = self.get_clock().now().to_msg()
-        arr.status = [DiagnosticStatus(
-            level=DiagnosticStatus.OK if st['ok'] else DiagnosticStatus.ERROR,
-            name='recorder: bag', message=st['message'], hardware_id=st['path'],
-            values=[KeyValue(key=k, value=v) for k, v in st['values']])]
-        self._diag_pub.publish(arr)
+        publish_status(self, self._diag_pub, 'recorder: bag', st['path'],
+                       'ok' if st['ok'] else 'error', st['message'], st['values'])
 
     def _on_parameters_set(self, params):
         for p in params:
