@@ -7,7 +7,8 @@
 - rclpy is imported by node modules only: a package's ``nodes/`` modules, and the node
   layer scvt_ros (and the test-only mosts_testing).
 - No package imports another package's node modules (``<pkg>.nodes``): what two
-  packages share lives in the core or the node layer.
+  packages share lives in the core or the node layer. The one exception is a
+  composition, a process that hosts other packages' nodes (``COMPOSITIONS``).
 - Every ``exec_depend`` of a package.xml matches an import of the package, and every
   import outside the standard library is declared: what rosdep installs is what runs.
 - The licence is Apache-2.0: the LICENSE file and every package.xml.
@@ -38,6 +39,8 @@ ALLOWED = {
                       'mosts_sim', 'mosts_analysis'},
     'mosts_testing': WORKSPACE - {'mosts_testing'},
 }
+# the modules of mosts_bringup that host the nodes of other packages in one process
+COMPOSITIONS = {os.path.join('nodes', 'control_host.py')}
 # the node-layer packages (rclpy anywhere in them)
 NODE_LAYER = {'scvt_ros', 'mosts_testing'}
 
@@ -104,7 +107,8 @@ def test_rclpy_only_in_node_modules(pkg):
 def test_no_package_imports_another_packages_nodes(pkg):
     bad = [(rel, m) for rel, path in _sources(pkg) for m in _imports(path)
            if _top(m) in WORKSPACE and _top(m) != pkg and '.nodes' in m
-           and pkg != 'mosts_testing']
+           and pkg != 'mosts_testing'
+           and not (pkg == 'mosts_bringup' and rel in COMPOSITIONS)]
     assert not bad, f'{pkg} imports node modules of another package: {bad}'
 
 

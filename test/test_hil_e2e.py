@@ -46,6 +46,7 @@ def test_hil_energy_counted_back_matches_the_batch(hil_run, batch_reference):
 
 def test_hil_every_process_exits_cleanly_on_sigint(hil_run):
     print('exit codes', hil_run.codes)
-    assert set(hil_run.codes) >= {'driver', 'mcu_emulator'}, hil_run.codes
+    # the driver and the shift controller share the control_host process (compose:=true)
+    assert set(hil_run.codes) >= {'control_host', 'mcu_emulator'}, hil_run.codes
     assert all(c == 0 for c in hil_run.codes.values()), (hil_run.codes, hil_run.logs)
     assert not hil_run.tracebacks, (hil_run.tracebacks, hil_run.logs)

@@ -3,9 +3,10 @@
 ``launch`` and ``launch_ros`` are not installable here, so the launch file runs against
 stand-ins of the classes it uses that record their arguments: the declared arguments
 are graph.ARGUMENTS with their defaults and choices, and the OpaqueFunction, given the
-launch configurations, returns one Node (LifecycleNode for the driver) per graph node
-with the name, the namespace and the parameter list [physical file, node file,
-overrides] that mosts_bringup.launcher gives the same node. What the nodes then do with
+launch configurations, returns one Node (LifecycleNode for the driver) per graph
+process with the name, the namespace and the parameter list [physical file, node file,
+overrides] that mosts_bringup.launcher gives the same process; the control_host process
+(driver and shift controller) unnamed, its overrides in a file under each node's name. What the nodes then do with
 that argv is test_launch_semantics.py.
 """
 from __future__ import annotations
@@ -16,6 +17,7 @@ import sys
 import types
 
 import pytest
+import yaml
 
 from mosts_bringup import graph
 from mosts_bringup.launcher import share
@@ -83,28 +85,40 @@ def test_every_graph_argument_is_declared_with_its_default_and_choices(launch_fi
 @pytest.mark.parametrize('given', [
     {},
     {'hardware': 'true', 'port': '/dev/ttyUSB3', 'namespace': 'robot1', 'rate': '500'},
+    {'hardware': 'true', 'compose': 'false'},
     {'record': 'true', 'bag': '/tmp/b', 'use_sim_time': 'true'},
-], ids=['sim', 'hardware-namespace', 'record-sim-time'])
+], ids=['sim', 'hardware-namespace', 'hardware-apart', 'record-sim-time'])
 def test_the_nodes_are_the_graphs_with_their_parameter_files(launch_file, given):
     actions = _setup(launch_file, given)
-    nodes = {a.kwargs['name']: a for a in actions if type(a).__name__ in ('Node', 'LifecycleNode')}
+    nodes = {a.kwargs.get('name', a.kwargs['executable']): a for a in actions
+             if type(a).__name__ in ('Node', 'LifecycleNode')}
     args = graph.resolve(given)
     files = graph.Files.for_args(share, args)
-    want = graph.nodes_for(args)
-    assert set(nodes) - {'robot_state_publisher'} == {s.name for s, _ in want}
-    for spec, overrides in want:
-        n = nodes[spec.name]
-        assert type(n).__name__ == ('LifecycleNode' if spec.lifecycle else 'Node')
-        assert (n.kwargs['package'], n.kwargs['executable']) == (spec.package, spec.executable)
+    want = graph.processes_for(args)
+    assert set(nodes) - {'robot_state_publisher'} == {p.name for p in want}
+    for proc in want:
+        n = nodes[proc.name]
+        assert (n.kwargs['package'], n.kwargs['executable']) == (proc.package, proc.executable)
         assert n.kwargs['namespace'] == args['namespace']
-        # the files in the order launcher gives them, the overrides (a dict) last
-        assert n.kwargs['parameters'] == [*files.of(spec), overrides], spec.name
-        hardware_file = [f for f in files.of(spec) if f.endswith('.hardware.yaml')]
+        if proc.host:
+            # unnamed, a plain Node; the overrides in a file, each node's section by name
+            assert type(n).__name__ == 'Node' and 'name' not in n.kwargs
+            *given_files, overrides_file = n.kwargs['parameters']
+            assert given_files == proc.params_files(files)
+            with open(overrides_file, encoding='utf-8') as fh:
+                assert yaml.safe_load(fh) == proc.override_document(args['namespace'])
+            os.unlink(overrides_file)
+        else:
+            spec, overrides = proc.nodes[0]
+            assert type(n).__name__ == ('LifecycleNode' if spec.lifecycle else 'Node')
+            # the files in the order launcher gives them, the overrides (a dict) last
+            assert n.kwargs['parameters'] == [*files.of(spec), overrides], spec.name
+        hardware_file = [f for f in proc.params_files(files) if f.endswith('.hardware.yaml')]
         assert hardware_file == ([os.path.join(share('mosts_bringup'), 'config',
                                                'shift_controller.hardware.yaml')]
-                                 if spec.name == 'shift_controller' and
-                                 given.get('hardware') == 'true' else []), spec.name
-        assert all(os.path.isfile(f) for f in files.of(spec)), files.of(spec)
+                                 if 'shift_controller' in [s.name for s, _ in proc.nodes]
+                                 and given.get('hardware') == 'true' else []), proc.name
+        assert all(os.path.isfile(f) for f in proc.params_files(files)), proc.name
     if 'robot_state_publisher' in nodes:
         desc = nodes['robot_state_publisher'].kwargs['parameters'][0]['robot_description']
         assert '<robot' in desc and 'left_wheel_joint' in desc

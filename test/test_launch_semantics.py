@@ -13,7 +13,9 @@ test then asks the nodes over rcl_interfaces what they got:
 - the node's file wins over the physical parameters' defaults, and the physical
   parameters reach every node that takes them;
 - ``namespace:=robot1`` moves every node, topic and service under /robot1, and each
-  role is exactly one node in the graph (no helper nodes, no duplicate names).
+  role is exactly one node in the graph (no helper nodes, no duplicate names);
+- on hardware the driver and the shift controller share the control_host process, and
+  each keeps its name and gets its own sections (the controller its hardware file).
 """
 from __future__ import annotations
 
@@ -30,10 +32,7 @@ NAMESPACE = '/robot1'
 ROLES = ('plant', 'shift_controller', 'pivot_sequencer', 'variator_planner')
 
 
-@pytest.fixture(scope='module')
-def launched(tmp_path_factory):
-    opts = GraphOptions(hardware='sim', namespace=NAMESPACE, use_sim_time=True, rate=500.0,
-                        record=False, log_dir=str(tmp_path_factory.mktemp('launch')))
+def _launch(opts: GraphOptions):
     graph = Graph(opts)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=graph.domain_id)
@@ -49,6 +48,21 @@ def launched(tmp_path_factory):
         node.destroy_node()
         rclpy.shutdown(context=context)
         assert all(c in (0, None) for c in codes.values()), (codes, graph.logs())
+
+
+@pytest.fixture(scope='module')
+def launched(tmp_path_factory):
+    yield from _launch(GraphOptions(hardware='sim', namespace=NAMESPACE, use_sim_time=True,
+                                    rate=500.0, record=False,
+                                    log_dir=str(tmp_path_factory.mktemp('launch'))))
+
+
+@pytest.fixture(scope='module')
+def launched_hardware(tmp_path_factory):
+    """The hardware graph (driver on the MCU emulator): driver and controller in one process."""
+    yield from _launch(GraphOptions(hardware='hil', namespace=NAMESPACE, rate=500.0,
+                                    record=False,
+                                    log_dir=str(tmp_path_factory.mktemp('launch_hw'))))
 
 
 def _wait(executor, condition, timeout: float):
@@ -128,3 +142,25 @@ def test_topics_and_services_follow_the_namespace(launched):
     services = {n for n, _ in node.get_service_names_and_types()}
     assert f'{NAMESPACE}/plant/set_state' in services
     assert f'{NAMESPACE}/shift_controller/hold' in services
+
+
+def test_the_hosted_nodes_keep_their_names_and_their_own_parameters(launched_hardware):
+    graph, node, executor = launched_hardware
+    assert 'control_host' in graph.procs and 'driver' not in graph.procs
+    roles = ('driver', 'shift_controller', 'pivot_sequencer', 'variator_planner')
+
+    def found():
+        names = [(n, ns) for n, ns in node.get_node_names_and_namespaces()
+                 if ns == NAMESPACE]
+        return names if all((r, NAMESPACE) in names for r in roles) else None
+    names = _wait(executor, found, 60.0)
+    assert names and sorted(names) == sorted((r, NAMESPACE) for r in roles), \
+        node.get_node_names_and_namespaces()
+    # the launch argument over both files, the hardware file over the node's own file
+    ctl = _parameters(launched_hardware, 'shift_controller',
+                      ['rate', 'k1', 'state_timeout', 'scvt.normal_force', 'use_sim_time'])
+    assert ctl == {'rate': 500.0, 'k1': 400.0, 'state_timeout': 0.015,
+                   'scvt.normal_force': 981.0, 'use_sim_time': False}
+    drv = _parameters(launched_hardware, 'driver', ['port', 'autostart', 'scvt.normal_force'])
+    assert drv == {'port': graph.arguments()['port'], 'autostart': True,
+                   'scvt.normal_force': 981.0}

@@ -8,11 +8,14 @@ The MOSTS node graph: simulated plant (default) or the hardware driver, one swit
 The arguments, the nodes and their parameters come from mosts_bringup.graph, which the
 launcher of `make demo` builds the same graph from. Every node gets its name and the
 namespace, the physical parameters, its own file, then the launch arguments' overrides
-(filed by launch_ros under the node's full name: they win over the files). An unknown
+(filed by launch_ros under the node's full name: they win over the files). With
+hardware:=true the driver and the shift controller share one process (compose:=true,
+the default), started without a name. An unknown
 argument or an invalid namespace stops the launch with the reason. robot_state_publisher
 starts with the robot description when that package is installed.
 """
 import os
+import tempfile
 
 from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
 from launch import LaunchDescription
@@ -24,6 +27,7 @@ from launch_ros.actions import LifecycleNode, Node
 from mosts_bringup import graph
 from mosts_bringup.description import urdf
 from scvt_core.params import load_parameters
+import yaml
 
 
 def _share(package):
@@ -35,7 +39,18 @@ def _setup(context):
                           if not k.startswith('_')})
     files = graph.Files.for_args(_share, args)
     actions = []
-    for spec, overrides in graph.nodes_for(args):
+    for proc in graph.processes_for(args):
+        if proc.host:
+            # unnamed (a __node remap would rename every node in it); the overrides in a
+            # file, each node's under its full name (graph.Process.override_document)
+            with tempfile.NamedTemporaryFile('w', prefix=f'{proc.name}_', suffix='.yaml',
+                                             delete=False) as fh:
+                yaml.safe_dump(proc.override_document(args['namespace']), fh)
+            actions.append(Node(package=proc.package, executable=proc.executable,
+                                namespace=args['namespace'], output='screen',
+                                parameters=[*proc.params_files(files), fh.name]))
+            continue
+        spec, overrides = proc.nodes[0]
         kind = LifecycleNode if spec.lifecycle else Node
         actions.append(kind(package=spec.package, executable=spec.executable, name=spec.name,
                             namespace=args['namespace'], output='screen',

@@ -21,9 +21,9 @@ import os
 import re
 from typing import Callable, Mapping
 
-__all__ = ['Argument', 'ARGUMENTS', 'NodeSpec', 'NODES', 'GraphError', 'resolve',
-           'nodes_for', 'fully_qualified', 'launch_ros_argv', 'override_document',
-           'validate_namespace', 'PHYSICAL_FILE']
+__all__ = ['Argument', 'ARGUMENTS', 'NodeSpec', 'NODES', 'HostSpec', 'HOSTS', 'Process',
+           'GraphError', 'resolve', 'nodes_for', 'processes_for', 'fully_qualified',
+           'launch_ros_argv', 'override_document', 'validate_namespace', 'PHYSICAL_FILE']
 
 PHYSICAL_FILE = ('scvt_core', 'mosts.yaml')     # (package share, file under config/)
 TRUE = ('true', '1', 'yes', 'on')
@@ -58,6 +58,9 @@ ARGUMENTS: dict = {
     'record': Argument('false', 'record the run to a rosbag2 (MCAP) bag', ('true', 'false')),
     'bag': Argument('mosts_bag', 'output bag directory for record:=true'),
     'mission': Argument('', 'mission YAML to send to follow_mission once the graph is up'),
+    'compose': Argument('true', 'hardware:=true: the driver and the shift controller in one '
+                        "process (control_host), the shift step in the driver's I/O tick",
+                        ('true', 'false')),
     'loopback_udp': Argument('true', 'Fast DDS over UDP on 127.0.0.1, no shared memory '
                              '(config/fastdds_localhost_udp.xml)', ('true', 'false')),
 }
@@ -125,6 +128,104 @@ NODES: tuple = (
     NodeSpec('variator_planner', 'scvt_control', 'variator_planner', 'variator_planner.yaml',
              order=1, overrides=_sim_time),
 )
+
+
+@dataclass(frozen=True)
+class HostSpec:
+    """
+    Nodes of the graph in one process, created by the package's ``executable``.
+
+    It is started without a name: a ``__node`` remap applies to every node of a process
+    and would give them all one name.
+    """
+
+    name: str                            # of the process (logs, supervision)
+    package: str
+    executable: str
+    nodes: tuple                         # NodeSpec names, in the process's stop order
+    when: Callable[[Mapping[str, str]], bool] = lambda a: True
+
+
+HOSTS: tuple = (
+    HostSpec('control_host', 'mosts_bringup', 'control_host', ('shift_controller', 'driver'),
+             when=lambda a: _flag(a, 'hardware') and _flag(a, 'compose')),
+)
+
+
+@dataclass(frozen=True)
+class Process:
+    """
+    One process of the graph: one node, or the nodes of a host.
+
+    ``nodes`` is [(NodeSpec, overrides)].
+    """
+
+    name: str
+    package: str
+    executable: str
+    nodes: tuple
+    host: bool = False
+
+    @property
+    def order(self) -> int:
+        return min(spec.order for spec, _ in self.nodes)
+
+    def params_files(self, files: 'Files') -> list:
+        """Return the parameter files, in order: each node's, the first time each appears."""
+        out: list = []
+        for spec, _ in self.nodes:
+            out += [f for f in files.of(spec) if f not in out]
+        return out
+
+    def override_document(self, namespace: str, extra: Mapping | None = None) -> dict:
+        """
+        Return the launch arguments' overrides as a parameter file, each node's section.
+
+        Each node's overrides (and ``extra[node]``) go under its full name, the last
+        section to appear in its files, so they win. A one-node process gets them as
+        launch_ros files its ``parameters`` dict; a host gets them from a file, because
+        launch_ros files a dict of an unnamed process under ``/**``, a section that
+        first appears in config/mosts.yaml and so loses to the nodes' own sections.
+        """
+        extra = extra or {}
+        doc: dict = {}
+        for spec, ov in self.nodes:
+            doc.update(override_document(namespace, spec, {**ov, **extra.get(spec.name, {})}))
+        return doc
+
+    def argv(self, namespace: str, files: 'Files', overrides_file: str | None) -> list:
+        """Return the ``--ros-args`` launch_ros gives the process."""
+        if not self.host:
+            return launch_ros_argv(self.nodes[0][0], namespace, self.params_files(files),
+                                   overrides_file)
+        argv = ['--ros-args', '-r', f'__ns:={namespace}']
+        for f in self.params_files(files):
+            argv += ['--params-file', f]
+        if overrides_file:
+            argv += ['--params-file', overrides_file]
+        return argv
+
+
+def processes_for(args: Mapping[str, str]) -> list:
+    """
+    Return the processes of the graph for resolved arguments, in the order of NODES.
+
+    A host takes the place of its first node.
+    """
+    nodes = {spec.name: (spec, ov) for spec, ov in nodes_for(args)}
+    hosts = [h for h in HOSTS if h.when(args) and all(n in nodes for n in h.nodes)]
+    hosted = {n: h for h in hosts for n in h.nodes}
+    out, started = [], set()
+    for name, (spec, ov) in nodes.items():
+        h = hosted.get(name)
+        if h is None:
+            out.append(Process(spec.name, spec.package, spec.executable, ((spec, ov),)))
+        elif h.name not in started:
+            started.add(h.name)
+            out.append(Process(h.name, h.package, h.executable,
+                               tuple(nodes[n] for n in h.nodes), host=True))
+    return out
+
 
 _NS_TOKEN = re.compile(r'^[A-Za-z_][A-Za-z0-9_]*$')
 

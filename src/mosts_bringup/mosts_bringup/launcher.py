@@ -38,6 +38,7 @@ class GraphOptions:
     real_time_factor: float = 1.0
     use_sim_time: bool = False
     rate: float | None = None        # None: the launch argument's default
+    compose: bool = True             # hardware: driver and shift controller in one process
     record: bool = True
     bag: str = ''
     log_dir: str = ''
@@ -66,7 +67,7 @@ class Graph:
         given = {'hardware': 'false' if o.hardware == 'sim' else 'true',
                  'namespace': o.namespace, 'use_sim_time': str(o.use_sim_time).lower(),
                  'real_time_factor': f'{o.real_time_factor:g}',
-                 'record': str(o.record).lower(),
+                 'record': str(o.record).lower(), 'compose': str(o.compose).lower(),
                  'bag': o.bag or os.path.join(self.log_dir, 'bag')}
         if o.hardware != 'sim':
             given['port'] = o.port or os.path.join(self.log_dir, 'mosts-mcu')
@@ -79,16 +80,16 @@ class Graph:
         if self.opts.hardware == 'hil':
             self._start_emulator(args['port'])
         files = graph.Files.for_args(share, args)
-        for spec, overrides in graph.nodes_for(args):
-            overrides = {**overrides, **self.opts.extra_params.get(spec.name, {})}
-            path = os.path.join(self.log_dir, f'{spec.name}.overrides.yaml')
+        for proc in graph.processes_for(args):
+            path = os.path.join(self.log_dir, f'{proc.name}.overrides.yaml')
             with open(path, 'w', encoding='utf-8') as fh:
-                yaml.safe_dump(graph.override_document(args['namespace'], spec, overrides), fh)
-            argv = graph.launch_ros_argv(spec, args['namespace'], files.of(spec), path)
-            self.procs[spec.name] = NodeProcess(spec.package, spec.executable, argv,
+                yaml.safe_dump(proc.override_document(args['namespace'],
+                                                      self.opts.extra_params), fh)
+            argv = proc.argv(args['namespace'], files, path)
+            self.procs[proc.name] = NodeProcess(proc.package, proc.executable, argv,
                                                 domain_id=self.domain_id,
-                                                log_dir=self.log_dir, name=spec.name)
-            self._order[spec.name] = spec.order
+                                                log_dir=self.log_dir, name=proc.name)
+            self._order[proc.name] = proc.order
         return self
 
     def _start_emulator(self, port: str) -> None:

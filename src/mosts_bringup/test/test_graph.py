@@ -57,3 +57,42 @@ def test_namespace_is_absolute_and_the_overrides_go_under_the_full_name():
     assert argv[:5] == ['--ros-args', '-r', '__node:=plant', '-r', '__ns:=/robot1']
     assert argv[5:] == ['--params-file', 'm.yaml', '--params-file', 'p.yaml',
                         '--params-file', 'o.yaml']
+
+
+def _processes(args):
+    return {p.name: p for p in graph.processes_for(graph.resolve(args))}
+
+
+def test_on_hardware_the_driver_hosts_the_shift_controller_in_one_process():
+    hw = _processes({'hardware': 'true', 'namespace': 'robot1', 'rate': '500'})
+    host = hw['control_host']
+    assert [s.name for s, _ in host.nodes] == ['shift_controller', 'driver']
+    assert 'driver' not in hw and 'shift_controller' not in hw
+    assert host.host and (host.package, host.executable) == ('mosts_bringup', 'control_host')
+    assert host.order == 3                  # stops with the controller, before the driver's
+    # as any process: the namespace, but no __node remap (it would rename both nodes)
+    files = graph.Files(share=lambda p: f'/share/{p}', hardware=True)
+    argv = host.argv('/robot1', files, 'o.yaml')
+    assert argv[:3] == ['--ros-args', '-r', '__ns:=/robot1']
+    assert not any(a.startswith('__node') for a in argv)
+    # the files of both nodes, each once, the node's own after the physical parameters
+    assert host.params_files(files) == [
+        '/share/scvt_core/config/mosts.yaml',
+        '/share/mosts_bringup/config/shift_controller.yaml',
+        '/share/mosts_bringup/config/shift_controller.hardware.yaml',
+        '/share/mosts_bringup/config/driver.yaml']
+    assert argv[-2:] == ['--params-file', 'o.yaml']
+    # each node's overrides under its own full name, the last section of its files
+    doc = host.override_document('/robot1', {'driver': {'baudrate': 1}})
+    assert doc == {
+        '/robot1/shift_controller': {'ros__parameters': {'use_sim_time': False, 'rate': 500.0}},
+        '/robot1/driver': {'ros__parameters': {'port': '/dev/ttyACM0', 'autostart': True,
+                                               'publish_tf': True, 'baudrate': 1}}}
+
+
+def test_compose_false_and_the_simulation_run_one_node_per_process():
+    for given in ({'hardware': 'true', 'compose': 'false'}, {}, {'compose': 'true'}):
+        procs = _processes(given)
+        assert all(not p.host and [s.name for s, _ in p.nodes] == [p.name]
+                   for p in procs.values()), given
+        assert set(procs) == set(_names(given)), given

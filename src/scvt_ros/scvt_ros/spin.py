@@ -37,7 +37,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-__all__ = ['run_node', 'make_executor', 'STARTUP_ERRORS']
+__all__ = ['run_node', 'run_nodes', 'make_executor', 'STARTUP_ERRORS']
 
 # start-up errors that end a node with a one-line fatal log (no traceback), and the code
 STARTUP_ERRORS: Mapping[type, int] = {ValueError: 1, ParameterException: 1}
@@ -53,9 +53,7 @@ def make_executor(context=None):
 
 
 def run_node(node_factory: Callable[[], object], name: str, args=None, *,
-             fatal: Mapping[type, int] = STARTUP_ERRORS, poll: float = 0.1,
-             goal_timeout: float = 2.0, exit_timeout: float = 5.0,
-             before_spin: Callable[[object], None] | None = None) -> int:
+             before_spin: Callable[[object], None] | None = None, **kwargs) -> int:
     """
     Create the node, spin it until SIGINT/SIGTERM (or the context ends), stop it safely.
 
@@ -64,6 +62,21 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
     exception propagates (a traceback: a bug). ``before_spin(node)`` runs once the node
     is in the executor (a lifecycle node's autostart). Returns the exit code (0 after a
     signal).
+    """
+    return run_nodes(lambda: (node_factory(),), name, args,
+                     before_spin=(None if before_spin is None
+                                  else lambda nodes: before_spin(nodes[0])), **kwargs)
+
+
+def run_nodes(nodes_factory: Callable[[], tuple], name: str, args=None, *,
+              fatal: Mapping[type, int] = STARTUP_ERRORS, poll: float = 0.1,
+              goal_timeout: float = 2.0, exit_timeout: float = 5.0,
+              before_spin: Callable[[tuple], None] | None = None) -> int:
+    """
+    As :func:`run_node`, for several nodes of one process in one executor.
+
+    ``nodes_factory()`` returns the nodes; on a signal each node's ``safe_stop()`` runs
+    in that order, then the executor spins until every node is ``stopped()``.
     """
     faulthandler.register(signal.SIGUSR1, all_threads=True)
     stop = Future()
@@ -77,20 +90,21 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
+    nodes: tuple = ()
     rc = 0
     try:
-        node = node_factory()
+        nodes = tuple(nodes_factory())
         executor = make_executor()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         # the signal handler runs between two callbacks: a timer makes sure there is one
-        node.create_timer(poll, lambda: None)
+        nodes[0].create_timer(poll, lambda: None)
         if before_spin is not None:
-            before_spin(node)
+            before_spin(nodes)
         while not stop.done() and rclpy.ok():
             executor.spin_until_future_complete(stop, timeout_sec=1.0)
         if rclpy.ok():
-            _safe_stop(node, executor, goal_timeout)
+            _safe_stop(nodes, executor, goal_timeout)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except tuple(fatal) as exc:
@@ -102,7 +116,7 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
         try:
             if executor is not None:
                 executor.shutdown()
-            if node is not None:
+            for node in nodes:
                 node.destroy_node()
         finally:
             rclpy.try_shutdown()
@@ -111,27 +125,29 @@ def run_node(node_factory: Callable[[], object], name: str, args=None, *,
     return rc
 
 
-def _safe_stop(node, executor, timeout: float) -> None:
+def _safe_stop(nodes: tuple, executor, timeout: float) -> None:
     """
-    Call the node's safe_stop() (end the goals, command the safe state), then spin.
+    Call each node's safe_stop() (end the goals, command the safe state), then spin.
 
-    Spin until it says stopped() and the action results went out, at most ``timeout`` seconds.
+    Spin until each says stopped() and the action results went out, at most ``timeout``
+    seconds.
     """
-    safe_stop = getattr(node, 'safe_stop', None)
-    if safe_stop is None:
+    stoppable = [n for n in nodes if getattr(n, 'safe_stop', None) is not None]
+    if not stoppable:
         return
-    safe_stop()
-    stopped = getattr(node, 'stopped', lambda: True)
+    for node in stoppable:
+        node.safe_stop()
+    checks = [getattr(n, 'stopped', lambda: True) for n in stoppable]
     done, started, settled = Future(), time.monotonic(), []
 
     def check():
         now = time.monotonic()
-        if done.done() or not (stopped() or now - started >= timeout):
+        if done.done() or not (all(c() for c in checks) or now - started >= timeout):
             return
         # the action server sends a result after the goal's coroutine returned: 0.1 s more
         settled.append(now)
         if now - settled[0] >= 0.1:
             done.set_result(True)
-    timer = node.create_timer(0.02, check)
+    timer = nodes[0].create_timer(0.02, check)
     executor.spin_until_future_complete(done, timeout_sec=timeout + 0.5)
-    node.destroy_timer(timer)
+    nodes[0].destroy_timer(timer)

@@ -16,11 +16,13 @@ start and after every failure, from a timer with a backoff (0.5 s doubling to 5 
 without it a failed node waits in unconfigured. The process ends on a signal only.
 
 One timer at CONTROL_RATE does the port I/O (mosts_driver.pump): every byte there in,
-every sample to HardwarePublisher.observe, the tick's newest to publish. Nothing waits.
+every sample to HardwarePublisher.observe, the tick's newest to publish (and to a shift
+step hosted in this process, mosts_bringup's control_host). Nothing waits.
 """
 from __future__ import annotations
 
 import time
+from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
@@ -64,6 +66,7 @@ class MostsDriver(LifecycleNode):
         self._ros_clock = ClockMapper(drift=1e-3, max_step=0.1)
         self._hw: HardwarePublisher | None = None
         self._subs: list = []
+        self._hosted_step: Callable | None = None     # host(): the shift step in-process
         self._active = False
         self._failure = ''                 # why the node is not configured
         self._retry = Backoff(self._v['autostart_retry_min'], self._v['autostart_retry_max'])
@@ -125,8 +128,11 @@ class MostsDriver(LifecycleNode):
                                      v['publish_tf'], create=self.create_lifecycle_publisher,
                                      slow_period=1.0 / v['slow_rate'])
         self._subs = [
-            subscription(self, ShiftCommand, graph.SHIFT_COMMAND, self._on_shift),
             subscription(self, PivotSwitchCommand, graph.PIVOT_SWITCH_COMMAND, self._on_pivot)]
+        if self._hosted_step is None:
+            self._subs.append(subscription(self, ShiftCommand, graph.SHIFT_COMMAND,
+                                           lambda m: self.take_shift_command(m.mode,
+                                                                             m.shifting_force)))
         self._io_timer.reset()
         self.get_logger().info(f'configured: {v["port"]} open, waiting for the MCU hello')
         return SUCCESS
@@ -235,19 +241,24 @@ class MostsDriver(LifecycleNode):
             hw = self._hw
             for s in step.samples[:-1]:
                 hw.observe(s.to_hardware(s.stamp + offset))
-            s = step.samples[-1]
-            hw.publish(s.to_hardware(s.stamp + offset))
+            s = step.samples[-1].to_hardware(step.samples[-1].stamp + offset)
+            hw.publish(s)
+            if self._hosted_step is not None:
+                self._hosted_step(s)
         state = pump.engine.state
         if state == LinkState.OK:
             self._retry.reset()
         elif state == LinkState.VERSION_MISMATCH:
             self._give_up(pump.engine.monitor.reason)
 
-    def _on_shift(self, msg: ShiftCommand) -> None:
+    def host(self, step: Callable) -> None:
+        """Give each tick's newest sample to ``step``; it commands by take_shift_command."""
+        self._hosted_step = step
+
+    def take_shift_command(self, mode: int, force: float) -> None:
         if self._pump is None or not self._active:
             return
-        reason = self._pump.shift_command(time.monotonic(), int(msg.mode),
-                                          float(msg.shifting_force))
+        reason = self._pump.shift_command(time.monotonic(), int(mode), float(force))
         if reason:
             self.get_logger().warning(f'shift command refused, HOLD: {reason}',
                                       throttle_duration_sec=1.0)

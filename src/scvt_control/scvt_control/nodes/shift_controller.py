@@ -10,8 +10,14 @@ Subscribes  scvt/state, motor/state, pivot_switch/state (sensor data),
             scvt/shift_reference (reliable)
 Publishes   scvt/shift_command (reliable), ~/status (sensor data), /diagnostics (1 Hz)
 Service     ~/hold (std_srvs/SetBool): force HOLD / release
+
+Hosted (mosts_bringup's control_host): the hardware interface's process steps the loop on
+each of its samples (on_sample) and takes the command at once; the three input topics
+are then not subscribed, and the command and status still go out for the recorder.
 """
 from __future__ import annotations
+
+from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
@@ -20,9 +26,11 @@ from scvt_core import interfaces as graph
 from scvt_core import params as mosts_params
 from scvt_core.control import (ESTIMATOR_METHODS, FORCE_SOURCES, Gains, LoopConfig,
                                NEUTRAL_LOCKED, ShiftLoop, SupervisorState)
+from scvt_core.hardware import HardwareSample
 from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand,
                            ShiftControllerStatus, ShiftReference)
 from scvt_ros.diagnostics import publish_status
+from scvt_ros.hardware import stamp_msg
 from scvt_ros.parameters import declare, declare_physical, Param, watch
 from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
@@ -114,10 +122,12 @@ class ShiftController(Node):
         self._cmd_pub = publisher(self, ShiftCommand, graph.SHIFT_COMMAND)
         self._status_pub = publisher(self, ShiftControllerStatus, graph.CONTROLLER_STATUS)
         self._diag_pub = publisher(self, DiagnosticArray, graph.DIAGNOSTICS)
-        subscription(self, ScvtState, graph.SCVT_STATE, self._on_state)
-        subscription(self, MotorState, graph.MOTOR_STATE, self._on_motor)
+        self._take: Callable[[int, float], None] | None = None
+        self._feeds = [
+            subscription(self, ScvtState, graph.SCVT_STATE, self._on_state),
+            subscription(self, MotorState, graph.MOTOR_STATE, self._on_motor),
+            subscription(self, PivotSwitchState, graph.PIVOT_SWITCH_STATE, self._on_switch)]
         subscription(self, ShiftReference, graph.SHIFT_REFERENCE, self._on_reference)
-        subscription(self, PivotSwitchState, graph.PIVOT_SWITCH_STATE, self._on_switch)
         self.create_service(SetBool, '~/hold', self._on_hold)
         self._watchdog = self.create_timer(1.0 / graph.SLOW_RATE, self._on_watchdog,
                                            clock=self._loop_clock)
@@ -155,6 +165,25 @@ class ShiftController(Node):
                                   msg.right_output_speed, msg.input_force, msg.output_force)
         self._publish(out, msg.header.stamp)
 
+    def host(self, take_command: Callable[[int, float], None]) -> None:
+        """Step on on_sample() instead of the input topics; each command to take_command."""
+        for sub in self._feeds:
+            self.destroy_subscription(sub)
+        self._feeds, self._take = [], take_command
+
+    def on_sample(self, s: HardwareSample) -> None:
+        """One step on a sample of the hardware interface of this process."""
+        now = self._now()
+        reason = self._loop.on_motor(now, s.stamp, s.armature_current, s.input_speed)
+        if reason:
+            self._warn(reason)
+        self._loop.on_switch(s.pivot_mode)
+        age = self.get_clock().now().nanoseconds * 1e-9 - s.stamp
+        out = self._loop.on_state(now, age, s.stamp, s.variator_angle, s.variator_velocity,
+                                  s.left_output_speed, s.right_output_speed, s.input_force,
+                                  s.output_force)
+        self._publish(out, stamp_msg(s.stamp))
+
     def _on_watchdog(self) -> None:
         out = self._loop.watchdog(self._now())
         if out is not None:
@@ -191,7 +220,7 @@ class ShiftController(Node):
         cmd.header.stamp = stamp
         cmd.mode = ShiftCommand.MODE_HOLD if out.hold else ShiftCommand.MODE_FORCE
         cmd.shifting_force = out.shifting_force
-        self._cmd_pub.publish(cmd)
+        self._send(cmd)
         self._steps += 1
         if self._steps % self._status_every and out.state == self._last_status_state:
             return
@@ -212,6 +241,11 @@ class ShiftController(Node):
         s.output_force = out.output_force
         s.loop_period = out.loop_period
         self._status_pub.publish(s)
+
+    def _send(self, cmd: ShiftCommand) -> None:
+        if self._take is not None:
+            self._take(cmd.mode, cmd.shifting_force)
+        self._cmd_pub.publish(cmd)
 
     def _publish_diagnostics(self) -> None:
         loop = self._loop
@@ -257,7 +291,7 @@ class ShiftController(Node):
         cmd = ShiftCommand()
         cmd.header.stamp = self.get_clock().now().to_msg()
         cmd.mode = ShiftCommand.MODE_HOLD
-        self._cmd_pub.publish(cmd)
+        self._send(cmd)
         self.get_logger().info('shutting down: HOLD')
 
 
