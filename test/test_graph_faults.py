@@ -61,8 +61,9 @@ class Rig:
     def __init__(self, folder):
         self.folder = folder
         self.bag = os.path.join(folder, 'bag')
+        # compose=False: the faults kill the plant and the controller one at a time
         self.graph = Graph(GraphOptions(
-            hardware='sim', use_sim_time=False, record=True, bag=self.bag,
+            hardware='sim', use_sim_time=False, record=True, bag=self.bag, compose=False,
             log_dir=os.path.join(folder, 'logs'),
             extra_params={'plant': {'initial_variator_angle': 0.05, 'diagnostics_period': 0.2},
                           'shift_controller': {'diagnostics_period': 0.2,

@@ -5,8 +5,9 @@ stand-ins of the classes it uses that record their arguments: the declared argum
 are graph.ARGUMENTS with their defaults and choices, and the OpaqueFunction, given the
 launch configurations, returns one Node (LifecycleNode for the driver) per graph
 process with the name, the namespace and the parameter list [physical file, node file,
-overrides] that mosts_bringup.launcher gives the same process; the control_host process
-(driver and shift controller) unnamed, its overrides in a file under each node's name. What the nodes then do with
+overrides] that mosts_bringup.launcher gives the same process; a host process (the
+driver or the plant with the shift controller) unnamed, its overrides in a file under
+each node's name. What the nodes then do with
 that argv is test_launch_semantics.py.
 """
 from __future__ import annotations
@@ -86,8 +87,9 @@ def test_every_graph_argument_is_declared_with_its_default_and_choices(launch_fi
     {},
     {'hardware': 'true', 'port': '/dev/ttyUSB3', 'namespace': 'robot1', 'rate': '500'},
     {'hardware': 'true', 'compose': 'false'},
+    {'compose': 'false', 'namespace': 'robot1'},
     {'record': 'true', 'bag': '/tmp/b', 'use_sim_time': 'true'},
-], ids=['sim', 'hardware-namespace', 'hardware-apart', 'record-sim-time'])
+], ids=['sim', 'hardware-namespace', 'hardware-apart', 'sim-apart', 'record-sim-time'])
 def test_the_nodes_are_the_graphs_with_their_parameter_files(launch_file, given):
     actions = _setup(launch_file, given)
     nodes = {a.kwargs.get('name', a.kwargs['executable']): a for a in actions

@@ -58,8 +58,9 @@ ARGUMENTS: dict = {
     'record': Argument('false', 'record the run to a rosbag2 (MCAP) bag', ('true', 'false')),
     'bag': Argument('mosts_bag', 'output bag directory for record:=true'),
     'mission': Argument('', 'mission YAML to send to follow_mission once the graph is up'),
-    'compose': Argument('true', 'hardware:=true: the driver and the shift controller in one '
-                        "process (control_host), the shift step in the driver's I/O tick",
+    'compose': Argument('true', 'the hardware interface (driver or plant) and the shift '
+                        'controller in one process (control_host, sim_control_host), the '
+                        "shift step in the interface's tick",
                         ('true', 'false')),
     'loopback_udp': Argument('true', 'Fast DDS over UDP on 127.0.0.1, no shared memory '
                              '(config/fastdds_localhost_udp.xml)', ('true', 'false')),
@@ -149,6 +150,9 @@ class HostSpec:
 HOSTS: tuple = (
     HostSpec('control_host', 'mosts_bringup', 'control_host', ('shift_controller', 'driver'),
              when=lambda a: _flag(a, 'hardware') and _flag(a, 'compose')),
+    HostSpec('sim_control_host', 'mosts_bringup', 'sim_control_host',
+             ('shift_controller', 'plant'),
+             when=lambda a: not _flag(a, 'hardware') and _flag(a, 'compose')),
 )
 
 

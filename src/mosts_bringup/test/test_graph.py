@@ -90,8 +90,19 @@ def test_on_hardware_the_driver_hosts_the_shift_controller_in_one_process():
                                                'publish_tf': True, 'baudrate': 1}}}
 
 
-def test_compose_false_and_the_simulation_run_one_node_per_process():
-    for given in ({'hardware': 'true', 'compose': 'false'}, {}, {'compose': 'true'}):
+def test_the_plant_hosts_the_shift_controller_in_the_simulation():
+    sim = _processes({'use_sim_time': 'true'})
+    host = sim['sim_control_host']
+    assert [s.name for s, _ in host.nodes] == ['shift_controller', 'plant']
+    assert 'plant' not in sim and 'shift_controller' not in sim
+    doc = host.override_document('/')
+    assert doc['/plant']['ros__parameters']['use_sim_time'] is False
+    assert doc['/plant']['ros__parameters']['publish_clock'] is True
+    assert doc['/shift_controller']['ros__parameters']['use_sim_time'] is True
+
+
+def test_compose_false_runs_one_node_per_process():
+    for given in ({'hardware': 'true', 'compose': 'false'}, {'compose': 'false'}):
         procs = _processes(given)
         assert all(not p.host and [s.name for s, _ in p.nodes] == [p.name]
                    for p in procs.values()), given

@@ -14,11 +14,15 @@ most ``command_wait_limit`` of wall time per command.
 
 Services  ~/reset (std_srvs/Trigger), ~/pause (std_srvs/SetBool),
           ~/set_state (scvt_msgs/SetPlantState)
+
+Hosting a shift step (mosts_bringup's sim_control_host): each tick's published sample
+goes to it, and its commands come back by take_shift_command instead of the topic.
 """
 from __future__ import annotations
 
 import math
 import time
+from typing import Callable
 
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
@@ -123,7 +127,8 @@ class PlantNode(Node):
         self._clock_pub = (publisher(self, ClockMsg, graph.CLOCK)
                            if v['publish_clock'] else None)
         self._diag_pub = publisher(self, DiagnosticArray, graph.DIAGNOSTICS)
-        subscription(self, ShiftCommand, graph.SHIFT_COMMAND, self._on_shift)
+        self._hosted_step: Callable | None = None
+        self._shift_sub = subscription(self, ShiftCommand, graph.SHIFT_COMMAND, self._on_shift)
         subscription(self, PivotSwitchCommand, graph.PIVOT_SWITCH_COMMAND, self._on_pivot)
         self.create_service(Trigger, '~/reset', self._srv_reset)
         self.create_service(SetBool, '~/pause', self._srv_pause)
@@ -164,9 +169,18 @@ class PlantNode(Node):
         self._last_reject = text
         self.get_logger().warning(text, throttle_duration_sec=1.0)
 
+    def host(self, step: Callable) -> None:
+        """Give each tick's sample to ``step``; it commands by take_shift_command."""
+        self.destroy_subscription(self._shift_sub)
+        self._hosted_step = step
+
     def _on_shift(self, msg: ShiftCommand) -> None:
-        mode, force = int(msg.mode), float(msg.shifting_force)
-        sent = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.take_shift_command(int(msg.mode), float(msg.shifting_force),
+                                msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9)
+
+    def take_shift_command(self, mode: int, force: float, sent: float = 0.0) -> None:
+        """Apply a shift command from the next step; ``sent``: the stamp of its state."""
+        mode, force = int(mode), float(force)
         self._note_answered(sent)
 
         def apply():
@@ -256,7 +270,10 @@ class PlantNode(Node):
             n = self._stepper.advance(plant.state.t, plant.options.step, now, self._step,
                                       self._step_limit(now))
             if n:
-                self._hw.publish_fast(plant.hardware_sample(self._clock_of(plant.state.t)))
+                sample = plant.hardware_sample(self._clock_of(plant.state.t))
+                self._hw.publish_fast(sample)
+                if self._hosted_step is not None:
+                    self._hosted_step(sample)
         if self._clock_pub is not None:
             self._clock_pub.publish(ClockMsg(clock=stamp_msg(plant.state.t)))
 
