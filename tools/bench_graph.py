@@ -89,7 +89,9 @@ class CpuSampler(threading.Thread):
             for pid, exe in _descendants(self.root).items():
                 c = _cpu(pid)
                 if c is not None:
-                    self.names[pid] = exe
+                    # an ended process (a zombie) has no cmdline: keep the name it had
+                    if exe != '?' or pid not in self.names:
+                        self.names[pid] = exe
                     self.samples.setdefault(pid, []).append((now, c))
             self.stop.wait(1.0)
 

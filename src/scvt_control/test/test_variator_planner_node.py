@@ -493,6 +493,21 @@ def test_ctrl_c_mid_mission_aborts_the_goal_and_exits_0(ros):
     assert 'never retrieved' not in proc.output(), proc.output()
 
 
+def test_ctrl_c_while_a_least_energy_plan_is_computed_aborts_the_goal(ros):
+    # the paper's least-energy mission: seconds of optimisation, in a worker process
+    proc = planner(name='planner_ctrl_c_planning')
+    try:
+        ready(ros, proc)
+        gh = ros.mission(mission_file=os.path.join(CFG, 'missions', 'paper_least_energy.yaml'))
+        assert gh.accepted
+        assert ros.wait(lambda: 'optimising its least_energy moves' in proc.output(), 30.0), \
+            proc.output()
+        ros.interrupt_goal(proc, gh)
+        assert proc.proc.wait(30.0) == 0, proc.output()
+    finally:
+        stop_cleanly(proc)
+
+
 def test_one_node_in_the_graph(ros):
     # (a namespace of its own: an earlier test's planner may linger in the graph)
     proc = planner(name='planner_one_node', ros_args=('-r', '__ns:=/one_node',

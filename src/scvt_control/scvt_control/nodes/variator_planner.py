@@ -34,13 +34,13 @@ from scvt_core.energy import EnergyMeter
 from scvt_core.planning import (default_missions_dir, Fault, follower_config,
                                 FOLLOWER_PARAMETERS, FollowerConfig, FollowerState,
                                 load_mission, MissionError, MissionResult, MissionRunner,
-                                MotorSpeedPredictor, plan_mission, RunnerConfig,
-                                VelocityFollower)
+                                MotorSpeedPredictor, plan_mission, ProfileKind,
+                                RunnerConfig, VelocityFollower)
 from scvt_core.sequencer import SeqState
 from scvt_msgs.action import FollowMission, SwitchMode
 from scvt_msgs.msg import (MissionState, MotorState, PivotState, ShiftControllerStatus,
                            ShiftReference)
-from scvt_ros.aio import wait_until
+from scvt_ros.aio import in_process, wait_until
 from scvt_ros.diagnostics import publish_status
 from scvt_ros.parameters import declare_and_watch, Param
 from scvt_ros.qos import of, publisher, subscription
@@ -80,6 +80,7 @@ class VariatorPlanner(Node):
         super().__init__('variator_planner')
         declare_and_watch(self, NODE_PARAMETERS, self._configure)
         self._runner = self._goal = self._done = self._out = self._final = None
+        self._planning: Future | None = None       # a least_energy plan being computed
         self._omega = self._seq = None        # (time, speed); (SeqState, detail)
         self._mission_name = ''
         self._joints_seen = None              # node time of the last joint_states
@@ -275,10 +276,14 @@ class VariatorPlanner(Node):
         result = FollowMission.Result()
         try:
             try:
-                plan = plan_mission(self._load(goal_handle.request), self._phys, predict=False)
+                plan = await self._plan(self._load(goal_handle.request))
             except MissionError as exc:
                 result.message = f'invalid mission: {exc}'
                 self.get_logger().error(f'follow_mission refused: {exc}')
+                goal_handle.abort()
+                return result
+            if plan is None:
+                result.message = 'shutting down'
                 goal_handle.abort()
                 return result
             # a just-started graph: the motor speed, the wheels and the sequencer's state
@@ -328,6 +333,23 @@ class VariatorPlanner(Node):
         finally:
             self._runner = self._goal = self._done = None
             self._publish_state()
+
+    async def _plan(self, mission):
+        """
+        Return the mission's plan; None when safe_stop() ended the planning.
+
+        A least_energy move is optimised for seconds: in a process of its own, so the
+        executor keeps serving the graph meanwhile.
+        """
+        if not any(mission.profile_of(i) == ProfileKind.LEAST_ENERGY
+                   for i in range(len(mission.segments))):
+            return plan_mission(mission, self._phys, predict=False)
+        self.get_logger().info(f"mission '{mission.name}': optimising its least_energy moves")
+        self._planning = in_process(self, plan_mission, mission, self._phys, predict=False)
+        try:
+            return await self._planning
+        finally:
+            self._planning = None
 
     def _missing(self) -> str:
         """Return the inputs a mission needs that are not fresh ('' when all are)."""
@@ -379,6 +401,8 @@ class VariatorPlanner(Node):
         The shift controller holds the variator when the reference goes stale; cmd_vel motion
         ends at neutral (REGULATE, which never goes stale).
         """
+        if self._planning is not None:
+            self._planning.cancel()
         if self._runner is None and not self._follower.stopped:
             self._reference(False, 0.0, 0.0, 0.0)
         if self._runner is not None:
