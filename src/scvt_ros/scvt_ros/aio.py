@@ -5,8 +5,12 @@ The executor keeps serving every other callback meanwhile.
 """
 from __future__ import annotations
 
-import multiprocessing
-import signal
+import contextlib
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
 from typing import Callable
 
 from rclpy.task import Future
@@ -44,53 +48,58 @@ def in_process(node, fn: Callable, *args, poll: float = 0.05, **kwargs) -> Futur
     Return a future of ``fn(*args, **kwargs)``, computed in a process of its own.
 
     For work of seconds (an optimisation) that would otherwise hold the executor. The
-    process is spawned, not forked (a fork copies rclpy's and the middleware's threads
-    in whatever state they are), and ignores SIGINT: the node decides when it ends. A
-    timer of the node polls its pipe, so no thread waits. An exception raised by ``fn``
-    is set on the future (awaiting it raises); a worker that dies without an answer sets
-    a RuntimeError. Cancelling the future ends the process. ``fn``, its arguments and
-    its result must pickle.
+    worker (:mod:`scvt_ros.worker`) is a new Python process, not a fork (a fork copies
+    rclpy's and the middleware's threads in whatever state they are), in a session of
+    its own, so a terminal's Ctrl-C reaches the node only and the node decides when the
+    worker ends. A timer of the node reads its answer without waiting, so no thread
+    waits. An exception raised by ``fn`` is set on the future (awaiting it raises); a
+    worker that ends without an answer sets a RuntimeError. Cancelling the future ends
+    the worker. ``fn``, its arguments and its result must pickle.
     """
-    ctx = multiprocessing.get_context('spawn')
-    receiver, sender = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_call, args=(sender, fn, args, kwargs), daemon=True)
-    proc.start()
-    sender.close()
+    fd, path = tempfile.mkstemp(prefix='scvt_worker_', suffix='.pickle')
+    with os.fdopen(fd, 'wb') as fh:
+        pickle.dump((fn, args, kwargs), fh)
+    proc = subprocess.Popen([sys.executable, '-m', 'scvt_ros.worker', path],
+                            stdout=subprocess.PIPE, start_new_session=True)
+    os.set_blocking(proc.stdout.fileno(), False)
     fut = Future()
     timer = None
-    closed: list = []
+    answer: list = []
+    eof: list = []
+
+    def read() -> None:
+        while not eof:
+            try:
+                data = os.read(proc.stdout.fileno(), 65536)
+            except BlockingIOError:
+                return
+            if data:
+                answer.append(data)
+            else:
+                eof.append(True)
 
     def check():
         ended = lambda: fut.done() or fut.cancelled()  # noqa: E731
-        if not ended() and receiver.poll():
-            try:
-                ok, value = receiver.recv()
-            except (EOFError, OSError):      # closed without an answer: it is ending
-                closed.append(True)
-            else:
+        if not ended():
+            read()
+            if eof and proc.poll() is not None:
+                try:
+                    ok, value = pickle.loads(b''.join(answer))
+                except Exception:  # noqa: BLE001 - no (whole) answer
+                    ok, value = False, RuntimeError(
+                        'the worker process ended without an answer (exit code '
+                        f'{proc.returncode})')
                 if ok:
                     fut.set_result(value)
                 else:
                     fut.set_exception(value)
-        # an answer sent just before the exit is read at the next tick
-        if not ended() and not proc.is_alive() and (closed or not receiver.poll()):
-            fut.set_exception(RuntimeError(
-                f'the worker process ended without an answer (exit code {proc.exitcode})'))
         if ended():                      # an answer, or cancelled by the caller
             node.destroy_timer(timer)
-            receiver.close()
-            if proc.is_alive():
-                proc.terminate()
-            proc.join(0.0)
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            proc.stdout.close()
+            with contextlib.suppress(FileNotFoundError):     # the worker removes it
+                os.unlink(path)
     timer = node.create_timer(poll, check)
     return fut
-
-
-def _call(conn, fn: Callable, args: tuple, kwargs: dict) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        answer = (True, fn(*args, **kwargs))
-    except Exception as exc:  # noqa: BLE001 - the caller gets it
-        answer = (False, exc)
-    conn.send(answer)
-    conn.close()

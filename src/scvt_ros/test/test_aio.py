@@ -7,7 +7,6 @@ caller can tell apart, and no worker outlives its future. The workers are functi
 of the standard library, so the spawned process imports nothing of the test.
 """
 import math
-import multiprocessing
 import os
 import time
 
@@ -34,6 +33,23 @@ def node():
         executor.shutdown()
         n.destroy_node()
         rclpy.shutdown(context=context)
+
+
+def _workers() -> list:
+    """Return the pids of the scvt_ros.worker children of this process."""
+    out = []
+    for d in os.listdir('/proc'):
+        try:
+            with open(f'/proc/{d}/stat') as fh:
+                stat = fh.read()
+            with open(f'/proc/{d}/cmdline', 'rb') as fh:
+                cmd = fh.read()
+        except (OSError, ValueError):
+            continue
+        ppid = int(stat[stat.rindex(')') + 2:].split()[1])
+        if ppid == os.getpid() and b'scvt_ros.worker' in cmd:
+            out.append(int(d))
+    return out
 
 
 def _spin_until(executor, done, timeout=DEADLINE):
@@ -79,8 +95,19 @@ def test_a_worker_that_dies_gives_a_runtime_error(node):
 def test_cancelling_ends_the_worker(node):
     n, executor = node
     fut = in_process(n, time.sleep, 600.0)
-    assert _spin_until(executor, lambda: bool(multiprocessing.active_children()))
+    assert _spin_until(executor, lambda: bool(_workers()))
     fut.cancel()
-    assert _spin_until(executor, lambda: not multiprocessing.active_children(), 10.0), \
-        multiprocessing.active_children()
+    assert _spin_until(executor, lambda: not _workers(), 10.0), _workers()
     assert fut.cancelled() and fut.result() is None
+
+
+def test_a_terminals_ctrl_c_does_not_reach_the_worker(node):
+    n, executor = node
+    fut = in_process(n, time.sleep, 1.0)
+    assert _spin_until(executor, lambda: bool(_workers()))
+    pid = _workers()[0]
+    # a session and process group of its own: a terminal's Ctrl-C goes to the
+    # foreground group (the node's), never to the worker
+    assert os.getsid(pid) == pid and os.getpgid(pid) != os.getpgrp()
+    assert _spin_until(executor, fut.done)
+    assert fut.result() is None                  # time.sleep's answer
