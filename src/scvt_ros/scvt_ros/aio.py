@@ -49,7 +49,7 @@ def in_process(node, fn: Callable, *args, poll: float = 0.05, **kwargs) -> Futur
 
     For work of seconds (an optimisation) that would otherwise hold the executor. The
     worker (:mod:`scvt_ros.worker`) is a new Python process, not a fork (a fork copies
-    rclpy's and the middleware's threads in whatever state they are), in a session of
+    rclpy's and the middleware's threads in whatever state they are), in a process group of
     its own, so a terminal's Ctrl-C reaches the node only and the node decides when the
     worker ends. A timer of the node reads its answer without waiting, so no thread
     waits. An exception raised by ``fn`` is set on the future (awaiting it raises); a

@@ -76,19 +76,15 @@ def test_the_executor_serves_other_callbacks_meanwhile(node):
     assert len(ticks) >= 5, ticks
 
 
-def test_an_exception_of_the_work_is_the_futures(node):
+@pytest.mark.parametrize('fn,arg,error,match', [
+    (math.sqrt, -1.0, ValueError, 'math domain error'),     # an exception of the work
+    (os._exit, 3, RuntimeError, 'exit code 3'),             # a worker that dies
+], ids=['exception', 'worker-dies'])
+def test_a_failed_call_raises_from_the_future(node, fn, arg, error, match):
     n, executor = node
-    fut = in_process(n, math.sqrt, -1.0)
+    fut = in_process(n, fn, arg)
     assert _spin_until(executor, fut.done)
-    with pytest.raises(ValueError, match='math domain error'):
-        fut.result()
-
-
-def test_a_worker_that_dies_gives_a_runtime_error(node):
-    n, executor = node
-    fut = in_process(n, os._exit, 3)
-    assert _spin_until(executor, fut.done)
-    with pytest.raises(RuntimeError, match='exit code 3'):
+    with pytest.raises(error, match=match):
         fut.result()
 
 
@@ -106,7 +102,7 @@ def test_a_terminals_ctrl_c_does_not_reach_the_worker(node):
     fut = in_process(n, time.sleep, 1.0)
     assert _spin_until(executor, lambda: bool(_workers()))
     pid = _workers()[0]
-    # a session and process group of its own: a terminal's Ctrl-C goes to the
+    # a process group of its own (start_new_session): a terminal's Ctrl-C goes to the
     # foreground group (the node's), never to the worker
     assert os.getsid(pid) == pid and os.getpgid(pid) != os.getpgrp()
     assert _spin_until(executor, fut.done)
