@@ -8,6 +8,7 @@ stand-in type): each goal is a coroutine that awaits a future nothing completes 
 ``safe_stop()``, which then aborts the goal with the message ``shutting down``;
 ``stopped()`` is true once no goal is left. It logs ``executor <class name>`` once it
 spins. ``--fatal``: the constructor raises ValueError (a fatal start-up error).
+``--poll SECONDS``: run_node's poll period (no callback runs for that long while idle).
 """
 from __future__ import annotations
 
@@ -66,8 +67,13 @@ def main(argv=None) -> int:
     argv = list(sys.argv if argv is None else argv)
     fatal = '--fatal' in argv
     args = [a for a in argv if a != '--fatal']
+    kwargs = {}
+    if '--poll' in args:
+        i = args.index('--poll')
+        kwargs['poll'] = float(args[i + 1])
+        del args[i:i + 2]
     return run_node(lambda: SpinTestNode(fatal), 'spin_test', args,
-                    before_spin=_report_executor)
+                    before_spin=_report_executor, **kwargs)
 
 
 if __name__ == '__main__':

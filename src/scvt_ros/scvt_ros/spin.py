@@ -149,5 +149,9 @@ def _safe_stop(nodes: tuple, executor, timeout: float) -> None:
         if now - settled[0] >= 0.1:
             done.set_result(True)
     timer = nodes[0].create_timer(0.02, check)
-    executor.spin_until_future_complete(done, timeout_sec=timeout + 0.5)
+    deadline = time.monotonic() + timeout + 0.5
+    # a signal handled between two spins stops rclpy 7.1.6's EventsExecutor while it is
+    # not spinning, and the next spin returns at once: spin again until done or deadline
+    while not done.done() and time.monotonic() < deadline:
+        executor.spin_until_future_complete(done, timeout_sec=deadline - time.monotonic())
     nodes[0].destroy_timer(timer)

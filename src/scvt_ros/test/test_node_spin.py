@@ -4,7 +4,8 @@ scvt_ros.spin.run_node in a node process (mosts_testing.spin_test_node).
 SIGINT and SIGTERM end the node with exit code 0; a goal that safe_stop() ends gets its
 result to the client before the node is destroyed; a fatal ValueError at construction is
 one FATAL line and exit code 1; the node spins rclpy's EventsExecutor without a busy loop
-while a goal coroutine awaits.
+while a goal coroutine awaits; a signal that reaches Python only between two spins (no
+callback ran after it) still ends the goal and sends its result.
 """
 import os
 import signal
@@ -60,14 +61,13 @@ def test_a_signal_ends_the_node_with_exit_code_0(sig):
     assert 'Traceback' not in out, out
 
 
-def test_a_goal_ended_by_safe_stop_reaches_the_client_and_waiting_is_idle(probe):
+def sigint_ends_a_waiting_goal(probe, proc, while_waiting) -> None:
     """
-    While the goal's coroutine awaits, the node uses little CPU; SIGINT ends the goal.
+    Send the node a goal; once it waits, ``while_waiting(proc, result)``, then SIGINT.
 
-    No busy loop of spin_once on the EventsExecutor. At SIGINT safe_stop() ends the goal: the
-    client gets ABORTED with the node's message, then the node exits 0.
+    safe_stop() ends the goal: the client gets ABORTED with the node's message, then the node
+    exits 0 without a traceback.
     """
-    proc = spin_node(name='spin_goal')
     client = ActionClient(probe.node, SwitchMode, ACTION)
     try:
         assert proc.wait_for_output('spin_test ready', PROCESS_STARTUP), proc.output()
@@ -77,15 +77,7 @@ def test_a_goal_ended_by_safe_stop_reaches_the_client_and_waiting_is_idle(probe)
         assert gh.accepted
         result = gh.get_result_async()
         assert proc.wait_for_output('goal waiting', 20.0), proc.output()
-
-        cpu0, wall0 = cpu_seconds(proc.pid), time.monotonic()
-        probe.spin_for(5.0)
-        cpu = cpu_seconds(proc.pid) - cpu0
-        wall = time.monotonic() - wall0
-        assert not result.done()
-        print(f'\nwaiting node: {cpu:.2f} s of CPU in {wall:.2f} s')
-        assert cpu < IDLE_CPU_BOUND * wall, (cpu, wall)
-
+        while_waiting(proc, result)
         proc.signal(signal.SIGINT)
         assert probe.wait(result.done, 30.0), ('no result after SIGINT', proc.output())
         res = result.result()
@@ -98,6 +90,35 @@ def test_a_goal_ended_by_safe_stop_reaches_the_client_and_waiting_is_idle(probe)
     out = proc.output()
     assert rc == 0, out
     assert 'Traceback' not in out, out
+
+
+def test_a_goal_ended_by_safe_stop_reaches_the_client_and_waiting_is_idle(probe):
+    """
+    While the goal's coroutine awaits, the node uses little CPU; SIGINT ends the goal.
+
+    No busy loop of spin_once on the EventsExecutor.
+    """
+    def idle(proc, result):
+        cpu0, wall0 = cpu_seconds(proc.pid), time.monotonic()
+        probe.spin_for(5.0)
+        cpu = cpu_seconds(proc.pid) - cpu0
+        wall = time.monotonic() - wall0
+        assert not result.done()
+        print(f'\nwaiting node: {cpu:.2f} s of CPU in {wall:.2f} s')
+        assert cpu < IDLE_CPU_BOUND * wall, (cpu, wall)
+    sigint_ends_a_waiting_goal(probe, spin_node(name='spin_goal'), idle)
+
+
+def test_a_signal_handled_between_two_spins_still_ends_the_goal(probe):
+    """
+    A SIGINT whose handler runs between two spins still ends the goal.
+
+    With no callback for 30 s, the handler waits until the executor's 1 s spin returns.
+    safe_stop() must still spin the executor until the goal has ended and its result went
+    out.
+    """
+    sigint_ends_a_waiting_goal(probe, spin_node('--poll', '30', name='spin_between'),
+                               lambda proc, result: probe.spin_for(0.3))
 
 
 def test_a_fatal_value_error_at_construction_exits_1_with_one_fatal_line():
