@@ -19,6 +19,9 @@ every message with its arrival time:
   command OFF, every process exits 0, the bag is closed and readable with the mission
   'aborted' (or 'open'). It ends the graph, so it runs last.
 
+First, with every process up: the plant and the controller in processes of their own
+keep real time, and the controller sees fresh states.
+
 The plant starts with the variator off neutral (initial_variator_angle), so the
 controller has work to do and the variator moves under FORCE (its velocity is not 0)
 until the plant's watchdog holds it; the controller's neutral lock is off, so it keeps
@@ -44,6 +47,12 @@ OBSERVE = 1.0                   # how long each fault is watched after the kill 
 # the faults are injected while the controller commands FORCE: at neutral it would lock
 # the variator (HOLD) and a kill would find the safe state already commanded
 NO_NEUTRAL_LOCK = 0.0
+SPLIT_WATCH = 3.0               # how long the split loop is watched [s]
+# the achieved real-time factor and stale HOLDs over SPLIT_WATCH, bounds with room for a
+# loaded machine (a plant that mistook its answers waited 0.1 s at a time: factor ~0.25,
+# about 8 stale HOLDs a second)
+SPLIT_MIN_FACTOR = 0.8
+SPLIT_MAX_STALE_HOLDS = 6
 
 
 def _values(status) -> dict:
@@ -140,6 +149,30 @@ def rig(request):
     finally:
         r.close()
         remove_unless_failed(folder, request, failed)
+
+
+def test_the_split_loop_keeps_real_time_and_fresh_states(rig):
+    """
+    The plant and the controller in processes of their own keep the wall clock's pace.
+
+    The plant waits for the controller only while the controller is behind, and each
+    command's stamp names the state it answers, so the controller sees fresh states: the
+    plant's achieved real-time factor stays near 1 and stale HOLDs are rare.
+    """
+    w = rig.watcher
+    rig.heal()
+    rig.wait_loop_closed()
+    since = time.time()
+    assert wait_until(lambda: time.time() - since >= SPLIT_WATCH, SPLIT_WATCH + 5.0)
+    diag = w.since('/diagnostics', since)
+    factors = sorted(float(_values(st)['real_time_factor_achieved'])
+                     for _, st in _statuses(diag, 'plant: simulation'))
+    holds = sum(int(_values(st).get('stale_holds', '0'))
+                for _, st in _statuses(diag, 'shift_controller: control loop'))
+    print(f'split loop over {SPLIT_WATCH:g} s: real-time factor median '
+          f'{factors[len(factors) // 2]:.3f} (min {factors[0]:.3f}), {holds} stale HOLDs')
+    assert factors and factors[len(factors) // 2] >= SPLIT_MIN_FACTOR, factors
+    assert holds <= SPLIT_MAX_STALE_HOLDS, (holds, rig.logs())
 
 
 def test_plant_killed_controller_holds_within_100_ms_and_reports_stale(rig):

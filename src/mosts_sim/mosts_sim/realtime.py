@@ -15,6 +15,12 @@ as a co-simulation in lockstep does, but only once the controller is that far be
 on a loaded host the simulation slows down instead of running the unstable open loop
 (eq. 14) on an old force. A real robot does not wait; the simulation of the same
 controller on a busy machine is then the controller's, not the host's.
+
+Which state a command answers: the command carries the stamp of its state, and
+:class:`Answers` keeps the simulated time of each stamp the plant published. A stamp is
+never mapped back through the wall/sim reference: each wait restarts that reference, and
+an old stamp would map to an earlier simulated time, so the plant would wait on for a
+controller that has already answered.
 """
 from __future__ import annotations
 
@@ -22,7 +28,7 @@ from collections import deque
 import math
 from typing import Callable
 
-__all__ = ['RealTimeStepper']
+__all__ = ['Answers', 'RealTimeStepper']
 
 
 class RealTimeStepper:
@@ -96,3 +102,44 @@ class RealTimeStepper:
                     pending.popleft()[1]()
             t = do_step()
         return n
+
+
+class Answers:
+    """The states the plant published, and the newest one a shift command answered."""
+
+    def __init__(self, keep: int = 1024):
+        self._published: deque = deque(maxlen=keep)    # (stamp, simulated time), in order
+        self._newest: tuple[float, float] | None = None  # (simulated time, wall arrival)
+
+    def published(self, stamp: float, sim_time: float) -> None:
+        """Note a state published with ``stamp`` at simulated time ``sim_time``."""
+        self._published.append((float(stamp), float(sim_time)))
+
+    def sim_time_of(self, stamp: float, tolerance: float = 1e-5) -> float | None:
+        """Return the simulated time of a published stamp (None: not one of the kept)."""
+        for s, t in reversed(self._published):     # an answer is to a recent state
+            if abs(s - stamp) <= tolerance:
+                return t
+            if s < stamp - tolerance:
+                return None
+        return None
+
+    def answered(self, stamp: float, wall_time: float) -> None:
+        """Note a command that answers the state of ``stamp`` and arrived at ``wall_time``."""
+        t = self.sim_time_of(stamp) if stamp > 0.0 else None
+        if t is not None and (self._newest is None or t >= self._newest[0]):
+            self._newest = (t, float(wall_time))
+
+    def limit(self, wall_now: float, lag: float, wait_limit: float) -> float | None:
+        """
+        Return the simulated time the plant may integrate to (None: no limit).
+
+        That is the newest answered state plus ``lag``; no limit when ``lag`` <= 0, before
+        the first answer, or once the controller has been silent ``wait_limit`` (wall).
+        """
+        if lag <= 0.0 or self._newest is None:
+            return None
+        t, wall = self._newest
+        if wall_now - wall > wait_limit:
+            return None
+        return t + lag

@@ -1,5 +1,5 @@
 """mosts_sim.realtime: steps due on the wall clock, commands applied at their arrival."""
-from mosts_sim.realtime import RealTimeStepper
+from mosts_sim.realtime import Answers, RealTimeStepper
 import pytest
 
 
@@ -66,3 +66,47 @@ def test_a_late_controller_makes_the_simulation_wait_then_it_runs_in_real_time()
     assert rt.advance(sim.t, 0.001, 0.024, sim.step, limit=0.030) == 4
     assert rt.advance(sim.t, 0.001, 0.024, sim.step, limit=None) == 0
     assert rt.waits == 2
+
+
+def test_an_answer_after_a_wait_lets_the_plant_step_on():
+    """
+    The controller answers the last state after the plant waited for it: the limit moves on.
+
+    The wait restarts the wall/sim reference, so the state's stamp mapped back through it
+    would give an earlier simulated time and the plant would wait on until wait_limit.
+    """
+    sim, answers = Sim(), Answers()
+    rt = RealTimeStepper(0.0, 0.0, max_steps=100)
+    lag, wait_limit = 0.008, 0.1
+    epoch = 1.8e9                                    # wall stamps as the plant publishes them
+    stamps = []
+
+    def tick(wall):
+        n = rt.advance(sim.t, 0.001, wall, sim.step, answers.limit(wall, lag, wait_limit))
+        if n:
+            stamps.append(epoch + rt.wall_time_at(sim.t))
+            answers.published(stamps[-1], sim.t)
+        return n
+
+    assert tick(0.004) == 4                          # the first state: no answer yet
+    answers.answered(stamps[-1], 0.0045)             # the state of 4 ms answered
+    assert tick(0.008) == 4                          # up to 8 ms: 4 ms + lag 8 ms allows it
+    assert tick(0.020) == 4                          # 12 ms, no further: waits
+    assert rt.waits == 1
+    assert tick(0.030) == 0                          # still waiting for the controller
+    # mapped back through the reference the waits restarted, its stamp reads earlier
+    assert rt.sim_time_at(stamps[-1] - epoch) < 0.012 - 0.004
+    answers.answered(stamps[-1], 0.031)              # the state it waits with (12 ms)
+    assert tick(0.034) == 4                          # the answer frees it at once
+    assert sim.t == pytest.approx(0.016)
+
+
+def test_answers_ignore_stamps_the_plant_did_not_publish():
+    answers = Answers()
+    answers.published(100.004, 0.004)
+    answers.answered(55.0, 1.0)                      # another clock's stamp
+    assert answers.limit(1.0, 0.008, 0.1) is None
+    answers.answered(100.004, 1.0)
+    assert answers.limit(1.05, 0.008, 0.1) == pytest.approx(0.012)
+    assert answers.limit(1.2, 0.008, 0.1) is None    # the controller silent for > 0.1 s
+    assert answers.limit(1.05, 0.0, 0.1) is None     # no lag: no limit

@@ -42,7 +42,7 @@ from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
 from std_srvs.srv import SetBool, Trigger
 
-from ..realtime import RealTimeStepper
+from ..realtime import Answers, RealTimeStepper
 
 NODE_PARAMETERS = {
     'step': Param(1e-3, 'RK4 step of the simulation [s]', (1e-5, 0.01), read_only=True),
@@ -117,8 +117,7 @@ class PlantNode(Node):
                                         v['real_time_factor'], v['max_steps_per_tick'])
         self._wall_epoch = time.time() - time.monotonic()
         self._paused = False
-        self._answered = None           # (sim time of the state the newest command answers,
-        #                                  its wall arrival time)
+        self._answers = Answers()
         self._rejected, self._last_reject = 0, ''
         self._command_age = LatencyHistogram()
         self._rtf_window = (time.monotonic(), self.plant.state.t)
@@ -181,7 +180,7 @@ class PlantNode(Node):
     def take_shift_command(self, mode: int, force: float, sent: float = 0.0) -> None:
         """Apply a shift command from the next step; ``sent``: the stamp of its state."""
         mode, force = int(mode), float(force)
-        self._note_answered(sent)
+        self._answers.answered(sent, time.monotonic())
 
         def apply():
             try:
@@ -202,24 +201,6 @@ class PlantNode(Node):
             except ValueError as exc:
                 self._reject(str(exc))
         self._stepper.command(time.monotonic(), apply)
-
-    def _note_answered(self, stamp: float) -> None:
-        """Note the state a shift command answers, for the wait on a late controller."""
-        if stamp <= 0.0:                # no stamp
-            return
-        t_sim = stamp if self._clock_pub is not None else \
-            self._stepper.sim_time_at(stamp - self._wall_epoch)
-        if 0.0 <= self.plant.state.t - t_sim <= 1.0:   # else a stamp of another clock
-            self._answered = (t_sim, time.monotonic())
-
-    def _step_limit(self, wall_now: float) -> float | None:
-        lag = self._v['max_command_lag']
-        if lag <= 0.0 or self._answered is None:
-            return None
-        t_sim, wall = self._answered
-        if wall_now - wall > self._v['command_wait_limit']:
-            return None
-        return t_sim + lag
 
     # -- services ---------------------------------------------------------------------------
     def _srv_reset(self, request, response):
@@ -267,10 +248,13 @@ class PlantNode(Node):
         plant = self.plant
         if not self._paused:
             now = time.monotonic()
+            v = self._v
             n = self._stepper.advance(plant.state.t, plant.options.step, now, self._step,
-                                      self._step_limit(now))
+                                      self._answers.limit(now, v['max_command_lag'],
+                                                          v['command_wait_limit']))
             if n:
                 sample = plant.hardware_sample(self._clock_of(plant.state.t))
+                self._answers.published(sample.stamp, plant.state.t)
                 self._hw.publish_fast(sample)
                 if self._hosted_step is not None:
                     self._hosted_step(sample)
