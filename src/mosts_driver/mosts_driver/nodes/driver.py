@@ -32,7 +32,7 @@ from scvt_core import interfaces as graph
 from scvt_msgs.msg import PivotSwitchCommand, ShiftCommand
 from scvt_ros.diagnostics import publish_status
 from scvt_ros.hardware import HardwarePublisher
-from scvt_ros.parameters import declare, declare_physical, Param, watch
+from scvt_ros.parameters import declare_and_watch, Param
 from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
 
@@ -52,15 +52,9 @@ class MostsDriver(LifecycleNode):
 
     def __init__(self, **kwargs):
         super().__init__('driver', **kwargs)
-        table = {**declare_physical(self), **NODE_PARAMETERS, **CALIBRATION_PARAMETERS}
-        declare(self, NODE_PARAMETERS)
-        declare(self, CALIBRATION_PARAMETERS)
-        self._v = {n: self.get_parameter(n).value for n in table}
-        reason = settings.check(self._v)
-        if reason:
-            raise ValueError(f'invalid parameters: {reason}')
-        watch(self, table, self._apply)
         self._pump: LinkPump | None = None
+        self._v: dict = {}
+        declare_and_watch(self, {**NODE_PARAMETERS, **CALIBRATION_PARAMETERS}, self._apply)
         # the samples' host monotonic stamps to the node clock: the smallest offset seen,
         # so a descheduled callback does not make the stamps jump back and forth
         self._ros_clock = ClockMapper(drift=1e-3, max_step=0.1)

@@ -31,7 +31,7 @@ from scvt_msgs.msg import (MotorState, PivotSwitchState, ScvtState, ShiftCommand
                            ShiftControllerStatus, ShiftReference)
 from scvt_ros.diagnostics import publish_status
 from scvt_ros.hardware import stamp_msg
-from scvt_ros.parameters import declare, declare_physical, Param, watch
+from scvt_ros.parameters import declare_and_watch, Param
 from scvt_ros.qos import publisher, subscription
 from scvt_ros.spin import run_node
 from std_srvs.srv import SetBool
@@ -110,14 +110,10 @@ class ShiftController(Node):
         # so a simulation slowed by a loaded machine is not a stale feed
         self._loop_clock = (self.get_clock() if self.get_parameter('use_sim_time').value
                             else Clock(clock_type=ClockType.STEADY_TIME))
-        self._table = {**declare_physical(self), **NODE_PARAMETERS}
-        v = declare(self, NODE_PARAMETERS)
-        v.update({n: self.get_parameter(n).value for n in self._table})
-        self._loop = ShiftLoop(self._physical(v), _config(v))
-        self._throttle = float(v['log_throttle'])
-        self._status_every = max(1, round(float(v['rate']) / float(v['status_rate'])))
+        self._loop: ShiftLoop | None = None
+        table = declare_and_watch(self, NODE_PARAMETERS, self._reconfigure)
+        v = {n: self.get_parameter(n).value for n in table}
         self._steps, self._last_status_state = 0, None
-        watch(self, self._table, self._reconfigure)
 
         self._cmd_pub = publisher(self, ShiftCommand, graph.SHIFT_COMMAND)
         self._status_pub = publisher(self, ShiftControllerStatus, graph.CONTROLLER_STATUS)
@@ -138,12 +134,14 @@ class ShiftController(Node):
                                f'nominal), k1={g.k1:g}, k2={g.k2:g}, '
                                f'force_source={v["force_source"]}')
 
-    def _physical(self, v: dict):
-        return mosts_params.from_node_values(v)
-
     def _reconfigure(self, v: dict) -> str | None:
+        """Build the loop from the parameters (at start), or reconfigure it."""
         try:
-            self._loop.configure(self._physical(v), _config(v))
+            physical, config = mosts_params.from_node_values(v), _config(v)
+            if self._loop is None:
+                self._loop = ShiftLoop(physical, config)
+            else:
+                self._loop.configure(physical, config)
         except ValueError as exc:
             return str(exc)
         self._throttle = float(v['log_throttle'])
