@@ -152,6 +152,8 @@ def _safe_stop(nodes: tuple, executor, timeout: float) -> None:
     deadline = time.monotonic() + timeout + 0.5
     # a signal handled between two spins stops rclpy 7.1.6's EventsExecutor while it is
     # not spinning, and the next spin returns at once: spin again until done or deadline
+    # (a timeout never below 0, which the SingleThreadedExecutor takes as none)
     while not done.done() and time.monotonic() < deadline:
-        executor.spin_until_future_complete(done, timeout_sec=deadline - time.monotonic())
+        executor.spin_until_future_complete(
+            done, timeout_sec=max(0.0, deadline - time.monotonic()))
     nodes[0].destroy_timer(timer)
