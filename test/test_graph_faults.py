@@ -49,7 +49,7 @@ OBSERVE = 1.0                   # how long each fault is watched after the kill 
 NO_NEUTRAL_LOCK = 0.0
 SPLIT_WATCH = 3.0               # how long the split loop is watched [s]
 # the achieved real-time factor and stale HOLDs over SPLIT_WATCH, bounds with room for a
-# loaded machine (a plant that mistook its answers waited 0.1 s at a time: factor ~0.25,
+# loaded machine (a plant that misreads its answers waits 0.1 s at a time: factor ~0.25,
 # about 8 stale HOLDs a second)
 SPLIT_MIN_FACTOR = 0.8
 SPLIT_MAX_STALE_HOLDS = 6
